@@ -1,0 +1,89 @@
+"""The ``workbench model planar`` command."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests import problems as ref
+from workbench.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_json_output_keys_and_values(capsys):
+    code, out, _ = run(capsys, "model", "planar", "--json")
+    assert code == 0
+    data = json.loads(out)
+    for key in ("state_names", "input_names", "A", "B", "eigenvalues", "controllable", "trim", "E",
+                "transmission_zeros"):
+        assert key in data
+    assert data["state_names"] == ["theta", "psi", "theta_dot", "psi_dot"]
+    assert data["input_names"] == ["torque"]
+    assert data["A"][2][1] == pytest.approx(ref.REF_A_ABSOLUTE[2, 1], rel=ref.REF_RTOL)
+    assert sorted(re for re, _ in data["eigenvalues"])[-1] == pytest.approx(4.662348, rel=ref.REF_RTOL)
+    assert data["controllable"] is True
+    assert data["trim"]["x"] == [0.0, 0.0, 0.0, 0.0] and data["trim"]["u"] == [0.0]
+
+
+def test_slope_and_set(capsys):
+    code, out, _ = run(capsys, "model", "planar", "--slope-deg", "10", "--json")
+    assert code == 0
+    trim = json.loads(out)["trim"]
+    assert trim["lean_deg"] == pytest.approx(-ref.REF_SLOPE_TRIM[10][0], rel=ref.REF_RTOL)
+    assert trim["u"][0] == pytest.approx(-ref.REF_SLOPE_TRIM[10][1], rel=ref.REF_RTOL)
+    code, out, _ = run(capsys, "model", "planar", "--set", "body_mass=80", "--set", "com_height=0.9",
+                       "--json")
+    data = json.loads(out)
+    assert data["params"]["body_mass"] == 80 and data["params"]["com_height"] == 0.9
+    # A(4,2) = M_b g L E11 / det E at the new values (thesis 4.1.5, which is right for this entry).
+    e11, e12, e22 = 82.5 * 0.16**2 + 0.016, 80 * 0.9 * 0.16, 80 * 0.81 + 12.48
+    assert data["A"][3][1] == pytest.approx(80 * 9.81 * 0.9 * e11 / (e11 * e22 - e12**2), rel=1e-12)
+
+
+def test_text_output(capsys):
+    code, out, _ = run(capsys, "model", "planar")
+    assert code == 0
+    assert "transmission zeros" in out and "2.888224" in out and "controllable: True" in out
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--set", "bodymass=3"], "valid names: body_mass"),
+        (["--set", "body_mass"], "NAME=VALUE"),
+        (["--set", "body_mass=heavy"], "not a number"),
+        (["--set", "com_height=-1"], "com_height"),
+        (["--slope-deg", "95"], "--slope-deg"),
+        (["--set", "com_height=0.1", "--slope-deg", "60"], "trim"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    code, out, err = run(capsys, "model", "planar", *argv)
+    assert code == 2
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1
+    assert out == ""
+
+
+def test_out_writes_report(tmp_path, capsys):
+    code, _, _ = run(capsys, "model", "planar", "--out", str(tmp_path / "m"))
+    assert code == 0
+    data = json.loads((tmp_path / "m" / "model.json").read_text())
+    assert data["controllable"]
+    assert "Planar ballbot model report" in (tmp_path / "m" / "report.md").read_text()
+
+
+def test_console_script_entry_point():
+    # Runs the installed package as a user would (module form, so no PATH assumptions).
+    proc = subprocess.run(
+        [sys.executable, "-m", "workbench.cli", "model", "planar", "--set", "nope=1"],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 2
+    assert "valid names" in proc.stderr and "Traceback" not in proc.stderr

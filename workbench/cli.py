@@ -1,0 +1,208 @@
+"""Command-line interface: ``workbench model planar ...``.
+
+Exit codes: 0 success, 2 bad user input (one-line message on stderr), 1 unexpected failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from workbench.control.analysis import LinearAnalysis, analyze_linear
+from workbench.models import FRICTION_MODES, PLANAR_COORDINATES, planar_model
+from workbench.params import BallbotParams, param_names
+
+__all__ = ["main", "planar_model_summary"]
+
+
+class UsageError(Exception):
+    """Bad user input; reported on one line with exit status 2."""
+
+
+def _parse_assignments(items: Sequence[str]) -> dict[str, float]:
+    valid = ", ".join(param_names())
+    values: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE; valid names: {valid}")
+        if name not in param_names():
+            raise UsageError(f"--set: unknown parameter {name!r}; valid names: {valid}")
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise UsageError(f"--set {name}: {text!r} is not a number") from None
+    return values
+
+
+def _pairs(values: np.ndarray) -> list[list[float]]:
+    return [[float(np.real(v)), float(np.imag(v))] for v in np.atleast_1d(values)]
+
+
+def planar_model_summary(
+    params: BallbotParams,
+    *,
+    slope_deg: float = 0.0,
+    friction: str = "auto",
+    coordinates: str = "absolute",
+    rolling_speed: float = 0.0,
+) -> dict:
+    """Build the planar model and collect its linear analysis as a JSON-ready dict.
+
+    Parameters
+    ----------
+    params : BallbotParams
+    slope_deg : float
+        Floor slope [deg].
+    friction : str
+        Friction mode (see :class:`workbench.FrictionModel`).
+    coordinates : str
+        ``absolute`` or ``relative``.
+    rolling_speed : float
+        Rolling rate of the trim point [rad/s] (0: static equilibrium).
+
+    Raises
+    ------
+    ValueError
+        If the model has no trim point at these settings.
+    """
+    model = planar_model(
+        params, slope=math.radians(slope_deg), friction=friction, coordinates=coordinates
+    )
+    trim = model.trim(rolling_speed=rolling_speed)
+    analysis: LinearAnalysis = analyze_linear(model, trim)
+    return {
+        "model": model.name,
+        "coordinates": coordinates,
+        "friction": model.friction.mode,
+        "state_names": list(model.state_names),
+        "input_names": list(model.input_names),
+        "params": {name: getattr(params, name) for name in param_names()},
+        "slope_deg": slope_deg,
+        "E": analysis.E.tolist(),
+        "A": analysis.A.tolist(),
+        "B": analysis.B.tolist(),
+        "eigenvalues": _pairs(analysis.eigenvalues),
+        "transmission_zeros": _pairs(analysis.zeros),
+        "controllable": analysis.controllable,
+        "controllability_rank": analysis.controllability_rank,
+        "pbh_margin": analysis.pbh_margin,
+        "trim": {
+            "x": trim.x.tolist(),
+            "u": trim.u.tolist(),
+            "rolling_speed_rad_s": trim.rolling_speed_rad_s,
+            "lean_deg": math.degrees(float(trim.x[model.index("psi")])),
+            "friction_torque_Nm": trim.friction_torque_Nm,
+        },
+    }
+
+
+def _matrix_text(matrix: list[list[float]]) -> str:
+    return "\n".join("  [" + ", ".join(f"{v:12.6f}" for v in row) + "]" for row in matrix)
+
+
+def _summary_text(summary: dict) -> str:
+    def pairs(values):
+        return ", ".join(
+            f"{re:.6f}" if abs(im) < 1e-12 else f"{re:.6f}{im:+.6f}j" for re, im in values
+        )
+
+    trim = summary["trim"]
+    lines = [
+        f"planar ballbot ({summary['coordinates']} coordinates, friction: {summary['friction']}, "
+        f"slope {summary['slope_deg']} deg)",
+        f"states: {', '.join(summary['state_names'])}   input: {', '.join(summary['input_names'])} [N m]",
+        "E (mass matrix at trim):",
+        _matrix_text(summary["E"]),
+        "A:",
+        _matrix_text(summary["A"]),
+        "B:",
+        _matrix_text(summary["B"]),
+        f"open-loop eigenvalues [rad/s]: {pairs(summary['eigenvalues'])}",
+        f"transmission zeros torque -> theta [rad/s]: {pairs(summary['transmission_zeros'])}",
+        f"controllable: {summary['controllable']} (rank {summary['controllability_rank']}, "
+        f"PBH margin {summary['pbh_margin']:.3g})",
+        f"trim: x = {trim['x']}, u = {trim['u']} N m (lean {trim['lean_deg']:.6f} deg, "
+        f"rolling {trim['rolling_speed_rad_s']} rad/s, friction {trim['friction_torque_Nm']:.6g} N m)",
+    ]
+    return "\n".join(lines)
+
+
+def _write_model_report(out_dir: Path, summary: dict) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "model.json").write_text(json.dumps(summary, indent=2) + "\n")
+    params = "\n".join(f"| `{k}` | {v:g} |" for k, v in summary["params"].items())
+    (out_dir / "report.md").write_text(
+        "# Planar ballbot model report\n\n"
+        "Generated by `workbench model planar`. Parameters (SI units):\n\n"
+        "| parameter | value |\n|---|---|\n"
+        f"{params}\n\n```\n{_summary_text(summary)}\n```\n"
+    )
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    overrides = _parse_assignments(args.set or [])
+    try:
+        params = BallbotParams().replace(**overrides)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    if not math.isfinite(args.slope_deg) or abs(args.slope_deg) >= 90:
+        raise UsageError(f"--slope-deg: must be within (-90, 90), got {args.slope_deg}")
+    try:
+        summary = planar_model_summary(
+            params,
+            slope_deg=args.slope_deg,
+            friction=args.friction,
+            coordinates=args.coordinates,
+            rolling_speed=args.rolling_speed,
+        )
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    if args.out is not None:
+        _write_model_report(Path(args.out), summary)
+    print(json.dumps(summary, indent=2) if args.json else _summary_text(summary))
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="workbench", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    model = commands.add_parser("model", help="build a model and print its linear analysis")
+    model.add_argument("kind", choices=["planar"], help="model family")
+    model.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help=f"override a parameter (SI units); names: {', '.join(param_names())}",
+    )
+    model.add_argument("--slope-deg", type=float, default=0.0, help="floor slope [deg]")
+    model.add_argument("--friction", choices=FRICTION_MODES, default="auto")
+    model.add_argument("--coordinates", choices=PLANAR_COORDINATES, default="absolute")
+    model.add_argument(
+        "--rolling-speed", type=float, default=0.0, help="trim at this ball rate [rad/s]"
+    )
+    model.add_argument("--json", action="store_true", help="print one JSON object")
+    model.add_argument("--out", metavar="DIR", help="also write model.json and report.md here")
+    model.set_defaults(handler=_cmd_model)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``workbench`` console script."""
+    args = _parser().parse_args(argv)
+    try:
+        return args.handler(args)
+    except UsageError as err:
+        print(f"workbench: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""Linear analysis at an operating point: poles, zeros, controllability, observability."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from workbench.models.base import Model, TrimPoint
+
+__all__ = ["LinearAnalysis", "analyze_linear", "pbh_margin", "ball_angle_output"]
+
+
+@dataclass(frozen=True)
+class LinearAnalysis:
+    """Linearized model and its structural properties.
+
+    Attributes
+    ----------
+    trim : TrimPoint
+        Operating point.
+    E : numpy.ndarray
+        Generalized mass matrix at the operating point.
+    A, B : numpy.ndarray
+        Jacobians of the dynamics.
+    C_theta : numpy.ndarray, shape (1, nx)
+        Output row of the absolute ball angle θ (the quantity the thesis's zeros refer to).
+    eigenvalues : numpy.ndarray
+        Open-loop poles [rad/s].
+    zeros : numpy.ndarray
+        Transmission zeros of torque → θ [rad/s].
+    controllability_rank : int
+        Rank of [B, AB, ..., A^(n-1)B] (SVD with numpy's default tolerance).
+    controllable : bool
+        Full rank.
+    pbh_margin : float
+        Distance to uncontrollability: min over poles λ of σ_min([A − λI, B]) / ‖[A, B]‖₂
+        (0 = uncontrollable; a scale-free conditioning figure, unlike the rank).
+    """
+
+    trim: TrimPoint
+    E: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C_theta: np.ndarray
+    eigenvalues: np.ndarray
+    zeros: np.ndarray
+    controllability_rank: int
+    controllable: bool
+    pbh_margin: float
+
+
+def ball_angle_output(model: Model) -> np.ndarray:
+    """Row vector C with y = C x the absolute ball rotation θ [rad]."""
+    nq = model.nx // 2
+    row = np.zeros((1, model.nx))
+    row[0, :nq] = model.rolling_direction
+    return row
+
+
+def pbh_margin(A: np.ndarray, B: np.ndarray) -> float:
+    """Relative distance to uncontrollability by the Popov–Belevitch–Hautus test.
+
+    Returns
+    -------
+    float
+        ``min_λ σ_min([A − λI, B]) / ‖[A, B]‖₂`` over the eigenvalues λ of A (dimensionless).
+    """
+    n = A.shape[0]
+    scale = np.linalg.norm(np.hstack([A, B]), 2)
+    margins = [
+        np.linalg.svd(np.hstack([A - lam * np.eye(n), B.astype(complex)]), compute_uv=False)[-1]
+        for lam in np.linalg.eigvals(A)
+    ]
+    return float(min(margins) / scale) if scale > 0 else 0.0
+
+
+def analyze_linear(model: Model, trim: TrimPoint | None = None) -> LinearAnalysis:
+    """Linearize at a trim point and analyse the result.
+
+    Parameters
+    ----------
+    model : Model
+    trim : TrimPoint, optional
+        Operating point (default: ``model.trim()``, the static equilibrium).
+
+    Raises
+    ------
+    ValueError
+        If the (default) trim failed.
+    """
+    trim = model.trim() if trim is None else trim
+    if not trim.success:
+        raise ValueError(f"no operating point to analyse: {trim.message}")
+    A, B = model.linearize(trim.x, trim.u)
+    C = ball_angle_output(model)
+    siso = ct.ss(A, B, C, np.zeros((1, model.nu))) if model.nu == 1 else None
+    zeros = np.sort_complex(siso.zeros()) if siso is not None else np.array([])
+    rank = int(np.linalg.matrix_rank(ct.ctrb(A, B)))
+    return LinearAnalysis(
+        trim=trim,
+        E=model.mass_matrix(trim.x),
+        A=A,
+        B=B,
+        C_theta=C,
+        eigenvalues=np.sort_complex(np.linalg.eigvals(A)),
+        zeros=zeros,
+        controllability_rank=rank,
+        controllable=rank == model.nx,
+        pbh_margin=pbh_margin(A, B),
+    )

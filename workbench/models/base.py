@@ -1,0 +1,302 @@
+"""The model record shared by every ballbot model, with linearization and trim."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from workbench.models.friction import FrictionModel
+from workbench.params import BallbotParams, param_names
+
+_TRIM_CONTINUATION_STEPS = 10
+
+__all__ = ["Model", "TrimPoint", "model_param_names", "param_vector"]
+
+
+def model_param_names() -> tuple[str, ...]:
+    """Names of the symbolic parameter vector p: every BallbotParams field, then ``slope``."""
+    return param_names() + ("slope",)
+
+
+def param_vector(params: BallbotParams, slope_rad: float) -> np.ndarray:
+    """Numeric parameter vector p in the order of :func:`model_param_names`."""
+    values = [getattr(params, name) for name in param_names()]
+    return np.array(values + [float(slope_rad)], dtype=float)
+
+
+@dataclass(frozen=True)
+class TrimPoint:
+    """An equilibrium or steady rolling point.
+
+    Attributes
+    ----------
+    x : numpy.ndarray
+        State at the trim point (model state order).
+    u : numpy.ndarray
+        Input that holds it [N m].
+    rolling_speed_rad_s : float
+        Ball rolling rate θ̇ of the trim [rad/s] (0 for a static equilibrium).
+    friction_torque_Nm : float
+        Rolling-resistance torque on the ball at the trim [N m] (negative opposes forward rolling).
+    success : bool
+        Whether the root finder converged to a residual below 1e-9.
+    residual : float
+        Max-norm of the acceleration residual [rad/s^2].
+    message : str
+        Why it failed, if it did.
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    rolling_speed_rad_s: float
+    friction_torque_Nm: float
+    success: bool
+    residual: float
+    message: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A ballbot model: named states and inputs plus compiled CasADi Functions.
+
+    The ``*_p`` functions take the symbolic parameter vector ``p`` (see
+    :func:`model_param_names`) as their last input, so sweeps evaluate them at new parameter
+    values without rebuilding anything; ``f`` has this model's own values embedded.
+
+    Attributes
+    ----------
+    name : str
+        Model family, e.g. ``"planar"``.
+    state_names, input_names : tuple of str
+        State and input order.
+    param_names : tuple of str
+        Order of the parameter vector ``p``.
+    params : BallbotParams
+        Physical parameters this record was built or re-valued with.
+    slope_rad : float
+        Floor slope γ [rad], floor descending in +x.
+    friction : FrictionModel
+        Resolved friction form used by ``f``.
+    p : numpy.ndarray
+        Numeric parameter vector of ``params`` and ``slope_rad``.
+    f : casadi.Function
+        ``(x, u) -> xdot``, this model's dynamics (friction in its simulation form).
+    f_p : casadi.Function
+        ``(x, u, p) -> xdot``, same with parameters as input.
+    f_smooth_p : casadi.Function
+        ``(x, u, p) -> xdot`` with smooth friction, for gradient-based optimization.
+    f_rolling_p : casadi.Function
+        ``(x, u, p) -> xdot`` with the rolling branch of friction; used for linearization/trim.
+    jacobian_p : casadi.Function
+        ``(x, u, p) -> (A, B)`` Jacobians of ``f_rolling_p``.
+    energy_p : casadi.Function
+        ``(x, p) -> (kinetic, potential)`` [J].
+    mass_matrix_p : casadi.Function
+        ``(x, p) -> M`` generalized mass matrix (``E`` in the thesis).
+    friction_torque_p : casadi.Function
+        ``(x, u, p) -> torque`` rolling resistance acting on the ball in ``f_p`` [N m].
+    rolling_friction_torque_p : casadi.Function
+        ``(x, u, p) -> torque`` the same in the rolling form of ``f_rolling_p`` [N m].
+    rolling_direction : numpy.ndarray
+        ∂θ/∂q: how the absolute ball rotation θ depends on the coordinates.
+    trim_map_p : casadi.Function
+        ``(z, omega, p) -> (x, u)``: the state and input of a candidate trim with unknowns z
+        (lean angles and torques) at rolling speed omega.
+    trim_solver : casadi.Function
+        Newton root finder for z.
+    """
+
+    name: str
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    param_names: tuple[str, ...]
+    params: BallbotParams
+    slope_rad: float
+    friction: FrictionModel
+    p: np.ndarray
+    f: ca.Function
+    f_p: ca.Function
+    f_smooth_p: ca.Function
+    f_rolling_p: ca.Function
+    jacobian_p: ca.Function
+    energy_p: ca.Function
+    mass_matrix_p: ca.Function
+    friction_torque_p: ca.Function
+    rolling_friction_torque_p: ca.Function
+    rolling_direction: np.ndarray
+    trim_map_p: ca.Function
+    trim_solver: ca.Function
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return len(self.state_names)
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return len(self.input_names)
+
+    def index(self, state_name: str) -> int:
+        """Position of a state by name.
+
+        Raises
+        ------
+        KeyError
+            Naming the valid state names.
+        """
+        try:
+            return self.state_names.index(state_name)
+        except ValueError:
+            raise KeyError(
+                f"unknown state {state_name!r}; valid names: {', '.join(self.state_names)}"
+            ) from None
+
+    def state(self, **values: float) -> np.ndarray:
+        """A state vector from named entries; unnamed states are zero."""
+        x = np.zeros(self.nx)
+        for name, value in values.items():
+            x[self.index(name)] = value
+        return x
+
+    def with_values(
+        self, params: BallbotParams | None = None, *, slope: float | None = None
+    ) -> "Model":
+        """The same compiled model at other parameter values (nothing is re-derived).
+
+        Parameters
+        ----------
+        params : BallbotParams, optional
+            New physical parameters (default: unchanged).
+        slope : float, optional
+            New floor slope [rad] (default: unchanged).
+
+        Raises
+        ------
+        ValueError
+            If the model has no friction terms and the new parameters have friction.
+        """
+        new_params = self.params if params is None else params
+        if self.friction.mode == "none" and has_friction(new_params):
+            raise ValueError(
+                "this model was built without friction terms (friction mode 'none'), so it cannot "
+                "take friction coefficients; build it with friction='stick_slip' or 'smooth'"
+            )
+        new_slope = self.slope_rad if slope is None else float(slope)
+        p = param_vector(new_params, new_slope)
+        return dataclasses.replace(
+            self, params=new_params, slope_rad=new_slope, p=p, f=bind_params(self.f_p, p)
+        )
+
+    def mass_matrix(self, x: np.ndarray | None = None) -> np.ndarray:
+        """Generalized mass matrix at state x (default: the static trim point)."""
+        x = self.trim().x if x is None else np.asarray(x, dtype=float)
+        return np.array(self.mass_matrix_p(x, self.p))
+
+    def energy(self, x: np.ndarray) -> float:
+        """Total mechanical energy T + U [J] at state x."""
+        kinetic, potential = self.energy_p(np.asarray(x, dtype=float), self.p)
+        return float(kinetic) + float(potential)
+
+    def trim(self, rolling_speed: float = 0.0) -> TrimPoint:
+        """Equilibrium (rolling_speed = 0) or steady rolling point.
+
+        Solves for the body lean and the holding torque at which the ball rolls at the constant
+        rate ``rolling_speed`` [rad/s] with the body at a constant angle, including slope gravity,
+        ball–body damping and rolling resistance (dynamic branch). Never raises: a slope the robot
+        cannot stand on, for example, returns ``success=False`` with a message.
+        """
+        z, message = self._continuation_solve(float(rolling_speed))
+        x_trim, u_trim = self.trim_map_p(z, rolling_speed, self.p)
+        x_trim = np.array(x_trim).ravel()
+        u_trim = np.array(u_trim).ravel()
+        if np.all(np.isfinite(z)):
+            xdot = np.array(self.f_rolling_p(x_trim, u_trim, self.p)).ravel()
+            residual = float(np.max(np.abs(xdot[self.nx // 2 :])))
+            friction = float(self.rolling_friction_torque_p(x_trim, u_trim, self.p))
+        else:
+            residual, friction = float("inf"), float("nan")
+        success = bool(residual < 1e-9)
+        if not success and not message:
+            message = (
+                f"no trim found (residual {residual:.3g}); on a slope this usually means the "
+                "body cannot lean far enough to hold the robot"
+            )
+        return TrimPoint(x_trim, u_trim, float(rolling_speed), friction, success, residual, message)
+
+    def _continuation_solve(self, rolling_speed: float) -> tuple[np.ndarray, str]:
+        """Newton by continuation from the flat, resting robot (where the trim is z = 0).
+
+        Slope and rolling speed are scaled together from 0 to their values so that each Newton
+        solve starts next to its root; a plain Newton from z = 0 on a steep slope can land on a
+        lean angle 2π away or on the hanging branch.
+        """
+        slope_index = self.param_names.index("slope")
+        z = np.zeros(self.trim_solver.size1_in(0))
+        reached = "none"
+        for fraction in np.linspace(0.1, 1.0, _TRIM_CONTINUATION_STEPS):
+            p = self.p.copy()
+            p[slope_index] *= fraction
+            extra = np.concatenate([[fraction * rolling_speed], p])
+            try:
+                z = np.array(self.trim_solver(z, extra)).ravel()
+            except RuntimeError:  # CasADi reports a failed Newton iteration this way
+                return np.full_like(z, np.nan), (
+                    f"no trim found: the continuation from the flat resting robot stopped after "
+                    f"{reached} (the body cannot lean far enough to hold the robot there)"
+                )
+            reached = (
+                f"slope {np.degrees(p[slope_index]):.4g} deg, "
+                f"rolling speed {fraction * rolling_speed:.4g} rad/s"
+            )
+        return z, ""
+
+    def linearize(
+        self, x0: np.ndarray | None = None, u0: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians A = ∂f/∂x, B = ∂f/∂u.
+
+        Parameters
+        ----------
+        x0, u0 : numpy.ndarray, optional
+            Operating point. Default: the static trim point (upright on a flat floor, the leaning
+            equilibrium on a slope). Friction enters through its rolling branch (see
+            :mod:`workbench.models.friction`).
+
+        Returns
+        -------
+        A : numpy.ndarray, shape (nx, nx)
+        B : numpy.ndarray, shape (nx, nu)
+
+        Raises
+        ------
+        ValueError
+            If no operating point is given and the model has no static equilibrium.
+        """
+        if x0 is None or u0 is None:
+            trim = self.trim()
+            if not trim.success:
+                raise ValueError(f"cannot linearize at the trim point: {trim.message}")
+            x0 = trim.x if x0 is None else x0
+            u0 = trim.u if u0 is None else u0
+        A, B = self.jacobian_p(np.asarray(x0, float), np.asarray(u0, float), self.p)
+        return np.array(A), np.array(B)
+
+
+def has_friction(params: BallbotParams) -> bool:
+    """Whether any rolling-resistance or breakaway coefficient is above zero."""
+    return (
+        params.rolling_resistance_f0 > 0
+        or params.rolling_resistance_f2 > 0
+        or params.static_friction_torque > 0
+    )
+
+
+def bind_params(f_p: ca.Function, p: np.ndarray) -> ca.Function:
+    """``(x, u) -> xdot`` with the numeric parameter vector p embedded."""
+    x = ca.MX.sym("x", f_p.size1_in(0))
+    u = ca.MX.sym("u", f_p.size1_in(1))
+    return ca.Function("f", [x, u], [f_p(x, u, ca.DM(p))], ["x", "u"], ["xdot"])

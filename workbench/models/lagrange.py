@@ -1,0 +1,106 @@
+"""Euler–Lagrange equations from CasADi expressions.
+
+Every model of the workbench is built here from its kinetic energy T(q, q̇), potential energy U(q)
+and generalized forces, never from hand-typed accelerations. With p = ∂T/∂q̇ the equations
+
+    d/dt(∂T/∂q̇) − ∂T/∂q + ∂U/∂q = Q
+
+become M(q) q̈ = Q − (∂p/∂q) q̇ + ∂T/∂q − ∂U/∂q, with M = ∂²T/∂q̇² (exact for any T that does not
+depend explicitly on time).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+
+__all__ = [
+    "MechanicalSystem",
+    "euler_lagrange",
+    "virtual_work_force",
+    "rayleigh_force",
+]
+
+
+@dataclass(frozen=True)
+class MechanicalSystem:
+    """Symbolic equations of motion ``mass_matrix @ q̈ = bias``.
+
+    Attributes
+    ----------
+    q, qd : casadi.SX
+        Generalized coordinates and velocities (column vectors).
+    mass_matrix : casadi.SX
+        M(q), symmetric positive definite for a physical system.
+    bias : casadi.SX
+        Right-hand side: generalized forces minus Coriolis/centripetal and gravity terms.
+    kinetic, potential : casadi.SX
+        Kinetic and potential energy [J].
+    """
+
+    q: ca.SX
+    qd: ca.SX
+    mass_matrix: ca.SX
+    bias: ca.SX
+    kinetic: ca.SX
+    potential: ca.SX
+
+    def accelerations(self, extra_force: ca.SX | None = None) -> ca.SX:
+        """q̈ = M⁻¹ (bias + extra_force), symbolically."""
+        rhs = self.bias if extra_force is None else self.bias + extra_force
+        return ca.solve(self.mass_matrix, rhs)
+
+
+def euler_lagrange(
+    q: ca.SX,
+    qd: ca.SX,
+    kinetic: ca.SX,
+    potential: ca.SX,
+    generalized_force: ca.SX,
+) -> MechanicalSystem:
+    """Derive ``M(q) q̈ = bias(q, q̇)`` from the energies.
+
+    Parameters
+    ----------
+    q, qd : casadi.SX
+        Column vectors of generalized coordinates [rad or m] and their rates.
+    kinetic : casadi.SX
+        Scalar kinetic energy T(q, q̇) [J].
+    potential : casadi.SX
+        Scalar potential energy U(q) [J].
+    generalized_force : casadi.SX
+        Non-conservative generalized forces Q, same length as q [N m or N].
+
+    Returns
+    -------
+    MechanicalSystem
+    """
+    momentum = ca.gradient(kinetic, qd)
+    mass_matrix = ca.jacobian(momentum, qd)
+    momentum_rate_from_q = ca.jtimes(momentum, q, qd)
+    bias = (
+        generalized_force
+        - momentum_rate_from_q
+        + ca.gradient(kinetic, q)
+        - ca.gradient(potential, q)
+    )
+    return MechanicalSystem(q, qd, mass_matrix, bias, kinetic, potential)
+
+
+def virtual_work_force(q: ca.SX, torques_and_angles: Sequence[tuple[ca.SX, ca.SX]]) -> ca.SX:
+    """Generalized force of torques acting through angles: Q = Σ τ_k ∂α_k/∂q.
+
+    Each pair is a torque τ_k [N m] and the angle α_k(q) [rad] through which it does work
+    (δW = τ_k δα_k), so a torque between two bodies is given once with their relative angle.
+    """
+    force = ca.SX.zeros(q.shape[0], 1)
+    for torque, angle in torques_and_angles:
+        force += torque * ca.gradient(angle, q)
+    return force
+
+
+def rayleigh_force(qd: ca.SX, dissipation: ca.SX) -> ca.SX:
+    """Generalized damping force −∂D/∂q̇ of a Rayleigh dissipation function D(q̇) [W/2]."""
+    return -ca.gradient(dissipation, qd)

@@ -1,0 +1,258 @@
+"""Planar ballbot: ball rolling on a (sloped) floor, body pivoting about the ball centre.
+
+Derivation (see ``docs/models.md`` for the full text). Coordinates: θ, the absolute rotation of the
+ball (its centre moves R_s θ along the floor), and ψ, the body pitch from the true vertical. The
+floor descends in +x at the angle γ, so the ball centre is at (R_s θ cos γ, −R_s θ sin γ) and the
+body's centre of mass at L (sin ψ, cos ψ) from it. An optional actuating wheel (mass m_w, inertia
+J_w about its axle) sits on the body axis at a = R_s + r_w from the ball centre and rolls on the ball
+without slip; in the body frame the contact gives R_s (θ̇ − ψ̇) = −r_w (φ̇_w − ψ̇), so its absolute
+angle is φ_w = ψ − (R_s/r_w)(θ − ψ) and it is not an extra degree of freedom.
+
+T = ½ M_s |v_s|² + ½ J_s θ̇² + ½ M_b |v_b|² + ½ J_ψ ψ̇² + ½ m_w |v_w|² + ½ J_w φ̇_w²
+U = g (M_s z_s + M_b z_b + m_w z_w)
+
+The input ``torque`` u is the drive torque between ball and body (on the ball, reaction on the
+body): δW = u (δθ − δψ). With an actuating wheel the motor torque τ_m acts between wheel and body,
+δW = τ_m (δφ_w − δψ) = −(R_s/r_w) τ_m (δθ − δψ); the input is then the ball-equivalent torque
+u = −(R_s/r_w) τ_m (see :func:`motor_torque`), so torque limits and gains keep their meaning
+whatever the wheel. Ball–body damping enters through D = ½ c (θ̇ − ψ̇)², rolling resistance as a
+torque on θ (see :mod:`workbench.models.friction`).
+
+The thesis's slope mass matrix (4.3.1) is not symmetric; the kinetic energy above gives the
+symmetric coupling M_b L R_s cos(ψ − γ).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from workbench.models.base import (
+    Model,
+    bind_params,
+    has_friction,
+    model_param_names,
+    param_vector,
+)
+from workbench.models.friction import (
+    FrictionModel,
+    dynamic_friction_torque,
+    holding_torque,
+    rolling_resistance_torque,
+    smooth_friction_torque,
+    stick_slip_torque,
+)
+from workbench.models.lagrange import euler_lagrange, rayleigh_force, virtual_work_force
+from workbench.params import BallbotParams
+
+__all__ = ["planar_model", "motor_torque", "PLANAR_COORDINATES"]
+
+PLANAR_COORDINATES = ("absolute", "relative")
+
+_STATE_NAMES = {
+    "absolute": ("theta", "psi", "theta_dot", "psi_dot"),
+    "relative": ("phi", "psi", "phi_dot", "psi_dot"),
+}
+
+
+def motor_torque(params: BallbotParams, ball_torque):
+    """Motor torque on the actuating wheel for a ball-equivalent input torque [N m].
+
+    τ_m = −(r_w / R_s) · u: the wheel turns opposite to the ball, and its smaller radius reduces
+    the torque the motor must give.
+    """
+    return -(params.wheel_radius / params.ball_radius) * ball_torque
+
+
+def planar_model(
+    params: BallbotParams | None = None,
+    *,
+    slope: float = 0.0,
+    friction: str | FrictionModel = "auto",
+    coordinates: str = "absolute",
+) -> Model:
+    """Build the planar ballbot model.
+
+    Parameters
+    ----------
+    params : BallbotParams, optional
+        Physical parameters (default: thesis Table 3.2).
+    slope : float
+        Floor slope γ [rad]; positive means the floor descends in +x.
+    friction : str or FrictionModel
+        ``"auto"`` (default), ``"none"``, ``"stick_slip"`` or ``"smooth"``, or a
+        :class:`FrictionModel` with numerical settings.
+    coordinates : {"absolute", "relative"}
+        ``absolute``: states (θ, ψ, θ̇, ψ̇), θ the absolute ball rotation (the thesis's choice).
+        ``relative``: states (φ, ψ, φ̇, ψ̇) with φ = θ − ψ the ball angle relative to the body, as
+        measured by motor encoders (Yamamoto's NXTway-GS, the CMU ballbot).
+
+    Returns
+    -------
+    Model
+        ``input_names == ("torque",)``: the ball–body (ball-equivalent) drive torque [N m].
+
+    Raises
+    ------
+    ValueError
+        For an unknown coordinates or friction mode, or a non-finite slope.
+    """
+    params = BallbotParams() if params is None else params
+    if coordinates not in PLANAR_COORDINATES:
+        raise ValueError(
+            f"coordinates: {coordinates!r} is not one of {', '.join(PLANAR_COORDINATES)}"
+        )
+    if not np.isfinite(slope):
+        raise ValueError(f"slope: must be finite, got {slope!r}")
+    friction_model = friction if isinstance(friction, FrictionModel) else FrictionModel(friction)
+    friction_model = friction_model.resolved(has_friction(params))
+
+    names = model_param_names()
+    p = ca.SX.sym("p", len(names))
+    P = {name: p[i] for i, name in enumerate(names)}
+    q = ca.SX.sym("q", 2)
+    qd = ca.SX.sym("qd", 2)
+    u = ca.SX.sym("u", 1)
+
+    psi = q[1]
+    theta = q[0] if coordinates == "absolute" else q[0] + q[1]
+
+    def rate(expr):
+        return ca.jtimes(expr, q, qd)
+
+    Rs, L, g, gamma = P["ball_radius"], P["com_height"], P["gravity"], P["slope"]
+    rw = P["wheel_radius"]
+    wheel_distance = Rs + rw
+    ball_centre = ca.vertcat(Rs * theta * ca.cos(gamma), -Rs * theta * ca.sin(gamma))
+    axis = ca.vertcat(ca.sin(psi), ca.cos(psi))
+    body_com = ball_centre + L * axis
+    wheel_centre = ball_centre + wheel_distance * axis
+    wheel_angle = psi - (Rs / rw) * (theta - psi)
+
+    def translational(mass, position):
+        velocity = rate(position)
+        return 0.5 * mass * ca.dot(velocity, velocity)
+
+    kinetic = (
+        translational(P["ball_mass"], ball_centre)
+        + 0.5 * P["ball_inertia"] * rate(theta) ** 2
+        + translational(P["body_mass"], body_com)
+        + 0.5 * P["body_pitch_inertia"] * rate(psi) ** 2
+        + translational(P["wheel_mass"], wheel_centre)
+        + 0.5 * P["wheel_inertia"] * rate(wheel_angle) ** 2
+    )
+    potential = g * (
+        P["ball_mass"] * ball_centre[1]
+        + P["body_mass"] * body_com[1]
+        + P["wheel_mass"] * wheel_centre[1]
+    )
+    relative_rate = rate(theta - psi)
+    force = virtual_work_force(q, [(u[0], theta - psi)]) + rayleigh_force(
+        qd, 0.5 * P["ball_body_damping"] * relative_rate**2
+    )
+    system = euler_lagrange(q, qd, kinetic, potential, force)
+
+    direction = ca.gradient(theta, q)
+    omega = rate(theta)
+    normal_force = (P["ball_mass"] + P["body_mass"] + P["wheel_mass"]) * g * ca.cos(gamma)
+    resistance = rolling_resistance_torque(
+        omega, normal_force, Rs, P["rolling_resistance_f0"], P["rolling_resistance_f2"]
+    )
+    resistance_at_rest = rolling_resistance_torque(
+        0.0, normal_force, Rs, P["rolling_resistance_f0"], P["rolling_resistance_f2"]
+    )
+
+    if friction_model.mode == "none":
+        sim_friction = ca.SX(0)
+        smooth_friction = ca.SX(0)
+        rolling_friction = ca.SX(0)
+    else:
+        rolling_friction = dynamic_friction_torque(omega, resistance)
+        smooth_friction = smooth_friction_torque(
+            omega, resistance, friction_model.smoothing_velocity_rad_s
+        )
+        if friction_model.mode == "smooth":
+            sim_friction = smooth_friction
+        else:
+            stuck = holding_torque(
+                system.mass_matrix,
+                system.bias,
+                direction,
+                omega,
+                friction_model.stick_time_constant_s,
+            )
+            static_limit = ca.fmax(P["static_friction_torque"], resistance_at_rest)
+            sim_friction = stick_slip_torque(
+                omega, stuck, static_limit, resistance, friction_model.stick_velocity_rad_s
+            )
+
+    x = ca.vertcat(q, qd)
+
+    def dynamics(name, friction_torque):
+        qdd = system.accelerations(direction * friction_torque)
+        return ca.Function(
+            name, [x, u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"]
+        )
+
+    f_p = dynamics("f_p", sim_friction)
+    f_smooth_p = dynamics("f_smooth_p", smooth_friction)
+    f_rolling_p = dynamics("f_rolling_p", rolling_friction)
+    xdot_rolling = f_rolling_p(x, u, p)
+    jacobian_p = ca.Function(
+        "jacobian_p",
+        [x, u, p],
+        [ca.jacobian(xdot_rolling, x), ca.jacobian(xdot_rolling, u)],
+        ["x", "u", "p"],
+        ["A", "B"],
+    )
+    energy_p = ca.Function(
+        "energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"], ["T", "U"]
+    )
+    mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
+    friction_torque_p = ca.Function(
+        "friction_torque_p", [x, u, p], [sim_friction], ["x", "u", "p"], ["torque"]
+    )
+    rolling_friction_torque_p = ca.Function(
+        "rolling_friction_torque_p", [x, u, p], [rolling_friction], ["x", "u", "p"], ["torque"]
+    )
+
+    # Trim unknowns z = (psi, u) at rolling rate w, with theta = 0 and psi_dot = 0.
+    z = ca.SX.sym("z", 2)
+    w = ca.SX.sym("w")
+    if coordinates == "absolute":
+        x_trim = ca.vertcat(0, z[0], w, 0)
+    else:
+        x_trim = ca.vertcat(-z[0], z[0], w, 0)
+    trim_map_p = ca.Function("trim_map_p", [z, w, p], [x_trim, z[1]], ["z", "w", "p"], ["x", "u"])
+    residual = f_rolling_p(x_trim, z[1], p)[2:]
+    trim_equations = ca.Function("trim_equations", [z, ca.vertcat(w, p)], [residual])
+    trim_solver = ca.rootfinder(
+        "trim_solver",
+        "newton",
+        trim_equations,
+        {"error_on_fail": True, "abstol": 1e-12, "max_iter": 50},
+    )
+
+    p_value = param_vector(params, slope)
+    return Model(
+        name="planar",
+        state_names=_STATE_NAMES[coordinates],
+        input_names=("torque",),
+        param_names=names,
+        params=params,
+        slope_rad=float(slope),
+        friction=friction_model,
+        p=p_value,
+        f=bind_params(f_p, p_value),
+        f_p=f_p,
+        f_smooth_p=f_smooth_p,
+        f_rolling_p=f_rolling_p,
+        jacobian_p=jacobian_p,
+        energy_p=energy_p,
+        mass_matrix_p=mass_matrix_p,
+        friction_torque_p=friction_torque_p,
+        rolling_friction_torque_p=rolling_friction_torque_p,
+        rolling_direction=np.array(ca.DM(ca.evalf(direction))).ravel(),
+        trim_map_p=trim_map_p,
+        trim_solver=trim_solver,
+    )

@@ -1,0 +1,140 @@
+"""Physical parameters of a ballbot.
+
+The defaults are the preliminary design of the source thesis (Table 3.2); the fields the thesis
+does not have (actuating wheel, damping, rolling resistance) default to values that make the
+models reduce exactly to the thesis model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+__all__ = ["BallbotParams", "param_names"]
+
+# Fields that must be strictly positive (a zero makes the mass matrix singular or the geometry void).
+_POSITIVE = (
+    "body_mass",
+    "ball_mass",
+    "ball_radius",
+    "ball_inertia",
+    "body_pitch_inertia",
+    "body_roll_inertia",
+    "com_height",
+    "gravity",
+    "wheel_radius",
+)
+
+
+@dataclass(frozen=True)
+class BallbotParams:
+    """Ballbot parameters, SI units.
+
+    Parameters
+    ----------
+    body_mass : float
+        Body mass M_b [kg]. Thesis Table 3.2: 50.
+    ball_mass : float
+        Ball mass M_s [kg]. Table 3.2: 2.5.
+    ball_radius : float
+        Ball radius R_s [m]. Table 3.2: 0.16.
+    ball_inertia : float
+        Ball moment of inertia about a diameter J_s [kg m^2]. Table 3.2: 0.016.
+    body_pitch_inertia : float
+        Body pitch inertia about its centre of mass J_psi [kg m^2]. Table 3.2: 12.48.
+    body_roll_inertia : float
+        Body roll inertia about its centre of mass J_phi [kg m^2]. Table 3.2: 12.48.
+    com_height : float
+        Distance L from the ball centre to the body's centre of mass [m]. Table 3.2: 0.6.
+    gravity : float
+        Gravitational acceleration g [m/s^2].
+    wheel_radius : float
+        Radius r_w of the actuating wheel that drives the ball [m]. Not in the thesis; 0.06 m is a
+        typical omniwheel for a ball of this size. Irrelevant while wheel mass and inertia are zero.
+    wheel_mass : float
+        Mass of the actuating wheel and its motor [kg], carried by the body at distance
+        ``ball_radius + wheel_radius`` from the ball centre along the body axis. Default 0
+        (thesis model: the wheel is part of the body).
+    wheel_inertia : float
+        Inertia of wheel plus motor rotor about the wheel axle [kg m^2]. Default 0.
+    ball_body_damping : float
+        Viscous torque coefficient between ball and body (motor back-EMF, bearings)
+        [N m s/rad]: the torque on the ball is ``-ball_body_damping * (theta_dot - psi_dot)``.
+    rolling_resistance_f0 : float
+        Constant part f_v0 of the rolling-resistance coefficient (thesis eq. 4.5) [-].
+    rolling_resistance_f2 : float
+        Quadratic part f_v2 of the rolling-resistance coefficient [s^2/rad^2]; the resisting
+        torque is ``M_R = F_N * R_s * (f_v0 + f_v2 * omega**2)``.
+    static_friction_torque : float
+        Breakaway torque C_S [N m]: at rest, friction balances the active torque up to this value.
+        If it is below the rolling resistance at zero speed, that value is the limit instead.
+
+    Raises
+    ------
+    ValueError
+        If a field is not a finite real number, a mass/radius/inertia/com_height/gravity is not
+        positive, or a wheel, damping or friction value is negative. The message names the field.
+
+    Examples
+    --------
+    >>> heavy = dataclasses.replace(BallbotParams(), body_mass=75.0)
+    """
+
+    body_mass: float = 50.0
+    ball_mass: float = 2.5
+    ball_radius: float = 0.16
+    ball_inertia: float = 0.016
+    body_pitch_inertia: float = 12.48
+    body_roll_inertia: float = 12.48
+    com_height: float = 0.6
+    gravity: float = 9.81
+    wheel_radius: float = 0.06
+    wheel_mass: float = 0.0
+    wheel_inertia: float = 0.0
+    ball_body_damping: float = 0.0
+    rolling_resistance_f0: float = 0.0
+    rolling_resistance_f2: float = 0.0
+    static_friction_torque: float = 0.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(
+                    f"BallbotParams.{field.name}: expected a real number, got {value!r}"
+                )
+            if not math.isfinite(value):
+                raise ValueError(f"BallbotParams.{field.name}: must be finite, got {value!r}")
+            if field.name in _POSITIVE and value <= 0.0:
+                raise ValueError(f"BallbotParams.{field.name}: must be > 0, got {value!r}")
+            if value < 0.0:
+                raise ValueError(f"BallbotParams.{field.name}: must be >= 0, got {value!r}")
+            # Store floats so that the parameter vector and any hash of it are type-stable.
+            object.__setattr__(self, field.name, float(value))
+
+    def replace(self, **changes: float) -> "BallbotParams":
+        """Return a copy with some fields changed.
+
+        Raises
+        ------
+        ValueError
+            If a name is not a field (the message lists the valid names) or a value is invalid.
+        """
+        unknown = sorted(set(changes) - set(param_names()))
+        if unknown:
+            raise ValueError(
+                f"unknown BallbotParams field(s) {', '.join(unknown)}; "
+                f"valid names: {', '.join(param_names())}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def total_mass(self) -> float:
+        """Body + ball + wheel mass [kg]."""
+        return self.body_mass + self.ball_mass + self.wheel_mass
+
+
+def param_names() -> tuple[str, ...]:
+    """Names of the ``BallbotParams`` fields, in declaration order."""
+    return tuple(f.name for f in dataclasses.fields(BallbotParams))
