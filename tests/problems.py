@@ -30,3 +30,17 @@ REF_DET_E0 = 18.4128
 REF_SLOPE_TRIM = {3: (0.839646, 4.312692), 5: (1.398363, 7.181982), 10: (2.786905, 14.309304)}
 # Values are printed with 6 decimals: relative rounding error ≤ 0.5e-6 / smallest magnitude (0.33).
 REF_RTOL = 2e-6
+
+
+def lqr_controller(model, integral=True, **maxima):
+    """An integral-action LQR controller from Bryson maxima (default: a soft design that keeps a
+    5 rad/s step near the 30 N m limit at Table 3.2 values)."""
+    from workbench.control.bryson import BrysonMaxima, bryson_weights
+    from workbench.control.feedback import LqrController
+    from workbench.control.lqr import design_lqr
+
+    values = dict(theta_rad=10.0, pitch_deg=30.0, theta_dot_rad_s=50.0, pitch_rate_deg_s=60.0,
+                  theta_int_rad_times_s=30.0)
+    values.update(maxima)
+    Q, R = bryson_weights(model, BrysonMaxima(**values), integral=integral)
+    return LqrController(model, design_lqr(model, Q=Q, R=R, integral=integral))

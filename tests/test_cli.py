@@ -87,3 +87,36 @@ def test_console_script_entry_point():
     )
     assert proc.returncode == 2
     assert "valid names" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_lqr_json(capsys):
+    code, out, _ = run(capsys, "lqr", "planar", "--integral", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["state_names"][-1] == "theta_int"
+    assert len(data["K"]) == 1 and len(data["K"][0]) == 5
+    assert all(re < 0 for re, _ in data["closed_loop_poles"])
+    assert abs(data["K"][0][-1]) == pytest.approx(30.0, rel=1e-9)  # sqrt(Q_zz/R) = sqrt(900)
+    assert {r["name"] for r in data["requirements"]} >= {"pitch_overshoot", "peak_torque"}
+
+
+def test_lqr_explicit_weights_and_discrete(capsys):
+    code, out, _ = run(capsys, "lqr", "planar", "--q-diag", "1", "30", "1", "10", "--r-diag", "0.01",
+                       "--discrete-hz", "100", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["discrete_hz"] == 100 and len(data["K"][0]) == 4
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--bryson", "pitch=3"], "valid names: theta_rad"),
+        (["--bryson", "pitch_deg=-3"], "pitch_deg"),
+        (["--q-diag", "1", "1", "1", "1"], "--r-diag"),
+        (["--q-diag", "1", "1", "--r-diag", "1"], "Q: expected shape"),
+    ],
+)
+def test_lqr_bad_input(capsys, argv, needle):
+    code, out, err = run(capsys, "lqr", "planar", *argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1

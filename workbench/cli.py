@@ -1,4 +1,4 @@
-"""Command-line interface: ``workbench model planar ...``.
+"""Command-line interface: ``workbench model planar ...``, ``workbench lqr planar ...``.
 
 Exit codes: 0 success, 2 bad user input (one-line message on stderr), 1 unexpected failure.
 """
@@ -15,6 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from workbench.control.analysis import LinearAnalysis, analyze_linear
+from workbench.control.bryson import BrysonMaxima, bryson_field_names, bryson_weights
+from workbench.control.lqr import design_lqr, riccati_residual
+from workbench.control.requirements import Requirements
+from workbench.control.tuner import SearchSpace, assess_designs, tune_lqr
 from workbench.models import FRICTION_MODES, PLANAR_COORDINATES, planar_model
 from workbench.params import BallbotParams, param_names
 
@@ -147,7 +151,7 @@ def _write_model_report(out_dir: Path, summary: dict) -> None:
     )
 
 
-def _cmd_model(args: argparse.Namespace) -> int:
+def _params_and_slope(args: argparse.Namespace) -> BallbotParams:
     overrides = _parse_assignments(args.set or [])
     try:
         params = BallbotParams().replace(**overrides)
@@ -155,6 +159,11 @@ def _cmd_model(args: argparse.Namespace) -> int:
         raise UsageError(str(err)) from None
     if not math.isfinite(args.slope_deg) or abs(args.slope_deg) >= 90:
         raise UsageError(f"--slope-deg: must be within (-90, 90), got {args.slope_deg}")
+    return params
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    params = _params_and_slope(args)
     try:
         summary = planar_model_summary(
             params,
@@ -171,19 +180,117 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="workbench", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True)
-    model = commands.add_parser("model", help="build a model and print its linear analysis")
-    model.add_argument("kind", choices=["planar"], help="model family")
-    model.add_argument(
+def _parse_bryson(text: str) -> BrysonMaxima:
+    valid = ", ".join(bryson_field_names())
+    changes: dict[str, float] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--bryson {item!r}: expected NAME=VALUE; valid names: {valid}")
+        if name not in bryson_field_names():
+            raise UsageError(f"--bryson: unknown maximum {name!r}; valid names: {valid}")
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            raise UsageError(f"--bryson {name}: {value!r} is not a number") from None
+    try:
+        return BrysonMaxima().replace(**changes)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def lqr_summary(model, design, results, steps, *, tuned_message: str | None = None) -> dict:
+    """JSON-ready summary of an LQR design and its requirement table."""
+    return {
+        "model": model.name,
+        "state_names": list(design.state_names),
+        "input_names": list(model.input_names),
+        "K": design.K.tolist(),
+        "closed_loop_poles": _pairs(design.poles_s),
+        "discrete_hz": None if design.dt_s is None else 1.0 / design.dt_s,
+        "Q_diag": np.diag(design.Q).tolist(),
+        "R_diag": np.diag(design.R).tolist(),
+        "riccati_residual": riccati_residual(design),
+        "requirements": [
+            {"name": r.name, "value": r.value if math.isfinite(r.value) else str(r.value),
+             "bound": r.bound, "passed": r.passed, "unit": r.unit, "detail": r.detail}
+            for r in results
+        ],
+        "all_requirements_met": bool(results) and all(r.passed for r in results),
+        "velocity_steps": [{"rate_rad_s": rate, **{k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in m.as_dict().items()}} for rate, m in steps],
+        "tuner": tuned_message,
+    }
+
+
+def _lqr_text(summary: dict) -> str:
+    lines = [
+        f"LQR on the {summary['model']} model ({'discrete %g Hz' % summary['discrete_hz'] if summary['discrete_hz'] else 'continuous'})",
+        f"states: {', '.join(summary['state_names'])}",
+        "K = " + "  ".join(f"{v:.6g}" for v in summary["K"][0]),
+        "closed-loop poles [rad/s]: " + ", ".join(
+            f"{re:.4f}" if abs(im) < 1e-9 else f"{re:.4f}{im:+.4f}j" for re, im in summary["closed_loop_poles"]),
+        f"Riccati residual: {summary['riccati_residual']:.2e}",
+        "",
+        f"{'requirement':<20} {'value':>12} {'bound':<28} {'pass':<5} detail",
+    ]
+    for r in summary["requirements"]:
+        value = r["value"] if isinstance(r["value"], str) else f"{r['value']:.4g}"
+        lines.append(f"{r['name']:<20} {value:>12} {r['bound']:<28} {'yes' if r['passed'] else 'NO':<5} {r['detail']}")
+    if summary["tuner"]:
+        lines.append("")
+        lines.append(f"tuner: {summary['tuner']}")
+    return "\n".join(lines)
+
+
+def _cmd_lqr(args: argparse.Namespace) -> int:
+    params = _params_and_slope(args)
+    model = planar_model(params, slope=math.radians(args.slope_deg), friction=args.friction)
+    try:
+        requirements = Requirements(torque_limit_Nm=args.torque_limit,
+                                    min_decay_rate_rad_s=args.min_decay_rate)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    tuned = None
+    try:
+        if args.tune:
+            result = tune_lqr(model, requirements, SearchSpace(torque_Nm=args.torque_limit),
+                              discrete_hz=args.discrete_hz)
+            design, tuned = result.best.design, result.message
+            results, steps = result.best.results, result.best.step_metrics
+        else:
+            if args.q_diag is not None or args.r_diag is not None:
+                if args.q_diag is None or args.r_diag is None:
+                    raise UsageError("--q-diag and --r-diag go together")
+                Q, R = np.diag(args.q_diag), np.diag(args.r_diag)
+            else:
+                maxima = _parse_bryson(args.bryson or "")
+                Q, R = bryson_weights(model, maxima, integral=args.integral)
+            design = design_lqr(model, Q=Q, R=R, integral=args.integral, discrete_hz=args.discrete_hz)
+            ((results, steps),) = assess_designs(model, [design], requirements)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    summary = lqr_summary(model, design, results, steps, tuned_message=tuned)
+    print(json.dumps(summary, indent=2) if args.json else _lqr_text(summary))
+    return 0
+
+
+def _add_model_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
         help=f"override a parameter (SI units); names: {', '.join(param_names())}",
     )
-    model.add_argument("--slope-deg", type=float, default=0.0, help="floor slope [deg]")
-    model.add_argument("--friction", choices=FRICTION_MODES, default="auto")
+    parser.add_argument("--slope-deg", type=float, default=0.0, help="floor slope [deg]")
+    parser.add_argument("--friction", choices=FRICTION_MODES, default="auto")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="workbench", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    model = commands.add_parser("model", help="build a model and print its linear analysis")
+    model.add_argument("kind", choices=["planar"], help="model family")
+    _add_model_options(model)
     model.add_argument("--coordinates", choices=PLANAR_COORDINATES, default="absolute")
     model.add_argument(
         "--rolling-speed", type=float, default=0.0, help="trim at this ball rate [rad/s]"
@@ -191,6 +298,25 @@ def _parser() -> argparse.ArgumentParser:
     model.add_argument("--json", action="store_true", help="print one JSON object")
     model.add_argument("--out", metavar="DIR", help="also write model.json and report.md here")
     model.set_defaults(handler=_cmd_model)
+
+    lqr = commands.add_parser("lqr", help="design an LQR and check it against the requirements")
+    lqr.add_argument("kind", choices=["planar"], help="model family")
+    _add_model_options(lqr)
+    weights = lqr.add_mutually_exclusive_group()
+    weights.add_argument(
+        "--bryson", metavar="NAME=VALUE,...", nargs="?", const="",
+        help=f"Bryson maxima (default: the thesis's); names: {', '.join(bryson_field_names())}",
+    )
+    weights.add_argument("--q-diag", type=float, nargs="+", metavar="Q", help="diagonal of Q")
+    weights.add_argument("--tune", action="store_true", help="search weights meeting the requirements")
+    lqr.add_argument("--r-diag", type=float, nargs="+", metavar="R", help="diagonal of R")
+    lqr.add_argument("--integral", action="store_true", help="integral action on the ball angle")
+    lqr.add_argument("--discrete-hz", type=float, default=None, help="discrete design at this rate")
+    lqr.add_argument("--torque-limit", type=float, default=30.0, help="motor limit [N m]")
+    lqr.add_argument("--min-decay-rate", type=float, default=0.0,
+                     help="require every closed-loop pole to have Re <= -this [rad/s]")
+    lqr.add_argument("--json", action="store_true", help="print one JSON object")
+    lqr.set_defaults(handler=_cmd_lqr)
     return parser
 
 

@@ -72,6 +72,11 @@ class Model:
         Model family, e.g. ``"planar"``.
     state_names, input_names : tuple of str
         State and input order.
+    disturbance_names : tuple of str
+        Order of the disturbance vector w of ``f_w_p`` (external forces) [N].
+    reference_states : tuple of str
+        The position and rate states that a ball-rate reference moves (θ_ref, θ̇_ref), with the
+        body states held at their trim values.
     param_names : tuple of str
         Order of the parameter vector ``p``.
     params : BallbotParams
@@ -86,6 +91,8 @@ class Model:
         ``(x, u) -> xdot``, this model's dynamics (friction in its simulation form).
     f_p : casadi.Function
         ``(x, u, p) -> xdot``, same with parameters as input.
+    f_w_p : casadi.Function
+        ``(x, u, w, p) -> xdot``, with external disturbance forces w.
     f_smooth_p : casadi.Function
         ``(x, u, p) -> xdot`` with smooth friction, for gradient-based optimization.
     f_rolling_p : casadi.Function
@@ -112,6 +119,8 @@ class Model:
     name: str
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
+    disturbance_names: tuple[str, ...]
+    reference_states: tuple[str, str]
     param_names: tuple[str, ...]
     params: BallbotParams
     slope_rad: float
@@ -119,6 +128,7 @@ class Model:
     p: np.ndarray
     f: ca.Function
     f_p: ca.Function
+    f_w_p: ca.Function
     f_smooth_p: ca.Function
     f_rolling_p: ca.Function
     jacobian_p: ca.Function
@@ -161,6 +171,11 @@ class Model:
         for name, value in values.items():
             x[self.index(name)] = value
         return x
+
+    @property
+    def nw(self) -> int:
+        """Number of disturbance inputs."""
+        return len(self.disturbance_names)
 
     def with_values(
         self, params: BallbotParams | None = None, *, slope: float | None = None

@@ -90,7 +90,9 @@ def planar_model(
     Returns
     -------
     Model
-        ``input_names == ("torque",)``: the ball–body (ball-equivalent) drive torque [N m].
+        ``input_names == ("torque",)``: the ball–body (ball-equivalent) drive torque [N m];
+        ``disturbance_names == ("push_force",)``: a horizontal force on the body's centre of
+        mass [N] (+x), input of ``f_w_p``.
 
     Raises
     ------
@@ -113,6 +115,7 @@ def planar_model(
     q = ca.SX.sym("q", 2)
     qd = ca.SX.sym("qd", 2)
     u = ca.SX.sym("u", 1)
+    w = ca.SX.sym("w", 1)  # horizontal push on the body's centre of mass [N]
 
     psi = q[1]
     theta = q[0] if coordinates == "absolute" else q[0] + q[1]
@@ -147,8 +150,10 @@ def planar_model(
         + P["wheel_mass"] * wheel_centre[1]
     )
     relative_rate = rate(theta - psi)
-    force = virtual_work_force(q, [(u[0], theta - psi)]) + rayleigh_force(
-        qd, 0.5 * P["ball_body_damping"] * relative_rate**2
+    force = (
+        virtual_work_force(q, [(u[0], theta - psi)])
+        + rayleigh_force(qd, 0.5 * P["ball_body_damping"] * relative_rate**2)
+        + w[0] * ca.gradient(body_com[0], q)
     )
     system = euler_lagrange(q, qd, kinetic, potential, force)
 
@@ -188,13 +193,18 @@ def planar_model(
 
     x = ca.vertcat(q, qd)
 
-    def dynamics(name, friction_torque):
-        qdd = system.accelerations(direction * friction_torque)
-        return ca.Function(
-            name, [x, u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"]
-        )
+    def dynamics(name, friction_torque, push=0.0):
+        qdd = ca.substitute(system.accelerations(direction * friction_torque), w, push)
+        return ca.Function(name, [x, u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"])
 
     f_p = dynamics("f_p", sim_friction)
+    f_w_p = ca.Function(
+        "f_w_p",
+        [x, u, w, p],
+        [ca.vertcat(qd, system.accelerations(direction * sim_friction))],
+        ["x", "u", "w", "p"],
+        ["xdot"],
+    )
     f_smooth_p = dynamics("f_smooth_p", smooth_friction)
     f_rolling_p = dynamics("f_rolling_p", rolling_friction)
     xdot_rolling = f_rolling_p(x, u, p)
@@ -210,7 +220,11 @@ def planar_model(
     )
     mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
     friction_torque_p = ca.Function(
-        "friction_torque_p", [x, u, p], [sim_friction], ["x", "u", "p"], ["torque"]
+        "friction_torque_p",
+        [x, u, p],
+        [ca.substitute(sim_friction, w, 0.0)],
+        ["x", "u", "p"],
+        ["torque"],
     )
     rolling_friction_torque_p = ca.Function(
         "rolling_friction_torque_p", [x, u, p], [rolling_friction], ["x", "u", "p"], ["torque"]
@@ -238,6 +252,8 @@ def planar_model(
         name="planar",
         state_names=_STATE_NAMES[coordinates],
         input_names=("torque",),
+        disturbance_names=("push_force",),
+        reference_states=(_STATE_NAMES[coordinates][0], _STATE_NAMES[coordinates][2]),
         param_names=names,
         params=params,
         slope_rad=float(slope),
@@ -245,6 +261,7 @@ def planar_model(
         p=p_value,
         f=bind_params(f_p, p_value),
         f_p=f_p,
+        f_w_p=f_w_p,
         f_smooth_p=f_smooth_p,
         f_rolling_p=f_rolling_p,
         jacobian_p=jacobian_p,

@@ -1,0 +1,1 @@
+"""Benchmarks with side-by-side baselines (run: ``python -m bench``)."""

@@ -1,0 +1,78 @@
+"""Run the benchmarks and write ``bench/results/latest.json`` and ``latest.md``.
+
+Usage: ``python -m bench [--repeats N]``. Figures are ratios against a baseline measured in the
+same run, since absolute times on shared machines are noise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from bench import closed_loop
+
+
+def _machine() -> dict:
+    import casadi
+    import control
+    import numpy
+    import scipy
+
+    return {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "casadi": casadi.__version__,
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "control": control.__version__,
+    }
+
+
+def _markdown(report: dict) -> str:
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Run {report['date']} on {report['machine']['processor']} ({report['machine']['cpus']} CPUs), "
+        f"Python {report['machine']['python']}, CasADi {report['machine']['casadi']}.",
+        "",
+    ]
+    for bench in report["benchmarks"]:
+        lines += [f"## {bench['benchmark']}", "", bench["description"], "",
+                  "| implementation | median [ms] | min–max [ms] | runs | ratio to C reference |",
+                  "|---|---|---|---|---|"]
+        for name, row in bench["results"].items():
+            lines.append(f"| {name} | {row['median_ms']:.3f} | {row['min_ms']:.3f}–{row['max_ms']:.3f} | "
+                         f"{row['repeats']} | {row['ratio_to_c_reference']:.2f} |")
+        extras = {k: v for k, v in bench.items() if k not in ("benchmark", "description", "results")}
+        lines += [""] + [f"- {k}: {v:.3g}" for k, v in extras.items()] + [""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench")
+    parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = parser.parse_args(argv)
+    report = {
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": _machine(),
+        "benchmarks": [closed_loop.run(args.repeats)],
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "latest.json").write_text(json.dumps(report, indent=2) + "\n")
+    text = _markdown(report)
+    (out / "latest.md").write_text(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,123 @@
+"""Bryson's rule: LQR weights from the largest acceptable value of each state and input.
+
+Q_ii = 1 / e_i,max², R_ii = 1 / u_i,max² (thesis 5.4, Bryson & Ho).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.control.lqr import INTEGRAL_STATE
+from workbench.models.base import Model
+
+__all__ = ["BrysonMaxima", "bryson_weights", "bryson_field_names"]
+
+# Which maximum weighs which state of the planar family. In relative coordinates the encoder
+# angle φ = θ − ψ takes the ball-angle maximum.
+_STATE_TO_FIELD = {
+    "theta": "theta_rad",
+    "phi": "theta_rad",
+    "psi": "pitch_deg",
+    "theta_dot": "theta_dot_rad_s",
+    "phi_dot": "theta_dot_rad_s",
+    "psi_dot": "pitch_rate_deg_s",
+    INTEGRAL_STATE: "theta_int_rad_times_s",
+}
+
+
+@dataclass(frozen=True)
+class BrysonMaxima:
+    """Largest acceptable deviations, by name, with their units in the name.
+
+    Defaults reproduce the thesis's first design (5.4): Q = diag(1, (180/10π)², 1, (180/20π)², 1),
+    R = 1/30². (The thesis's text says the rate maxima are twice the angle maxima, but its printed
+    matrix weights the ball rate with 1, i.e. 1 rad/s; the matrix is what its gains came from.)
+
+    Parameters
+    ----------
+    theta_rad : float
+        Ball angle error [rad].
+    pitch_deg : float
+        Body pitch [deg].
+    theta_dot_rad_s : float
+        Ball rate error [rad/s].
+    pitch_rate_deg_s : float
+        Body pitch rate [deg/s].
+    theta_int_rad_times_s : float
+        Integral of the ball angle error ∫(θ − θ_ref) dt [rad·s].
+    torque_Nm : float
+        Drive torque [N m].
+    """
+
+    theta_rad: float = 1.0
+    pitch_deg: float = 10.0
+    theta_dot_rad_s: float = 1.0
+    pitch_rate_deg_s: float = 20.0
+    theta_int_rad_times_s: float = 1.0
+    torque_Nm: float = 30.0
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"bryson.{field.name}: expected a number, got {value!r}")
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"bryson.{field.name}: must be a finite number > 0, got {value!r}")
+
+    def replace(self, **changes: float) -> "BrysonMaxima":
+        """Copy with some maxima changed; unknown names raise a ValueError listing valid ones."""
+        unknown = sorted(set(changes) - set(bryson_field_names()))
+        if unknown:
+            raise ValueError(
+                f"unknown Bryson maximum {', '.join(unknown)}; valid names: "
+                f"{', '.join(bryson_field_names())}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    def si_value(self, field: str) -> float:
+        """A maximum in SI units (degrees converted to radians)."""
+        value = getattr(self, field)
+        return math.radians(value) if field.endswith("_deg") or field.endswith("_deg_s") else value
+
+
+def bryson_field_names() -> tuple[str, ...]:
+    """Names of the Bryson maxima."""
+    return tuple(f.name for f in dataclasses.fields(BrysonMaxima))
+
+
+def bryson_weights(
+    model: Model, maxima: BrysonMaxima | None = None, *, integral: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal Q and R by Bryson's rule for this model's state order.
+
+    Parameters
+    ----------
+    model : Model
+    maxima : BrysonMaxima, optional
+        Default: the thesis's first design.
+    integral : bool
+        Include the integral state (last).
+
+    Returns
+    -------
+    Q : numpy.ndarray, shape (nx [+1], nx [+1])
+    R : numpy.ndarray, shape (nu, nu)
+
+    Raises
+    ------
+    ValueError
+        If a state of the model has no Bryson maximum.
+    """
+    maxima = BrysonMaxima() if maxima is None else maxima
+    names = model.state_names + ((INTEGRAL_STATE,) if integral else ())
+    diag = []
+    for name in names:
+        if name not in _STATE_TO_FIELD:
+            raise ValueError(f"no Bryson maximum for state {name!r} of model {model.name!r}")
+        diag.append(1.0 / maxima.si_value(_STATE_TO_FIELD[name]) ** 2)
+    R = np.eye(model.nu) / maxima.torque_Nm**2
+    return np.diag(diag), R

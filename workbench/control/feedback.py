@@ -1,0 +1,85 @@
+"""State-feedback controller from an LQR design (with optional integral action)."""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from workbench.control.lqr import LqrDesign
+from workbench.control.protocol import CompiledLaw, StepInfo
+from workbench.models.base import Model
+
+__all__ = ["LqrController", "reference_matrix"]
+
+
+def reference_matrix(model: Model) -> np.ndarray:
+    """E with x_ref = x_trim + E (θ_ref, θ̇_ref): moves the model's reference states only."""
+    E = np.zeros((model.nx, 2))
+    for column, name in enumerate(model.reference_states):
+        E[model.index(name), column] = 1.0
+    return E
+
+
+class LqrController:
+    """u = u_trim − K_x (x − x_ref) − K_z z, z_{k+1} = z_k + dt (θ_k − θ_ref,k), sampled (ZOH).
+
+    Parameters
+    ----------
+    model : Model
+        The model the design was made on (for the reference map).
+    design : LqrDesign
+    sample_hz : float, optional
+        Controller rate [Hz]. Default: the design's own rate, or 100 Hz for a continuous design
+        (which is then implemented sampled, as on the robot).
+    """
+
+    def __init__(self, model: Model, design: LqrDesign, sample_hz: float | None = None):
+        if sample_hz is None:
+            sample_hz = 100.0 if design.dt_s is None else 1.0 / design.dt_s
+        if not sample_hz > 0:
+            raise ValueError(f"sample_hz: must be > 0, got {sample_hz!r}")
+        self.design = design
+        self.dt_s = 1.0 / sample_hz
+        self._E = reference_matrix(model)
+        self._C = design.C_int
+        self._z = np.zeros(self._C.shape[0])
+
+    def reset(self, x0: np.ndarray) -> None:
+        """Zero the integral state."""
+        self._z = np.zeros(self._C.shape[0])
+
+    def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
+        """One sample of the law (used when the loop is not compiled)."""
+        start = time.perf_counter()
+        d = self.design
+        x_ref = d.trim.x + self._E @ np.asarray(ref, float)
+        err = np.asarray(x, float) - x_ref
+        u = d.trim.u - d.K_state @ err - d.K_integral @ self._z
+        self._z = self._z + self.dt_s * (self._C @ err)
+        return u, StepInfo(solve_time_s=time.perf_counter() - start)
+
+    def compiled_law(self) -> CompiledLaw:
+        """The same law as a CasADi function of (x, z, r, theta)."""
+        d = self.design
+        nx, nu, nz = d.n_plant, d.K.shape[0], self._C.shape[0]
+        x = ca.SX.sym("x", nx)
+        z = ca.SX.sym("z", nz)
+        r = ca.SX.sym("r", 2)
+        n_theta = nu * nx + nu * nz + nx + nu
+        theta = ca.SX.sym("theta", n_theta)
+        Kx = ca.reshape(theta[: nu * nx], nu, nx)
+        Kz = ca.reshape(theta[nu * nx : nu * (nx + nz)], nu, nz)
+        x_trim = theta[nu * (nx + nz) : nu * (nx + nz) + nx]
+        u_trim = theta[nu * (nx + nz) + nx :]
+        err = x - (x_trim + ca.DM(self._E) @ r)
+        u = u_trim - Kx @ err - (Kz @ z if nz else 0)
+        z_next = z + self.dt_s * (ca.DM(self._C) @ err) if nz else z
+        fn = ca.Function("lqr_law", [x, z, r, theta], [u, z_next], ["x", "c", "r", "theta"], ["u", "c_next"])
+        values = np.concatenate([
+            d.K_state.ravel(order="F"), d.K_integral.ravel(order="F"), d.trim.x, d.trim.u,
+        ])
+        # The reference map and integral rows are baked into the function: they are part of its key.
+        key = ("lqr", nx, nu, nz, self.dt_s, self._E.tobytes(), self._C.tobytes())
+        return CompiledLaw(function=fn, theta=values, c0=np.zeros(nz), structure=key)

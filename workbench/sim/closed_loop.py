@@ -1,0 +1,438 @@
+"""Closed-loop simulation: the only loop that advances time.
+
+The plant is the nonlinear model (simulation friction form, stick–slip where it has friction),
+integrated with fixed-step RK4 (default 1 kHz) while the controller's input is held between its
+samples (ZOH) and saturated at the torque limit. A run ends early — recorded, not raised — when a
+tilt state leaves ±``fall_pitch_deg`` or the state stops being finite: ``fell`` and ``fall_time_s``.
+
+Controllers that offer a :class:`~workbench.control.protocol.CompiledLaw` (LQR) run in one
+compiled CasADi loop (``mapaccum`` over controller periods, optionally JIT-compiled to C), and many
+cases run in one vectorized call (:func:`simulate_batch`). Any other controller (MPC) runs in a
+Python loop over controller periods with the plant periods still compiled.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from workbench.control.protocol import CompiledLaw, Controller, StepInfo
+from workbench.models.base import Model
+from workbench.sim.scenarios import Scenario, ScenarioSignals
+
+__all__ = ["SimOptions", "Trajectory", "simulate", "simulate_batch", "COMPILE_MODES"]
+
+COMPILE_MODES = ("auto", "jit", "none")
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Numerical settings of a closed-loop run.
+
+    Parameters
+    ----------
+    dt_s : float
+        RK4 step of the plant [s] (default 1 ms). The controller period must be a whole multiple.
+    torque_limit_Nm : float
+        Actuator saturation |u| ≤ limit [N m] (thesis: 30 N m).
+    fall_pitch_deg : float
+        The run ends as "fell" when a tilt leaves ±this [deg].
+    compile : {"auto", "jit", "none"}
+        ``jit``: generate C for the loop and compile it with the system C compiler;
+        ``none``: CasADi's virtual machine; ``auto``: ``jit`` when a C compiler is found.
+    """
+
+    dt_s: float = 1e-3
+    torque_limit_Nm: float = 30.0
+    fall_pitch_deg: float = 45.0
+    compile: str = "auto"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise ValueError(f"sim.dt_s: must be > 0, got {self.dt_s!r}")
+        if not self.torque_limit_Nm > 0:
+            raise ValueError(f"sim.torque_limit_Nm: must be > 0, got {self.torque_limit_Nm!r}")
+        if not 0 < self.fall_pitch_deg < 180:
+            raise ValueError(f"sim.fall_pitch_deg: must be in (0, 180), got {self.fall_pitch_deg!r}")
+        if self.compile not in COMPILE_MODES:
+            raise ValueError(f"sim.compile: {self.compile!r} is not one of {', '.join(COMPILE_MODES)}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A closed-loop run, sampled at the controller rate.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N + 1,)
+        Times [s].
+    x : numpy.ndarray, shape (N + 1, nx)
+        States at the sample times (frozen at the last finite state after a fall).
+    u : numpy.ndarray, shape (N, nu)
+        Applied (saturated) input over each period [N m]; 0 after a fall.
+    u_cmd : numpy.ndarray, shape (N, nu)
+        Commanded input before saturation [N m].
+    theta_ref, theta_dot_ref : numpy.ndarray, shape (N + 1,)
+        References [rad], [rad/s].
+    push : numpy.ndarray, shape (N, nw)
+        External force [N].
+    fell : bool
+    fall_time_s : float
+        First sample time at which the fall was detected [s]; NaN if it did not fall.
+    state_names : tuple of str
+    dt_control_s : float
+    torque_limit_Nm : float
+    window : tuple of float
+        Evaluation window of the scenario [s].
+    scenario : str
+        Scenario label.
+    step_info : tuple of StepInfo
+        Per-step reports of a non-compiled controller (empty for compiled loops).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    theta_ref: np.ndarray
+    theta_dot_ref: np.ndarray
+    push: np.ndarray
+    fell: bool
+    fall_time_s: float
+    state_names: tuple[str, ...]
+    dt_control_s: float
+    torque_limit_Nm: float
+    window: tuple[float, float]
+    scenario: str
+    step_info: tuple[StepInfo, ...] = field(default=())
+
+    def state(self, name: str) -> np.ndarray:
+        """One state's time series by name."""
+        return self.x[:, self.state_names.index(name)]
+
+
+def _substeps(controller_dt: float, dt_s: float) -> int:
+    n = int(round(controller_dt / dt_s))
+    if n < 1 or abs(n * dt_s - controller_dt) > 1e-9 * controller_dt:
+        raise ValueError(
+            f"controller period {controller_dt} s is not a whole multiple of sim.dt_s {dt_s} s"
+        )
+    return n
+
+
+@functools.lru_cache(maxsize=1)
+def _have_compiler() -> bool:
+    return shutil.which("gcc") is not None or shutil.which("cc") is not None
+
+
+def _function_options(compile_mode: str) -> dict:
+    if compile_mode == "jit" or (compile_mode == "auto" and _have_compiler()):
+        return {
+            "jit": True,
+            "compiler": "shell",
+            "jit_options": {"flags": ["-O2"], "verbose": False},
+        }
+    return {}
+
+
+def _plant_period(model: Model, n_sub: int, dt_s: float) -> ca.Function:
+    """(x, u, w, p) -> x after n_sub RK4 steps with u and w held."""
+    x = ca.MX.sym("x", model.nx)
+    u = ca.MX.sym("u", model.nu)
+    w = ca.MX.sym("w", model.nw)
+    p = ca.MX.sym("p", len(model.p))
+    xs = ca.SX.sym("x", model.nx)
+    us = ca.SX.sym("u", model.nu)
+    ws = ca.SX.sym("w", model.nw)
+    ps = ca.SX.sym("p", len(model.p))
+    f = model.f_w_p
+    h = dt_s
+    k1 = f(xs, us, ws, ps)
+    k2 = f(xs + 0.5 * h * k1, us, ws, ps)
+    k3 = f(xs + 0.5 * h * k2, us, ws, ps)
+    k4 = f(xs + h * k3, us, ws, ps)
+    rk4 = ca.Function("rk4", [xs, us, ws, ps], [xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    xk = x
+    for _ in range(n_sub):
+        xk = rk4(xk, u, w, p)
+    return ca.Function("plant_period", [x, u, w, p], [xk], ["x", "u", "w", "p"], ["x_next"])
+
+
+def _tilt_indices(model: Model) -> list[int]:
+    return [model.index(name) for name in model.state_names if name.startswith("psi") and not name.endswith("_dot")]
+
+
+def _finite_and_upright(model: Model, x, fall_bound):
+    finite = ca.sum1(ca.fabs(x) < 1e12) == model.nx  # NaN compares false
+    upright = 1
+    for i in _tilt_indices(model):
+        upright = ca.logic_and(upright, ca.fabs(x[i]) < fall_bound)
+    return finite, upright
+
+
+def _loop_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float) -> ca.Function:
+    """One controller period of the compiled loop on s = (x, c, fell)."""
+    nx, nc = model.nx, law.c0.size
+    s = ca.MX.sym("s", nx + nc + 1)
+    r = ca.MX.sym("r", 2)
+    w = ca.MX.sym("w", model.nw)
+    p = ca.MX.sym("p", len(model.p))
+    theta = ca.MX.sym("theta", law.theta.size)
+    limits = ca.MX.sym("limits", 2)  # torque limit [N m], fall bound [rad]
+    x, c, fell = s[:nx], s[nx : nx + nc], s[nx + nc]
+    u_cmd, c_next = law.function(x, c, r, theta)
+    u = ca.if_else(fell, 0, ca.fmin(ca.fmax(u_cmd, -limits[0]), limits[0]))
+    x_new = _plant_period(model, n_sub, dt_s)(x, u, w, p)
+    finite, upright = _finite_and_upright(model, x_new, limits[1])
+    keep = ca.logic_or(fell, ca.logic_not(finite))
+    x_next = ca.if_else(keep, x, x_new)
+    c_next = ca.if_else(fell, c, c_next)
+    fell_next = ca.logic_or(fell, ca.logic_not(ca.logic_and(finite, upright)))
+    return ca.Function(
+        "loop_period",
+        [s, r, w, p, theta, limits],
+        [ca.vertcat(x_next, c_next, fell_next), ca.if_else(fell, 0, u_cmd), u],
+        ["s", "r", "w", "p", "theta", "limits"],
+        ["s_next", "u_cmd", "u"],
+    )
+
+
+def _law_of(controller: Controller) -> CompiledLaw | None:
+    compiled = getattr(controller, "compiled_law", None)
+    return compiled() if callable(compiled) else None
+
+
+def _signals_for(model: Model, controller: Controller, scenario: Scenario) -> ScenarioSignals:
+    trim = getattr(getattr(controller, "design", None), "trim", None)
+    x_trim = trim.x if trim is not None else model.trim().x
+    return scenario.signals(model, controller.dt_s, x_trim)
+
+
+def _run_params(model: Model, signals: ScenarioSignals) -> np.ndarray:
+    if signals.slope_rad is None:
+        return model.p
+    return model.with_values(slope=signals.slope_rad).p
+
+
+def _first_fall(fell_flags: np.ndarray, t: np.ndarray) -> tuple[bool, float]:
+    hits = np.flatnonzero(fell_flags > 0.5)
+    if hits.size == 0:
+        return False, float("nan")
+    return True, float(t[hits[0] + 1])
+
+
+def simulate(
+    model: Model,
+    controller: Controller,
+    scenario: Scenario,
+    options: SimOptions | None = None,
+) -> Trajectory:
+    """Run one scenario in closed loop on the nonlinear model.
+
+    Parameters
+    ----------
+    model : Model
+        Plant (its ``f_w_p`` and parameter values; a scenario may override the slope).
+    controller : Controller
+        Anything with ``dt_s``, ``reset`` and ``step``; if it also has ``compiled_law()`` the
+        whole loop is compiled.
+    scenario : Scenario
+    options : SimOptions, optional
+
+    Returns
+    -------
+    Trajectory
+        A fall or a non-finite state is recorded in ``fell``/``fall_time_s``, never raised.
+    """
+    return simulate_batch(model, [controller], scenario, options)[0]
+
+
+def simulate_batch(
+    model: Model,
+    controllers: Sequence[Controller],
+    scenario: Scenario,
+    options: SimOptions | None = None,
+    params: Sequence[np.ndarray] | None = None,
+) -> list[Trajectory]:
+    """Run one scenario for many controllers (and optionally many parameter vectors) at once.
+
+    Controllers with compiled laws of the same structure share one compiled loop evaluated for
+    all cases in a single vectorized call; the others run one by one.
+
+    Parameters
+    ----------
+    params : sequence of numpy.ndarray, optional
+        One model parameter vector per controller (default: ``model.p`` for all), e.g. a mass
+        sweep with a retuned gain per point.
+    """
+    options = SimOptions() if options is None else options
+    if params is not None and len(params) != len(controllers):
+        raise ValueError("params: need one parameter vector per controller")
+    results: list[Trajectory | None] = [None] * len(controllers)
+    groups: dict[tuple, list[int]] = {}
+    laws: dict[int, CompiledLaw] = {}
+    for i, controller in enumerate(controllers):
+        law = _law_of(controller)
+        if law is None:
+            results[i] = _simulate_python(model, controller, scenario, options,
+                                          None if params is None else params[i])
+        else:
+            laws[i] = law
+            groups.setdefault(law.structure + (controller.dt_s,), []).append(i)
+    for indices in groups.values():
+        for i, traj in zip(indices, _simulate_compiled(model, [controllers[i] for i in indices],
+                                                        [laws[i] for i in indices], scenario,
+                                                        options, params, indices)):
+            results[i] = traj
+    return results  # type: ignore[return-value]
+
+
+def _simulate_compiled(model, controllers, laws, scenario, options, params, indices):
+    dt_c = controllers[0].dt_s
+    n_sub = _substeps(dt_c, options.dt_s)
+    signals = [_signals_for(model, c, scenario) for c in controllers]
+    n_periods = signals[0].t.size - 1
+    n_cases = len(controllers)
+    loop = compiled_loop(model, laws[0], n_periods, n_sub, options, n_cases)
+    p_runs = [
+        _run_params(model, sig) if params is None else
+        (params[idx] if sig.slope_rad is None else _with_slope(model, params[idx], sig.slope_rad))
+        for sig, idx in zip(signals, indices)
+    ]
+    s0 = np.column_stack([np.concatenate([sig.x0, law.c0, [0.0]]) for sig, law in zip(signals, laws)])
+    refs = np.hstack([np.vstack([sig.theta_ref[:-1], sig.theta_dot_ref[:-1]]) for sig in signals])
+    pushes = np.hstack([sig.push.T for sig in signals])
+    p_all = np.column_stack(p_runs)
+    thetas = np.column_stack([law.theta for law in laws])
+    limits = np.array([options.torque_limit_Nm, math.radians(options.fall_pitch_deg)])
+    limits_all = np.tile(limits[:, None], (1, n_cases))
+    S, U_cmd, U = loop(s0, refs, pushes, p_all, thetas, limits_all)
+    S, U_cmd, U = np.array(S), np.array(U_cmd), np.array(U)
+    out = []
+    nx, nu = model.nx, model.nu
+    for k, (sig, law) in enumerate(zip(signals, laws)):
+        cols = slice(k * n_periods, (k + 1) * n_periods)
+        states = S[:, cols]
+        x = np.vstack([sig.x0, states[:nx].T])
+        fell, fall_time = _first_fall(states[-1], sig.t)
+        out.append(Trajectory(
+            t=sig.t, x=x, u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
+            theta_ref=sig.theta_ref, theta_dot_ref=sig.theta_dot_ref, push=sig.push, fell=fell,
+            fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
+            torque_limit_Nm=options.torque_limit_Nm, window=sig.window, scenario=sig.name,
+        ))
+    return out
+
+
+def _with_slope(model: Model, p: np.ndarray, slope_rad: float) -> np.ndarray:
+    p = np.array(p, dtype=float)
+    p[model.param_names.index("slope")] = slope_rad
+    return p
+
+
+# Compiled loops are expensive to build (C compilation) and pure functions of their key, so they
+# are memoized per process. Entries hold the model's dynamics Function so that an id() reused by a
+# new object can never hit a stale entry.
+_LOOPS: dict = {}
+
+
+def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
+                  n_cases: int) -> ca.Function:
+    """The closed loop as one CasADi Function (memoized).
+
+    Inputs ``(s0, r, w, p, theta, limits)``, one column per case: s0 = (x0, c0, fell=0), r the
+    (θ_ref, θ̇_ref) samples (2 × n_periods per case), w the pushes, p the model parameters, theta
+    the law's parameters, limits = (torque limit [N m], fall bound [rad]). Outputs the state
+    samples s_1..s_N, commanded and applied inputs.
+    """
+    # Keyed on the model's compiled dynamics (identity) and the law's structure: a new gain or
+    # parameter value re-uses the loop, a new model structure or horizon builds a new one.
+    key = (id(model.f_w_p), law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases)
+    entry = _LOOPS.get(key)
+    if entry is None or entry[0] is not model.f_w_p:
+        period = _loop_period(model, law, n_sub, options.dt_s)
+        accumulate = period.mapaccum("loop", n_periods, [0], [0])
+        s0 = ca.MX.sym("s0", period.size1_in(0))
+        refs = ca.MX.sym("r", 2, n_periods)
+        push = ca.MX.sym("w", model.nw, n_periods)
+        p = ca.MX.sym("p", len(model.p))
+        theta = ca.MX.sym("theta", law.theta.size)
+        limits = ca.MX.sym("limits", 2)
+        # Per-case constants enter once and are repeated inside, so a batch passes one column
+        # per case (not one per period).
+        outs = accumulate(s0, refs, push, ca.repmat(p, 1, n_periods),
+                          ca.repmat(theta, 1, n_periods), ca.repmat(limits, 1, n_periods))
+        loop = ca.Function("closed_loop_case", [s0, refs, push, p, theta, limits], outs)
+        if n_cases > 1:
+            loop = loop.map(n_cases, "thread", 2)
+        args = [ca.MX.sym(loop.name_in(i), loop.sparsity_in(i)) for i in range(loop.n_in())]
+        fn = ca.Function("closed_loop", args, loop(*args), _function_options(options.compile))
+        if len(_LOOPS) > 64:
+            _LOOPS.clear()
+        entry = (model.f_w_p, fn)
+        _LOOPS[key] = entry
+    return entry[1]
+
+
+def _simulate_python(model, controller, scenario, options, p=None):
+    dt_c = controller.dt_s
+    n_sub = _substeps(dt_c, options.dt_s)
+    sig = _signals_for(model, controller, scenario)
+    p_run = _run_params(model, sig) if p is None else (
+        p if sig.slope_rad is None else _with_slope(model, p, sig.slope_rad))
+    plant = _cached_plant(model, n_sub, options.dt_s)
+    n = sig.t.size - 1
+    x = np.empty((n + 1, model.nx))
+    x[0] = sig.x0
+    u_cmd = np.zeros((n, model.nu))
+    u = np.zeros((n, model.nu))
+    infos: list[StepInfo] = []
+    limit, bound = options.torque_limit_Nm, math.radians(options.fall_pitch_deg)
+    tilt = _tilt_indices(model)
+    controller.reset(sig.x0)
+    fell, fall_time = False, float("nan")
+    for k in range(n):
+        if fell:
+            x[k + 1] = x[k]
+            continue
+        start = time.perf_counter()
+        try:
+            cmd, info = controller.step(float(sig.t[k]), x[k], np.array([sig.theta_ref[k], sig.theta_dot_ref[k]]))
+            cmd = np.asarray(cmd, float).reshape(model.nu)
+        except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
+            cmd = np.zeros(model.nu)
+            info = StepInfo(False, f"controller raised {type(err).__name__}: {err}",
+                            time.perf_counter() - start, 0, "zero")
+        infos.append(info)
+        u_cmd[k] = cmd
+        u[k] = np.clip(np.nan_to_num(cmd, nan=0.0), -limit, limit)
+        x_new = np.array(plant(x[k], u[k], sig.push[k], p_run)).ravel()
+        finite = np.all(np.isfinite(x_new)) and np.all(np.abs(x_new) < 1e12)
+        x[k + 1] = x_new if finite else x[k]
+        if not finite or any(abs(x_new[i]) >= bound for i in tilt):
+            fell, fall_time = True, float(sig.t[k + 1])
+    return Trajectory(
+        t=sig.t, x=x, u=u, u_cmd=u_cmd, theta_ref=sig.theta_ref, theta_dot_ref=sig.theta_dot_ref,
+        push=sig.push, fell=fell, fall_time_s=fall_time, state_names=model.state_names,
+        dt_control_s=dt_c, torque_limit_Nm=limit, window=sig.window, scenario=sig.name,
+        step_info=tuple(infos),
+    )
+
+
+_PLANTS: dict = {}
+
+
+def _cached_plant(model: Model, n_sub: int, dt_s: float) -> ca.Function:
+    key = (id(model.f_w_p), n_sub, dt_s)
+    entry = _PLANTS.get(key)
+    if entry is None or entry[0] is not model.f_w_p:
+        entry = (model.f_w_p, _plant_period(model, n_sub, dt_s))
+        _PLANTS[key] = entry
+    return entry[1]

@@ -1,0 +1,133 @@
+"""Performance metrics of a closed-loop trajectory.
+
+Definitions (samples are at the controller rate; the "window" is the scenario's evaluation
+window, e.g. the 8 s of a velocity step or the whole run after an initial tilt):
+
+``settling_time_s``
+    Like MATLAB's ``stepinfo`` on the body pitch ψ: time from the window start after which
+    |ψ − ψ_final| stays within the band max(2 % of the peak deviation, 0.05°), ψ_final being ψ at
+    the window end. ``inf`` if the run fell or ψ is still outside the band at the end of the window
+    (the response has not settled); 0 if it never leaves the band.
+``pitch_overshoot_deg``
+    Peak deviation max |ψ − ψ_final| in the window [deg]: for a response that starts and ends
+    near its equilibrium (velocity step, tilt recovery) this is how far the body swings.
+``max_pitch_deg``
+    max |ψ| over the whole run [deg].
+``peak_torque_Nm``
+    max |u_cmd| of the commanded (pre-saturation) torque [N m], i.e. what the controller asked for.
+``saturated_fraction``
+    Fraction of controller samples whose command exceeded the torque limit.
+``tracking_rms_rad_s``
+    RMS of θ̇ − θ̇_ref over the run [rad/s].
+``control_energy_J``
+    Mechanical work the drive delivers or absorbs, ∫ |u (θ̇ − ψ̇)| dt [J] (u held over each period,
+    the relative rate averaged over its end samples).
+``fell``, ``fall_time_s``
+    Whether the run ended by a fall (or a non-finite state) and when [s] (NaN if not).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from workbench.sim.closed_loop import Trajectory
+
+__all__ = ["Metrics", "metrics", "METRIC_NAMES"]
+
+SETTLING_FRACTION = 0.02
+SETTLING_FLOOR_DEG = 0.05
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Named metrics of one run (see the module docstring for definitions)."""
+
+    settling_time_s: float
+    pitch_overshoot_deg: float
+    max_pitch_deg: float
+    peak_torque_Nm: float
+    saturated_fraction: float
+    tracking_rms_rad_s: float
+    control_energy_J: float
+    fell: bool
+    fall_time_s: float
+
+    def as_dict(self) -> dict:
+        """Plain dict, for tables."""
+        return asdict(self)
+
+
+METRIC_NAMES = tuple(Metrics.__dataclass_fields__)
+
+
+def _ball_rate(traj: Trajectory) -> np.ndarray:
+    if "theta_dot" in traj.state_names:
+        return traj.state("theta_dot")
+    return traj.state("phi_dot") + traj.state("psi_dot")
+
+
+def _drive_rate(traj: Trajectory) -> np.ndarray:
+    if "phi_dot" in traj.state_names:
+        return traj.state("phi_dot")
+    return traj.state("theta_dot") - traj.state("psi_dot")
+
+
+def settling_time(t: np.ndarray, y: np.ndarray, window: tuple[float, float]) -> tuple[float, float]:
+    """Settling time [s] and peak deviation of y from its final value inside the window.
+
+    Returns
+    -------
+    settling_time_s, peak_deviation : float
+        In the units of t and y; see the module docstring for the band.
+    """
+    t0, t1 = window
+    inside = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+    tw, yw = t[inside], y[inside]
+    if tw.size < 2 or not np.all(np.isfinite(yw)):
+        return math.inf, math.nan
+    deviation = np.abs(yw - yw[-1])
+    peak = float(np.max(deviation))
+    band = max(SETTLING_FRACTION * peak, math.radians(SETTLING_FLOOR_DEG))
+    outside = np.flatnonzero(deviation > band)
+    if outside.size == 0:
+        return 0.0, peak
+    tail = tw >= tw[-1] - 0.1 * (tw[-1] - tw[0])
+    if np.ptp(yw[tail]) > band:
+        return math.inf, peak
+    last = outside[-1]
+    return float(tw[min(last + 1, tw.size - 1)] - t0), peak
+
+
+def metrics(traj: Trajectory) -> Metrics:
+    """Compute the metrics of a trajectory.
+
+    Returns
+    -------
+    Metrics
+    """
+    psi = traj.state("psi")
+    dt = traj.dt_control_s
+    u_cmd = traj.u_cmd[:, 0]
+    u = traj.u[:, 0]
+    if traj.fell:
+        settle, peak = math.inf, float(np.nanmax(np.abs(psi - psi[0])))
+    else:
+        settle, peak = settling_time(traj.t, psi, traj.window)
+    drive = _drive_rate(traj)
+    energy = float(np.sum(np.abs(u * 0.5 * (drive[1:] + drive[:-1]))) * dt)
+    tracking = _ball_rate(traj) - traj.theta_dot_ref
+    return Metrics(
+        settling_time_s=settle,
+        pitch_overshoot_deg=math.degrees(peak),
+        max_pitch_deg=math.degrees(float(np.max(np.abs(psi)))),
+        peak_torque_Nm=float(np.max(np.abs(u_cmd))) if u_cmd.size else 0.0,
+        saturated_fraction=float(np.mean(np.abs(u_cmd) > traj.torque_limit_Nm * (1 + 1e-12)))
+        if u_cmd.size else 0.0,
+        tracking_rms_rad_s=float(np.sqrt(np.mean(tracking**2))),
+        control_energy_J=energy,
+        fell=traj.fell,
+        fall_time_s=traj.fall_time_s,
+    )
