@@ -14,7 +14,7 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop
+from bench import closed_loop, sweep
 
 
 def _machine() -> dict:
@@ -45,12 +45,14 @@ def _markdown(report: dict) -> str:
     ]
     for bench in report["benchmarks"]:
         lines += [f"## {bench['benchmark']}", "", bench["description"], "",
-                  "| implementation | median [ms] | min–max [ms] | runs | ratio to C reference |",
+                  f"Baseline: {bench['baseline']}.", "",
+                  "| implementation | median [ms] | min–max [ms] | runs | ratio to baseline |",
                   "|---|---|---|---|---|"]
         for name, row in bench["results"].items():
             lines.append(f"| {name} | {row['median_ms']:.3f} | {row['min_ms']:.3f}–{row['max_ms']:.3f} | "
-                         f"{row['repeats']} | {row['ratio_to_c_reference']:.2f} |")
-        extras = {k: v for k, v in bench.items() if k not in ("benchmark", "description", "results")}
+                         f"{row['repeats']} | {row['ratio_to_baseline']:.2f} |")
+        extras = {k: v for k, v in bench.items()
+                  if k not in ("benchmark", "baseline", "description", "results")}
         lines += [""] + [f"- {k}: {v:.3g}" for k, v in extras.items()] + [""]
     return "\n".join(lines)
 
@@ -58,13 +60,18 @@ def _markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--only", choices=["closed_loop", "sweep"], default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
     report = {
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": _machine(),
-        "benchmarks": [closed_loop.run(args.repeats)],
+        "benchmarks": [],
     }
+    suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "sweep": sweep.run}
+    for name, suite in suites.items():
+        if args.only in (None, name):
+            report["benchmarks"].append(suite())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "latest.json").write_text(json.dumps(report, indent=2) + "\n")

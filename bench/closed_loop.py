@@ -158,10 +158,11 @@ def run(repeats: int = 20) -> dict:
             "min_ms": 1e3 * min(values),
             "max_ms": 1e3 * max(values),
             "repeats": len(values),
-            "ratio_to_c_reference": med / base,
+            "ratio_to_baseline": med / base,
         }
     return {
         "benchmark": "closed_loop_10s",
+        "baseline": "c_reference",
         "description": "one 10-s closed-loop run (planar, integral LQR, 3 rad/s step, 1 kHz RK4, 100 Hz ZOH)",
         "results": rows,
         "workbench_jit_build_s": build_s,

@@ -1,4 +1,4 @@
-"""Command-line interface: ``workbench model planar ...``, ``workbench lqr planar ...``.
+"""Command-line interface: ``workbench run | validate | limits | schema | model | lqr``.
 
 Exit codes: 0 success, 2 bad user input (one-line message on stderr), 1 unexpected failure.
 """
@@ -274,6 +274,75 @@ def _cmd_lqr(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load(path: str):
+    from workbench.study.loader import StudyError, load_study
+
+    try:
+        return load_study(path)
+    except StudyError as err:
+        raise UsageError(str(err)) from None
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from workbench.study.cases import expand
+
+    config = _load(args.study)
+    print(f"{args.study}: valid study {config.name!r} with {len(expand(config))} cases, "
+          f"{len(config.limits)} limits")
+    return 0
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from workbench.study.schema import StudyConfig
+
+    print(json.dumps(StudyConfig.model_json_schema(), indent=2))
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
+    from workbench.study.cases import expand
+    from workbench.study.runner import estimate_seconds, run_study
+
+    config = _load(args.study)
+    workers = args.workers if args.workers is not None else config.execution.workers
+    if args.dry_run:
+        cases = expand(config) if run_cases else []
+        print(f"{config.name}: {len(cases)} cases, {len(config.limits)} limits; "
+              f"estimated {estimate_seconds(cases, workers):.0f} s for the cases on {workers} worker(s) "
+              "(limits not included)")
+        return 0
+    try:
+        summary = run_study(config, Path(args.out), workers=args.workers, executor=args.executor,
+                            scheduler=args.scheduler, fresh=args.fresh, progress=not args.quiet,
+                            run_cases=run_cases)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    print(f"{config.name}: {summary.cases} cases ({summary.ran} run, {summary.resumed} resumed, "
+          f"{summary.failed} with errors), {summary.limits} limits, {summary.wall_s:.1f} s -> {summary.out_dir}")
+    if run_cases and getattr(args, "report", True):
+        _build_report(summary.out_dir)
+    return 0
+
+
+def _build_report(out_dir: Path) -> None:
+    try:
+        from workbench.report.build import build_report
+    except ImportError:  # the report package arrives with the reports issue
+        return
+    build_report(out_dir)
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("study", help="study YAML file")
+    parser.add_argument("--out", default="results", help="results base folder (default: results)")
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--executor", choices=["local", "dask"], default=None)
+    parser.add_argument("--scheduler", default=None, help="dask scheduler address")
+    parser.add_argument("--fresh", action="store_true", help="discard earlier results of the study")
+    parser.add_argument("--dry-run", action="store_true", help="print the case count and an estimate")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set",
@@ -317,6 +386,18 @@ def _parser() -> argparse.ArgumentParser:
                      help="require every closed-loop pole to have Re <= -this [rad/s]")
     lqr.add_argument("--json", action="store_true", help="print one JSON object")
     lqr.set_defaults(handler=_cmd_lqr)
+
+    run = commands.add_parser("run", help="run a study: cases, limits, results folder")
+    _add_run_options(run)
+    run.set_defaults(handler=_cmd_run)
+    limits = commands.add_parser("limits", help="find a study's stability limits only")
+    _add_run_options(limits)
+    limits.set_defaults(handler=lambda a: _cmd_run(a, run_cases=False))
+    validate = commands.add_parser("validate", help="check a study file")
+    validate.add_argument("study")
+    validate.set_defaults(handler=_cmd_validate)
+    schema = commands.add_parser("schema", help="print the study JSON Schema")
+    schema.set_defaults(handler=_cmd_schema)
     return parser
 
 
@@ -326,8 +407,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.handler(args)
     except UsageError as err:
-        print(f"workbench: error: {err}", file=sys.stderr)
+        print(f"workbench: error: {err}" if "\n" not in str(err) else str(err), file=sys.stderr)
         return 2
+    except Exception as err:  # noqa: BLE001 - a run failure is exit 1 with its reason
+        print(f"workbench: run failed: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -65,12 +65,16 @@ def test_batch_equals_individual_runs(model):
     assert not np.allclose(batch[0].x, batch[2].x)  # different designs really differ
 
 
-def test_batch_with_parameter_vectors(model):
+def test_batch_with_model_variants(model):
     heavy = model.with_values(BallbotParams(body_mass=80))
     c = lqr_controller(model)
-    runs = simulate_batch(model, [c, c], InitialTilt(), params=[model.p, heavy.p])
-    np.testing.assert_array_equal(runs[0].x, simulate(model, c, InitialTilt()).x)
-    np.testing.assert_array_equal(runs[1].x, simulate(heavy, c, InitialTilt()).x)
+    runs = simulate_batch([model, heavy], [c, c], Push())
+    np.testing.assert_array_equal(runs[0].x, simulate(model, c, Push()).x)
+    np.testing.assert_array_equal(runs[1].x, simulate(heavy, c, Push()).x)
+    # The default push is 5 % of each variant's own payload weight.
+    assert runs[1].push.max() == pytest.approx(0.05 * 80 * 9.81)
+    with pytest.raises(ValueError, match="one compiled structure"):
+        simulate_batch([model, planar_model()], [c, c], Push())
 
 
 def test_initial_tilt_recovers(model, controller):

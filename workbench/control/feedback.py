@@ -64,22 +64,35 @@ class LqrController:
         """The same law as a CasADi function of (x, z, r, theta)."""
         d = self.design
         nx, nu, nz = d.n_plant, d.K.shape[0], self._C.shape[0]
-        x = ca.SX.sym("x", nx)
-        z = ca.SX.sym("z", nz)
-        r = ca.SX.sym("r", 2)
-        n_theta = nu * nx + nu * nz + nx + nu
-        theta = ca.SX.sym("theta", n_theta)
-        Kx = ca.reshape(theta[: nu * nx], nu, nx)
-        Kz = ca.reshape(theta[nu * nx : nu * (nx + nz)], nu, nz)
-        x_trim = theta[nu * (nx + nz) : nu * (nx + nz) + nx]
-        u_trim = theta[nu * (nx + nz) + nx :]
-        err = x - (x_trim + ca.DM(self._E) @ r)
-        u = u_trim - Kx @ err - (Kz @ z if nz else 0)
-        z_next = z + self.dt_s * (ca.DM(self._C) @ err) if nz else z
-        fn = ca.Function("lqr_law", [x, z, r, theta], [u, z_next], ["x", "c", "r", "theta"], ["u", "c_next"])
         values = np.concatenate([
             d.K_state.ravel(order="F"), d.K_integral.ravel(order="F"), d.trim.x, d.trim.u,
         ])
         # The reference map and integral rows are baked into the function: they are part of its key.
         key = ("lqr", nx, nu, nz, self.dt_s, self._E.tobytes(), self._C.tobytes())
+        fn = _law_function(key, nx, nu, nz, self.dt_s, self._E, self._C)
         return CompiledLaw(function=fn, theta=values, c0=np.zeros(nz), structure=key)
+
+
+_LAWS: dict = {}
+
+
+def _law_function(key, nx, nu, nz, dt_s, E, C) -> ca.Function:
+    # One CasADi function per law structure and process: gains are inputs, not constants.
+    if key not in _LAWS:
+        _LAWS[key] = _build_law(nx, nu, nz, dt_s, E, C)
+    return _LAWS[key]
+
+
+def _build_law(nx, nu, nz, dt_s, E, C) -> ca.Function:
+    x = ca.SX.sym("x", nx)
+    z = ca.SX.sym("z", nz)
+    r = ca.SX.sym("r", 2)
+    theta = ca.SX.sym("theta", nu * nx + nu * nz + nx + nu)
+    Kx = ca.reshape(theta[: nu * nx], nu, nx)
+    Kz = ca.reshape(theta[nu * nx : nu * (nx + nz)], nu, nz)
+    x_trim = theta[nu * (nx + nz) : nu * (nx + nz) + nx]
+    u_trim = theta[nu * (nx + nz) + nx :]
+    err = x - (x_trim + ca.DM(E) @ r)
+    u = u_trim - Kx @ err - (Kz @ z if nz else 0)
+    z_next = z + dt_s * (ca.DM(C) @ err) if nz else z
+    return ca.Function("lqr_law", [x, z, r, theta], [u, z_next], ["x", "c", "r", "theta"], ["u", "c_next"])

@@ -47,12 +47,16 @@ class SimOptions:
     compile : {"auto", "jit", "none"}
         ``jit``: generate C for the loop and compile it with the system C compiler;
         ``none``: CasADi's virtual machine; ``auto``: ``jit`` when a C compiler is found.
+    batch_threads : int
+        Threads a batch of cases is spread over inside one compiled call (1 when several worker
+        processes already share the cores).
     """
 
     dt_s: float = 1e-3
     torque_limit_Nm: float = 30.0
     fall_pitch_deg: float = 45.0
     compile: str = "auto"
+    batch_threads: int = 2
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt_s) and self.dt_s > 0):
@@ -61,6 +65,8 @@ class SimOptions:
             raise ValueError(f"sim.torque_limit_Nm: must be > 0, got {self.torque_limit_Nm!r}")
         if not 0 < self.fall_pitch_deg < 180:
             raise ValueError(f"sim.fall_pitch_deg: must be in (0, 180), got {self.fall_pitch_deg!r}")
+        if not (isinstance(self.batch_threads, int) and self.batch_threads >= 1):
+            raise ValueError(f"sim.batch_threads: must be an integer >= 1, got {self.batch_threads!r}")
         if self.compile not in COMPILE_MODES:
             raise ValueError(f"sim.compile: {self.compile!r} is not one of {', '.join(COMPILE_MODES)}")
 
@@ -251,90 +257,88 @@ def simulate(
     Trajectory
         A fall or a non-finite state is recorded in ``fell``/``fall_time_s``, never raised.
     """
-    return simulate_batch(model, [controller], scenario, options)[0]
+    return simulate_batch([model], [controller], scenario, options)[0]
 
 
 def simulate_batch(
-    model: Model,
+    model: Model | Sequence[Model],
     controllers: Sequence[Controller],
     scenario: Scenario,
     options: SimOptions | None = None,
-    params: Sequence[np.ndarray] | None = None,
 ) -> list[Trajectory]:
-    """Run one scenario for many controllers (and optionally many parameter vectors) at once.
+    """Run one scenario for many controllers, optionally on many parameter variants, at once.
 
     Controllers with compiled laws of the same structure share one compiled loop evaluated for
     all cases in a single vectorized call; the others run one by one.
 
     Parameters
     ----------
-    params : sequence of numpy.ndarray, optional
-        One model parameter vector per controller (default: ``model.p`` for all), e.g. a mass
-        sweep with a retuned gain per point.
+    model : Model or sequence of Model
+        One plant for all cases, or one per controller (variants of one compiled model made with
+        ``Model.with_values``, e.g. a mass sweep with a re-designed gain per point).
+    controllers : sequence of Controller
+    scenario : Scenario
+    options : SimOptions, optional
     """
     options = SimOptions() if options is None else options
-    if params is not None and len(params) != len(controllers):
-        raise ValueError("params: need one parameter vector per controller")
+    models = [model] * len(controllers) if isinstance(model, Model) else list(model)
+    if len(models) != len(controllers):
+        raise ValueError("model: need one model per controller (or a single model)")
+    structure = models[0].f_w_p if models else None
+    if any(m.f_w_p is not structure for m in models):
+        raise ValueError("model: all models of a batch must share one compiled structure "
+                         "(make variants with Model.with_values)")
     results: list[Trajectory | None] = [None] * len(controllers)
     groups: dict[tuple, list[int]] = {}
     laws: dict[int, CompiledLaw] = {}
     for i, controller in enumerate(controllers):
         law = _law_of(controller)
         if law is None:
-            results[i] = _simulate_python(model, controller, scenario, options,
-                                          None if params is None else params[i])
+            results[i] = _simulate_python(models[i], controller, scenario, options)
         else:
             laws[i] = law
             groups.setdefault(law.structure + (controller.dt_s,), []).append(i)
     for indices in groups.values():
-        for i, traj in zip(indices, _simulate_compiled(model, [controllers[i] for i in indices],
-                                                        [laws[i] for i in indices], scenario,
-                                                        options, params, indices)):
+        trajectories = _simulate_compiled(
+            [models[i] for i in indices], [controllers[i] for i in indices],
+            [laws[i] for i in indices], scenario, options,
+        )
+        for i, traj in zip(indices, trajectories):
             results[i] = traj
     return results  # type: ignore[return-value]
 
 
-def _simulate_compiled(model, controllers, laws, scenario, options, params, indices):
+def _simulate_compiled(models, controllers, laws, scenario, options):
     dt_c = controllers[0].dt_s
     n_sub = _substeps(dt_c, options.dt_s)
-    signals = [_signals_for(model, c, scenario) for c in controllers]
+    signals = [_signals_for(m, c, scenario) for m, c in zip(models, controllers)]
     n_periods = signals[0].t.size - 1
     n_cases = len(controllers)
-    loop = compiled_loop(model, laws[0], n_periods, n_sub, options, n_cases)
-    p_runs = [
-        _run_params(model, sig) if params is None else
-        (params[idx] if sig.slope_rad is None else _with_slope(model, params[idx], sig.slope_rad))
-        for sig, idx in zip(signals, indices)
-    ]
+    loop = compiled_loop(models[0], laws[0], n_periods, n_sub, options, n_cases)
+    p_all = np.column_stack([_run_params(m, sig) for m, sig in zip(models, signals)])
     s0 = np.column_stack([np.concatenate([sig.x0, law.c0, [0.0]]) for sig, law in zip(signals, laws)])
     refs = np.hstack([np.vstack([sig.theta_ref[:-1], sig.theta_dot_ref[:-1]]) for sig in signals])
     pushes = np.hstack([sig.push.T for sig in signals])
-    p_all = np.column_stack(p_runs)
     thetas = np.column_stack([law.theta for law in laws])
     limits = np.array([options.torque_limit_Nm, math.radians(options.fall_pitch_deg)])
     limits_all = np.tile(limits[:, None], (1, n_cases))
     S, U_cmd, U = loop(s0, refs, pushes, p_all, thetas, limits_all)
     S, U_cmd, U = np.array(S), np.array(U_cmd), np.array(U)
-    out = []
+    model = models[0]
     nx, nu = model.nx, model.nu
-    for k, (sig, law) in enumerate(zip(signals, laws)):
+    out = []
+    for k, sig in enumerate(signals):
         cols = slice(k * n_periods, (k + 1) * n_periods)
         states = S[:, cols]
-        x = np.vstack([sig.x0, states[:nx].T])
         fell, fall_time = _first_fall(states[-1], sig.t)
         out.append(Trajectory(
-            t=sig.t, x=x, u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
+            t=sig.t, x=np.vstack([sig.x0, states[:nx].T]),
+            u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
             theta_ref=sig.theta_ref, theta_dot_ref=sig.theta_dot_ref, push=sig.push, fell=fell,
             fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
             torque_limit_Nm=options.torque_limit_Nm, window=sig.window, scenario=sig.name,
         ))
     return out
-
-
-def _with_slope(model: Model, p: np.ndarray, slope_rad: float) -> np.ndarray:
-    p = np.array(p, dtype=float)
-    p[model.param_names.index("slope")] = slope_rad
-    return p
 
 
 # Compiled loops are expensive to build (C compilation) and pure functions of their key, so they
@@ -354,7 +358,8 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
     """
     # Keyed on the model's compiled dynamics (identity) and the law's structure: a new gain or
     # parameter value re-uses the loop, a new model structure or horizon builds a new one.
-    key = (id(model.f_w_p), law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases)
+    key = (id(model.f_w_p), law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases,
+           options.batch_threads)
     entry = _LOOPS.get(key)
     if entry is None or entry[0] is not model.f_w_p:
         period = _loop_period(model, law, n_sub, options.dt_s)
@@ -371,7 +376,8 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
                           ca.repmat(theta, 1, n_periods), ca.repmat(limits, 1, n_periods))
         loop = ca.Function("closed_loop_case", [s0, refs, push, p, theta, limits], outs)
         if n_cases > 1:
-            loop = loop.map(n_cases, "thread", 2)
+            loop = loop.map(n_cases, "thread", options.batch_threads) if options.batch_threads > 1 \
+                else loop.map(n_cases, "serial")
         args = [ca.MX.sym(loop.name_in(i), loop.sparsity_in(i)) for i in range(loop.n_in())]
         fn = ca.Function("closed_loop", args, loop(*args), _function_options(options.compile))
         if len(_LOOPS) > 64:
@@ -381,12 +387,11 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
     return entry[1]
 
 
-def _simulate_python(model, controller, scenario, options, p=None):
+def _simulate_python(model, controller, scenario, options):
     dt_c = controller.dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     sig = _signals_for(model, controller, scenario)
-    p_run = _run_params(model, sig) if p is None else (
-        p if sig.slope_rad is None else _with_slope(model, p, sig.slope_rad))
+    p_run = _run_params(model, sig)
     plant = _cached_plant(model, n_sub, options.dt_s)
     n = sig.t.size - 1
     x = np.empty((n + 1, model.nx))

@@ -1,0 +1,65 @@
+"""A 10 000-case sweep: re-designed LQR + 10-s nonlinear closed-loop run per case, 2 workers.
+
+Latin-hypercube over body mass, centre-of-mass height and slope; each case designs its own LQR
+at its own trim (linearization + Riccati) and simulates a 3° initial tilt for 10 s at 1 kHz.
+Baseline in the same run: the same kind of cases in one process (``workers: 1``, which spreads
+each batch over both cores with threads), on a 2 000-case sample, compared per case.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from workbench.study.loader import validate_study_dict
+from workbench.study.runner import run_study
+
+
+def _study(n: int, workers: int) -> dict:
+    return {
+        "name": f"bench_sweep_{n}_{workers}",
+        "model": {"kind": "planar"},
+        "controllers": {"lqr": {"kind": "lqr", "integral": True, "bryson": {
+            "pitch_deg": 30, "theta_rad": 10, "theta_dot_rad_s": 50, "pitch_rate_deg_s": 60,
+            "theta_int_rad_times_s": 30}}},
+        "scenarios": [{"kind": "initial_tilt", "pitch_deg": 3, "duration_s": 10}],
+        "sweep": {"lhs": {"n": n, "seed": 1, "ranges": {
+            "model.params.body_mass": [30, 120], "model.params.com_height": [0.3, 1.5],
+            "model.slope_deg": [-8, 8]}}},
+        "execution": {"workers": workers, "chunk_size": 250, "trajectories": "none"},
+    }
+
+
+def _run(n: int, workers: int) -> tuple[float, int]:
+    config = validate_study_dict(_study(n, workers))
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        summary = run_study(config, Path(tmp), progress=False)
+        wall = time.perf_counter() - start
+    return wall, summary.failed
+
+
+def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
+    """Wall time of the full sweep on 2 workers, and a 1-worker baseline per case."""
+    wall_2, failed = _run(n_cases, 2)
+    wall_1, _ = _run(baseline_cases, 1)
+    per_case_1 = wall_1 / baseline_cases
+    per_case_2 = wall_2 / n_cases
+    return {
+        "benchmark": "sweep_10k",
+        "baseline": "workers_1 (time per case)",
+        "description": f"{n_cases} cases (LQR re-designed per case + 10-s nonlinear run), 2 workers; "
+                       f"baseline: {baseline_cases} cases on 1 worker",
+        "results": {
+            "workers_2": {"median_ms": 1e3 * per_case_2, "min_ms": 1e3 * per_case_2,
+                          "max_ms": 1e3 * per_case_2, "repeats": 1,
+                          "ratio_to_baseline": per_case_2 / per_case_1},
+            "workers_1": {"median_ms": 1e3 * per_case_1, "min_ms": 1e3 * per_case_1,
+                          "max_ms": 1e3 * per_case_1, "repeats": 1, "ratio_to_baseline": 1.0},
+        },
+        "wall_s_10k_2_workers": wall_2,
+        "failed_cases": failed,
+        "cases_per_s_2_workers": n_cases / wall_2,
+        "target_wall_s": 60.0,
+    }

@@ -1,0 +1,126 @@
+"""Running studies: results folder, resume, executors, kill safety, failures as data."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from tests.study.conftest import SMALL_STUDY
+from workbench.cli import main
+from workbench.sim.metrics import METRIC_NAMES
+from workbench.study.loader import load_study
+from workbench.study.results import ResultStore
+from workbench.study.runner import run_study
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_run_writes_the_results_folder(write_study, tmp_path, capsys):
+    path = write_study(SMALL_STUDY)
+    assert main(["run", str(path), "--out", str(tmp_path / "res"), "--quiet"]) == 0
+    out = tmp_path / "res" / "small"
+    for name in ("config.resolved.yaml", "manifest.json", "cases.csv", "limits.json", "trajectories.csv"):
+        assert (out / name).exists(), name
+    table = pd.read_csv(out / "cases.csv", dtype={"case_id": str})
+    assert len(table) == 3 * 2 * 2 * 2  # mass × com (zipped) × controllers × scenarios
+    assert table["case_id"].is_unique
+    for column in ("model.params.body_mass", "model.params.com_height", "controller", "scenario",
+                   *METRIC_NAMES):
+        assert column in table.columns, column
+    assert not table["fell"].any()
+    store = ResultStore(tmp_path / "res", "small")
+    traj = store.trajectory(table["case_id"][0])
+    assert traj["x"].shape[1] == 4 and traj["t"].size == traj["x"].shape[0]
+
+
+def test_resume_skips_finished_cases_and_fresh_reruns(write_study, tmp_path):
+    config = load_study(write_study(SMALL_STUDY))
+    first = run_study(config, tmp_path, progress=False)
+    second = run_study(config, tmp_path, progress=False)
+    assert first.ran == 24 and second.ran == 0 and second.resumed == 24
+    third = run_study(config, tmp_path, progress=False, fresh=True)
+    assert third.ran == 24
+
+
+def test_case_ids_are_stable_and_content_addressed(write_study):
+    from workbench.study.cases import expand
+
+    config = load_study(write_study(SMALL_STUDY))
+    ids = [c.case_id for c in expand(config)]
+    assert ids == [c.case_id for c in expand(load_study(write_study(SMALL_STUDY, "again.yaml")))]
+    changed = load_study(write_study(SMALL_STUDY.replace("pitch_deg: 3,", "pitch_deg: 4,"), "c.yaml"))
+    assert len(set(ids) & {c.case_id for c in expand(changed)}) == 12  # only the push cases remain
+
+
+def _cases(path):
+    return pd.read_csv(path, dtype={"case_id": str})
+
+
+def test_process_pool_and_dask_give_the_same_table(write_study, tmp_path):
+    config = load_study(write_study(SMALL_STUDY))
+    run_study(config, tmp_path / "serial", progress=False)
+    run_study(config, tmp_path / "pool", progress=False, workers=2)
+    run_study(config, tmp_path / "dask", progress=False, workers=2, executor="dask")
+    serial = _cases(tmp_path / "serial" / "small" / "cases.csv")
+    pd.testing.assert_frame_equal(serial, _cases(tmp_path / "pool" / "small" / "cases.csv"))
+    pd.testing.assert_frame_equal(serial, _cases(tmp_path / "dask" / "small" / "cases.csv"))
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_table(write_study, tmp_path):
+    text = SMALL_STUDY.replace("[40, 60, 80]", "[40, 45, 50, 55, 60, 65, 70, 75, 80]").replace(
+        "duration_s: 2}", "duration_s: 6}")
+    path = write_study(text)
+    reference = tmp_path / "reference"
+    assert main(["run", str(path), "--out", str(reference), "--quiet"]) == 0
+    killed = tmp_path / "killed"
+    chunks = killed / "small" / "chunks"
+    for attempt in range(3):  # kill at a different moment each time
+        proc = subprocess.Popen([sys.executable, "-m", "workbench.cli", "run", str(path), "--out",
+                                 str(killed), "--quiet"], cwd=REPO, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        deadline = time.time() + 60
+        target = 2 + 3 * attempt
+        while time.time() < deadline and proc.poll() is None:
+            if chunks.exists() and len(list(chunks.glob("chunk-*.csv"))) >= target:
+                break
+            time.sleep(0.01)
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert main(["run", str(path), "--out", str(killed), "--quiet"]) == 0
+    pd.testing.assert_frame_equal(_cases(reference / "small" / "cases.csv"), _cases(killed / "small" / "cases.csv"))
+    assert not list(chunks.glob(".*.tmp")) and not list(chunks.glob(".traj.*"))
+
+
+def test_design_failures_are_rows_not_crashes(write_study, tmp_path):
+    # L = 0.1 m cannot stand on 50°: no trim, so no design; the other point runs normally.
+    text = """
+    name: failing
+    model: {slope_deg: 50}
+    controllers:
+      lqr: {kind: lqr}
+    scenarios:
+      - {kind: initial_tilt, duration_s: 1}
+    sweep: {grid: {model.params.com_height: [0.1, 0.6]}}
+    """
+    summary = run_study(load_study(write_study(text)), tmp_path, progress=False)
+    table = _cases(tmp_path / "failing" / "cases.csv")
+    assert summary.failed == 1
+    assert "trim" in table.loc[0, "error"] and pd.isna(table.loc[1, "error"])
+
+
+def test_dry_run_prints_count_and_estimate(write_study, capsys, tmp_path):
+    assert main(["run", str(write_study(SMALL_STUDY)), "--dry-run", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "24 cases" in out and "estimated" in out
+    assert not (tmp_path / "small").exists()
+
+
+def test_store_refuses_names_outside_results(tmp_path):
+    with pytest.raises(ValueError, match="outside"):
+        ResultStore(tmp_path, "../escape")

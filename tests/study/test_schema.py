@@ -1,0 +1,75 @@
+"""Study validation: every bad file exits 2 with file:line and the key path."""
+
+import json
+
+import pytest
+
+from tests.study.conftest import SMALL_STUDY
+from workbench.cli import main
+from workbench.study.loader import StudyError, load_study
+
+GOOD = """
+name: ok
+controllers:
+  lqr: {kind: lqr, bryson: {pitch_deg: 10}}
+scenarios:
+  - {kind: initial_tilt}
+"""
+
+BAD = [
+    # (file text, expected line, expected key path, expected message part)
+    ("name: ok\ncontrolers:\n  lqr: {kind: lqr}\n", 2, "controlers", "Extra inputs"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr, integral: maybe}\n", 3, "controllers.lqr.integral", "valid boolean"),
+    ("name: ok\nmodel:\n  params: {body_mass: -5}\ncontrollers:\n  lqr: {kind: lqr}\n", 3, "model.params", "body_mass: must be > 0"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {}\n", 4, "sweep", "empty sweep"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {grid: {model.params.body_mass: []}}\n", 4, "sweep", "empty list"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: mpc}\n", 3, "controllers.lqr", "does not match any of the expected tags"),
+    ("name: ../../etc\ncontrollers:\n  lqr: {kind: lqr}\n", 1, "name", "results folder"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, hold_s: -1}\n", 5, "scenarios.0", "hold_s: must be > 0"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, rate: 3}\n", 5, "scenarios.0.rate", "Extra inputs"),
+    ("name: ok\nmodel: {slope_deg: 95}\ncontrollers:\n  lqr: {kind: lqr}\n", 2, "model.slope_deg", "less than 90"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr, q_diag: [1, 1, 1, 1, 1]}\n", 3, "controllers.lqr", "go together"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {grid: {model.params.bodymass: [1, 2]}}\n", 4, "sweep.grid.model.params.bodymass", "unknown parameter bodymass"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nlimits:\n  - {parameter: model.params.com_height, range: [3, 1], criterion: upright}\n", 5, "limits.0", "min < max"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nlimits:\n  - {parameter: model.params.com_height, range: [1, 3], criterion: upright}\n", 1, "(top level)", "needs scenarios"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: initial_tilt, pitch_deg: .nan}\n", 5, "scenarios.0.pitch_deg", "finite"),
+    ("name: ok\ncontrollers: {}\n", 2, "controllers", "at least one controller"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr\n", 4, "(yaml)", ""),
+    ("- just\n- a list\n", 1, "(top level)", "mapping"),
+]
+
+
+@pytest.mark.parametrize("text, line, key, message", BAD, ids=[b[2] + str(i) for i, b in enumerate(BAD)])
+def test_bad_study_exits_2_naming_file_line_and_key(write_study, capsys, text, line, key, message):
+    path = write_study(text)
+    code = main(["validate", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{path}:{line} {key}" in err, err
+    assert message in err
+
+
+def test_bad_study_also_refused_by_run(write_study, capsys, tmp_path):
+    path = write_study("name: ok\ncontrollers:\n  lqr: {kind: lqr, integral: maybe}\n")
+    assert main(["run", str(path), "--out", str(tmp_path / "r")]) == 2
+    assert not (tmp_path / "r").exists()
+
+
+def test_good_study_validates(write_study, capsys):
+    assert main(["validate", str(write_study(GOOD))]) == 0
+    assert "1 cases" in capsys.readouterr().out
+    config = load_study(write_study(SMALL_STUDY))
+    assert config.execution.chunk_size == 2
+
+
+def test_missing_file_is_a_study_error(tmp_path):
+    with pytest.raises(StudyError, match="cannot read"):
+        load_study(tmp_path / "nope.yaml")
+
+
+def test_schema_command_prints_json_schema(capsys):
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["title"] == "StudyConfig"
+    assert "controllers" in schema["properties"]
+    assert schema["additionalProperties"] is False

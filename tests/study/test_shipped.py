@@ -1,0 +1,25 @@
+"""Every shipped study validates and runs."""
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from workbench.cli import main
+
+STUDIES = sorted((Path(__file__).resolve().parents[2] / "studies").glob("*.yaml"))
+
+
+def test_there_are_shipped_studies():
+    names = {p.stem for p in STUDIES}
+    assert {"mass", "com_height", "slope", "design_trade"} <= names
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
+def test_shipped_study_validates_and_runs(path, tmp_path, capsys):
+    assert main(["validate", str(path)]) == 0
+    assert main(["run", str(path), "--out", str(tmp_path), "--quiet"]) == 0
+    folder = next(tmp_path.iterdir())
+    table = pd.read_csv(folder / "cases.csv")
+    assert len(table) > 0 and (table["error"].isna()).all()
+    assert (folder / "report.md").exists()

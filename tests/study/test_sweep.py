@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+from workbench.study.paths import PathError, get_path, set_path
+from workbench.study.schema import SweepSpec
+from workbench.study.sweep import sweep_points
+
+
+def test_grid_zip_product():
+    spec = SweepSpec(grid={"a": [1, 2, 3], "b": [10, 20]}, zip={"c": [5, 6], "d": [7, 8]})
+    points = sweep_points(spec)
+    assert len(points) == 3 * 2 * 2
+    assert points[0] == {"a": 1, "b": 10, "c": 5, "d": 7}
+    assert {(p["c"], p["d"]) for p in points} == {(5, 7), (6, 8)}
+
+
+def test_random_and_lhs_are_seeded_and_in_range():
+    spec = {"n": 50, "seed": 3, "ranges": {"x": [2.0, 4.0], "y": [-1.0, 1.0]}}
+    for kind in ("random", "lhs"):
+        a = sweep_points(SweepSpec(**{kind: spec}))
+        b = sweep_points(SweepSpec(**{kind: spec}))
+        assert a == b and len(a) == 50
+        xs = np.array([p["x"] for p in a])
+        assert np.all((xs >= 2) & (xs <= 4))
+    other = sweep_points(SweepSpec(lhs={**spec, "seed": 4}))
+    assert other != sweep_points(SweepSpec(lhs=spec))
+
+
+def test_lhs_stratifies_each_dimension():
+    points = sweep_points(SweepSpec(lhs={"n": 20, "seed": 1, "ranges": {"x": [0, 1], "y": [0, 1]}}))
+    for name in ("x", "y"):
+        strata = np.floor(np.array([p[name] for p in points]) * 20).astype(int)
+        assert sorted(strata) == list(range(20))  # exactly one sample per stratum
+
+
+def test_no_sweep_is_one_nominal_point():
+    assert sweep_points(None) == [{}]
+
+
+def test_overlapping_components_are_an_error():
+    with pytest.raises(ValueError, match="two sweep components"):
+        sweep_points(SweepSpec(grid={"a": [1]}, zip={"a": [2]}))
+
+
+def test_paths():
+    config = {"model": {"params": {}}, "scenarios": [{"kind": "push", "push_s": 1}, {"kind": "slope"}]}
+    assert set_path(config, "model.params.body_mass", 3)["model"]["params"]["body_mass"] == 3
+    assert config["model"]["params"] == {}  # original untouched
+    assert set_path(config, "scenarios.push.push_s", 2)["scenarios"][0]["push_s"] == 2
+    assert set_path(config, "scenarios.1.slope_deg", 4)["scenarios"][1]["slope_deg"] == 4
+    assert get_path(config, "scenarios.0.push_s") == 1
+    with pytest.raises(PathError, match="out of range"):
+        set_path(config, "scenarios.5.x", 1)
+    with pytest.raises(PathError, match="exactly once"):
+        set_path(config, "scenarios.trapezoid.x", 1)

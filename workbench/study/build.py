@@ -1,0 +1,108 @@
+"""Building models and controllers from resolved case configurations."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from workbench.control.bryson import bryson_weights
+from workbench.control.feedback import LqrController
+from workbench.control.lqr import LqrDesign, design_lqr
+from workbench.control.tuner import tune_lqr
+from workbench.models.base import Model, has_friction
+from workbench.models.planar import planar_model
+from workbench.params import BallbotParams
+from workbench.sim.closed_loop import SimOptions
+from workbench.study.schema import BrysonSpec, RequirementsSpec, TunedLqrSpec
+
+__all__ = [
+    "ControllerBuild",
+    "build_model",
+    "design_controller",
+    "lqr_design",
+    "requirements_for",
+    "sim_options",
+]
+
+
+@functools.lru_cache(maxsize=16)
+def _structure(kind: str, friction: str, coordinates: str) -> Model:
+    # One compiled structure per process and (kind, friction, coordinates); parameter values
+    # are swapped in with Model.with_values, so sweeps never re-derive the model.
+    if kind != "planar":
+        raise ValueError(f"model.kind: {kind!r} is not supported (planar)")
+    return planar_model(friction=friction, coordinates=coordinates)
+
+
+def build_model(model_spec: dict) -> Model:
+    """The model of a resolved ``model`` section (compiled structure shared per process)."""
+    params = BallbotParams(**model_spec["params"])
+    friction = model_spec["friction"]
+    if friction == "auto":
+        friction = "stick_slip" if has_friction(params) else "none"
+    base = _structure(model_spec["kind"], friction, model_spec["coordinates"])
+    return base.with_values(params, slope=math.radians(model_spec["slope_deg"]))
+
+
+def sim_options(resolved: dict) -> SimOptions:
+    """Simulation options of a case (the torque limit is the model's)."""
+    sim = resolved["sim"]
+    return SimOptions(dt_s=sim["dt_s"], torque_limit_Nm=resolved["model"]["torque_limit_Nm"],
+                      fall_pitch_deg=sim["fall_pitch_deg"], compile=sim["compile"])
+
+
+class ControllerBuild:
+    """A designed controller with what the tables report about its design."""
+
+    def __init__(self, controller, design: LqrDesign | None, info: dict):
+        self.controller = controller
+        self.design = design
+        self.info = info
+
+
+def lqr_design(model: Model, spec: dict, torque_limit_Nm: float) -> LqrDesign:
+    """The LQR design a ``kind: lqr`` or ``kind: lqr_tuned`` spec describes at this model."""
+    kind = spec["kind"]
+    if kind == "lqr":
+        integral = spec.get("integral", True)
+        if spec.get("q_diag") is not None:
+            Q, R = np.diag(spec["q_diag"]), np.diag(spec["r_diag"])
+        else:
+            bryson = BrysonSpec(**(spec.get("bryson") or {})).maxima()
+            Q, R = bryson_weights(model, bryson, integral=integral)
+        return design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=spec.get("discrete_hz"))
+    if kind == "lqr_tuned":
+        tuned = TunedLqrSpec(**{k: v for k, v in spec.items() if k != "name"})
+        limit = torque_limit_Nm
+        result = tune_lqr(model, tuned.requirements.requirements(limit), tuned.search_space(limit),
+                          discrete_hz=tuned.discrete_hz, sample_hz=tuned.sample_hz)
+        if result.best.design is None:
+            raise ValueError(result.message)
+        return result.best.design
+    raise ValueError(f"controller kind {kind!r} has no LQR design")
+
+
+def design_controller(model: Model, spec: dict, torque_limit_Nm: float = 30.0) -> ControllerBuild:
+    """Design the controller of a resolved controller spec at this model.
+
+    Raises
+    ------
+    ValueError
+        If the design is impossible here (no trim, no stabilizing Riccati solution, ...).
+    """
+    design = lqr_design(model, spec, torque_limit_Nm)
+    controller = LqrController(model, design, spec.get("sample_hz", 100.0))
+    info = {
+        "cl_max_real_pole": float(np.max(design.poles_s.real)),
+        "gain": " ".join(f"{v:.6g}" for v in design.K.ravel()),
+    }
+    return ControllerBuild(controller, design, info)
+
+
+def requirements_for(spec: dict, torque_limit_Nm: float):
+    """The requirement set a controller is judged by (its own for lqr_tuned, else the defaults)."""
+    req = spec.get("requirements")
+    return RequirementsSpec(**(req or {})).requirements(torque_limit_Nm)
+

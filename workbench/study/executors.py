@@ -1,0 +1,101 @@
+"""Executors: run chunks of cases in this process, a local process pool, or on Dask.
+
+All three call the same pure :func:`workbench.study.evaluate.run_chunk`, so they give identical
+rows; they differ only in where the work happens.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from workbench.study.evaluate import run_chunk
+
+__all__ = ["execute", "EXECUTORS"]
+
+EXECUTORS = ("local", "dask")
+_SINGLE_THREADED = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _one_blas_thread_per_worker() -> Iterator[None]:
+    """Worker processes inherit this environment at start.
+
+    Tiny LAPACK calls (Riccati equations of 5x5 matrices) in several processes, each with a BLAS
+    thread pool the size of the machine, slow down four-fold from oversubscription on 2 cores.
+    """
+    saved = {name: os.environ.get(name) for name in _SINGLE_THREADED}
+    os.environ.update({name: "1" for name in _SINGLE_THREADED})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def execute(
+    tasks: list[list[dict]],
+    *,
+    executor: str = "local",
+    workers: int = 1,
+    scheduler: str | None = None,
+    keep_trajectories: bool = True,
+    pad_to: int | None = None,
+    on_result: Callable[[dict], None],
+) -> None:
+    """Run every task (a chunk of case dicts) and hand each result to ``on_result`` as it finishes.
+
+    Parameters
+    ----------
+    executor : {"local", "dask"}
+        ``local`` with one worker runs in this process; with more, a process pool ("spawn"
+        start method: CasADi's threads and fork do not mix). ``dask`` submits to the scheduler at
+        ``scheduler`` or, without one, to a LocalCluster of ``workers`` processes.
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor: {executor!r} is not one of {', '.join(EXECUTORS)}")
+    if not tasks:
+        return
+    # One process uses both cores through the batch's threads; several processes get one each.
+    threads = 2 if executor == "local" and workers <= 1 else 1
+    kwargs = {"keep_trajectories": keep_trajectories, "pad_to": pad_to, "threads": threads}
+    if executor == "local" and workers <= 1:
+        for task in tasks:
+            on_result(run_chunk(task, **kwargs))
+        return
+    if executor == "local":
+        context = multiprocessing.get_context("spawn")
+        with _one_blas_thread_per_worker(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = [pool.submit(run_chunk, task, **kwargs) for task in tasks]
+            for future in as_completed(futures):
+                on_result(future.result())
+        return
+    _execute_dask(tasks, workers, scheduler, kwargs, on_result)
+
+
+def _execute_dask(tasks: Iterable[list[dict]], workers: int, scheduler: str | None, kwargs: dict,
+                  on_result: Callable[[dict], None]) -> None:
+    from distributed import Client, LocalCluster, as_completed as dask_completed
+
+    cluster = None
+    if scheduler is None:
+        with _one_blas_thread_per_worker():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = [client.submit(run_chunk, task, pure=False, **kwargs) for task in tasks]
+        for future in dask_completed(futures):
+            on_result(future.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

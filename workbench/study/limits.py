@@ -1,0 +1,187 @@
+"""Stability limits by boundary search: scan a parameter range, then refine every crossing.
+
+For a dotted parameter, a range and a criterion, the criterion is evaluated at ``scan_points``
+evenly spaced values; wherever it changes between neighbours the bracket is refined to the stated
+tolerance — by Brent's method on a continuous margin where the criterion has one
+(``linear_stable``: the closed-loop spectral abscissa), by bisection otherwise. Every crossing is
+reported, so a parameter with a stable window between two limits yields both.
+
+Criteria
+--------
+``linear_stable``
+    Closed-loop eigenvalues of the linearization at the point with the controller's gain. With
+    ``gain: fixed`` the gain is designed once at the nominal study point (the thesis's L = 0.9 m
+    is such a limit); with ``gain: retuned`` it is redesigned at every point.
+``upright``
+    No run of the study's scenarios falls (nonlinear model, saturation).
+``settles``
+    Upright, and every run's pitch settles inside its scenario window.
+``meets_requirements``
+    The controller's design passes the requirement table (:mod:`workbench.control.requirements`).
+
+The nonlinear criteria only need the controller protocol, so any controller kind works; the
+linear one needs a linear gain and reports ``not_applicable`` for controllers without one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from workbench.control.analysis import ball_angle_output
+from workbench.control.lqr import augment_integral, zoh
+from workbench.control.tuner import assess_designs
+from workbench.sim.closed_loop import simulate_batch
+from workbench.sim.metrics import metrics
+from workbench.study.build import build_model, design_controller, requirements_for, sim_options
+from workbench.study.loader import apply_overrides
+from workbench.study.schema import LimitSpec, StudyConfig
+
+__all__ = ["find_limits", "find_limit", "evaluate_criterion"]
+
+
+@dataclass
+class _Context:
+    config: StudyConfig
+    limit: LimitSpec
+    controller: str
+    nominal: object  # ControllerBuild at the nominal point (fixed gain)
+    evaluations: int = 0
+
+
+def _point(ctx: _Context, value: float):
+    config = apply_overrides(ctx.config, {ctx.limit.parameter: float(value)})
+    data = config.model_dump(mode="json")
+    model = build_model(data["model"])
+    spec = {"name": ctx.controller, **data["controllers"][ctx.controller]}
+    return config, data, model, spec
+
+
+def _build(ctx: _Context, model, spec, data):
+    if ctx.limit.gain == "fixed":
+        return ctx.nominal
+    return design_controller(model, spec, data["model"]["torque_limit_Nm"])
+
+
+def _options(data: dict):
+    return sim_options({"model": data["model"], "sim": data["execution"]["sim"]})
+
+
+def spectral_margin(model, design) -> float:
+    """−max Re(eig) of the linearized closed loop at this model with the design's gain [rad/s]."""
+    trim = model.trim()
+    if not trim.success:
+        return -math.inf
+    A, B = model.linearize(trim.x, trim.u)
+    if design.integral:
+        A, B = augment_integral(A, B, ball_angle_output(model))
+    Acl = A - B @ design.K
+    if design.dt_s is not None:
+        Ad, Bd = zoh(A, B, design.dt_s)
+        radius = np.max(np.abs(np.linalg.eigvals(Ad - Bd @ design.K)))
+        return -math.log(radius) / design.dt_s if radius > 0 else math.inf
+    return -float(np.max(np.linalg.eigvals(Acl).real))
+
+
+def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]:
+    """(criterion holds, continuous margin or None) at a parameter value."""
+    ctx.evaluations += 1
+    config, data, model, spec = _point(ctx, value)
+    criterion = ctx.limit.criterion
+    try:
+        build = _build(ctx, model, spec, data)
+    except ValueError:
+        return False, (-math.inf if criterion == "linear_stable" else None)
+    if criterion == "linear_stable":
+        if build.design is None:
+            raise NotImplementedError("linear_stable needs a controller with a linear gain")
+        margin = spectral_margin(model, build.design)
+        return margin > 0, margin
+    if criterion == "meets_requirements":
+        req = requirements_for(spec, data["model"]["torque_limit_Nm"])
+        ((results, _),) = assess_designs(model, [build.design], req, sample_hz=spec.get("sample_hz", 100.0),
+                                         options=_options(data))
+        return bool(results) and all(r.passed for r in results), None
+    options = _options(data)
+    for scenario_spec in config.scenarios:
+        (traj,) = simulate_batch([model], [build.controller], scenario_spec.build(), options)
+        m = metrics(traj)
+        if m.fell or (criterion == "settles" and not math.isfinite(m.settling_time_s)):
+            return False, None
+    return True, None
+
+
+def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
+    """Boundary search for one limit and one controller (see module docstring)."""
+    start = time.perf_counter()
+    data = config.model_dump(mode="json")
+    record = {
+        "parameter": limit.parameter, "controller": controller, "criterion": limit.criterion,
+        "gain": limit.gain, "range": list(limit.range), "tolerance": limit.abs_tolerance,
+        "crossings": [], "value": None, "status": "", "evaluations": 0, "scan": [], "message": "",
+    }
+    try:
+        nominal_model = build_model(data["model"])
+        spec = {"name": controller, **data["controllers"][controller]}
+        nominal = design_controller(nominal_model, spec, data["model"]["torque_limit_Nm"]) if limit.gain == "fixed" else None
+    except ValueError as err:
+        record.update(status="error", message=f"nominal design failed: {err}")
+        return record
+    ctx = _Context(config, limit, controller, nominal)
+    lo, hi = limit.range
+    grid = np.linspace(lo, hi, limit.scan_points)
+    try:
+        scan = [evaluate_criterion(ctx, v) for v in grid]
+    except NotImplementedError as err:
+        record.update(status="not_applicable", message=str(err))
+        return record
+    flags = [ok for ok, _ in scan]
+    record["scan"] = [[float(v), bool(ok)] for v, ok in zip(grid, flags)]
+    tol = limit.abs_tolerance
+    for i in range(len(grid) - 1):
+        if flags[i] == flags[i + 1]:
+            continue
+        a, b = float(grid[i]), float(grid[i + 1])
+        if limit.criterion == "linear_stable" and all(
+            m is not None and math.isfinite(m) for m in (scan[i][1], scan[i + 1][1])
+        ):
+            value = brentq(lambda v: evaluate_criterion(ctx, v)[1], a, b, xtol=tol)
+            half = tol / 2
+            bracket = [max(a, value - half), min(b, value + half)]
+        else:
+            fa = flags[i]
+            while b - a > tol:
+                mid = 0.5 * (a + b)
+                if evaluate_criterion(ctx, mid)[0] == fa:
+                    a = mid
+                else:
+                    b = mid
+            value, bracket = 0.5 * (a + b), [a, b]
+        record["crossings"].append({
+            "value": value, "bracket": bracket,
+            "direction": "holds_below" if flags[i] else "holds_above",
+        })
+    if record["crossings"]:
+        record["status"] = "found"
+        record["value"] = record["crossings"][0]["value"]
+    else:
+        record["status"] = "holds_everywhere" if flags[0] else "fails_everywhere"
+        record["message"] = (f"{limit.criterion} {'holds' if flags[0] else 'fails'} over the whole range "
+                             f"[{lo:g}, {hi:g}] at {limit.scan_points} scan points")
+    record["evaluations"] = ctx.evaluations
+    record["wall_s"] = time.perf_counter() - start
+    return record
+
+
+def find_limits(config: StudyConfig) -> list[dict]:
+    """All limits of a study, for each named controller (or every controller)."""
+    out = []
+    for limit in config.limits:
+        names = [limit.controller] if limit.controller else list(config.controllers)
+        for name in names:
+            out.append(find_limit(config, limit, name))
+    return out

@@ -1,0 +1,210 @@
+"""The results folder: atomic writes, resume, the cases table, manifest and limits.
+
+Layout of ``results/<study>/``::
+
+    config.resolved.yaml   the validated study with every default filled in
+    manifest.json          package versions, git SHA, config hash, case count, wall time
+    cases.csv              one row per case, in expansion order
+    trajectories.csv       case id -> chunk file holding its sampled trajectory
+    limits.json            stability limits
+    chunks/                per-chunk rows (CSV) and trajectories (NPZ) as they finish
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+__all__ = ["ResultStore", "atomic_write_text", "atomic_write_bytes", "config_hash"]
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write via a temporary file in the same folder and rename: readers never see half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Text version of :func:`atomic_write_bytes` (UTF-8)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def config_hash(resolved: dict) -> str:
+    """SHA-256 of the canonical JSON of the resolved study."""
+    return hashlib.sha256(json.dumps(resolved, sort_keys=True).encode()).hexdigest()
+
+
+def _versions() -> dict:
+    out = {}
+    for name in ("ballbot-workbench", "casadi", "numpy", "scipy", "control", "cvxpy", "pydantic",
+                 "pandas", "dask", "distributed"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    out["python"] = platform.python_version()
+    return out
+
+
+def _git_sha() -> str | None:
+    try:
+        proc = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=False, timeout=5, cwd=Path(__file__).parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() or None
+
+
+class ResultStore:
+    """Reads and writes one study's results folder.
+
+    Parameters
+    ----------
+    root : Path
+        The results base folder (``results/``).
+    name : str
+        Study name; validated by the schema to be a plain folder name, checked again here so a
+        study can never write outside ``root``.
+    """
+
+    def __init__(self, root: Path, name: str):
+        self.root = Path(root).resolve()
+        self.dir = (self.root / name).resolve()
+        if self.dir.parent != self.root:
+            raise ValueError(f"study name {name!r} would write outside {self.root}")
+        self.chunks = self.dir / "chunks"
+
+    def remove_stale_temporaries(self) -> int:
+        """Delete temporary files a killed run left behind (never visible as results)."""
+        removed = 0
+        for folder in (self.dir, self.chunks):
+            if folder.exists():
+                for f in list(folder.glob(".*.tmp")) + list(folder.glob(".traj.*")):
+                    f.unlink(missing_ok=True)
+                    removed += 1
+        return removed
+
+    def clear(self) -> None:
+        """Remove earlier results of this study (``--fresh``)."""
+        if self.chunks.exists():
+            for f in self.chunks.iterdir():
+                f.unlink()
+        for name in ("cases.csv", "trajectories.csv", "limits.json", "manifest.json",
+                     "config.resolved.yaml"):
+            (self.dir / name).unlink(missing_ok=True)
+
+    def write_config(self, resolved: dict) -> None:
+        atomic_write_text(self.dir / "config.resolved.yaml", yaml.safe_dump(resolved, sort_keys=False))
+
+    def finished_case_ids(self) -> set[str]:
+        """Ids of cases whose chunk file is complete (resume skips them)."""
+        done: set[str] = set()
+        if self.chunks.exists():
+            for f in sorted(self.chunks.glob("chunk-*.csv")):
+                done.update(pd.read_csv(f, usecols=["case_id"], dtype=str)["case_id"])
+        return done
+
+    def write_chunk(self, result: dict) -> None:
+        """Persist one finished chunk: trajectories first, then the rows that mark it done."""
+        rows = result["rows"]
+        if not rows:
+            return
+        ids = ",".join(sorted(r["case_id"] for r in rows))
+        tag = hashlib.sha256(ids.encode()).hexdigest()[:16]
+        if result["trajectories"]:
+            arrays = {f"{cid}/{key}": value for cid, data in result["trajectories"].items()
+                      for key, value in data.items()}
+            path = self.chunks / f"chunk-{tag}.npz"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".traj.", suffix=".npz")
+            os.close(fd)
+            np.savez_compressed(tmp, **arrays)
+            os.replace(tmp, path)
+        # The CSV is written last: its presence marks the chunk's cases as done.
+        atomic_write_text(self.chunks / f"chunk-{tag}.csv", pd.DataFrame(rows).to_csv(index=False))
+
+    def assemble_cases(self, order: list[str]) -> pd.DataFrame:
+        """Gather chunk rows into ``cases.csv`` in expansion order (one row per case id)."""
+        frames = [pd.read_csv(f, dtype={"case_id": str}) for f in sorted(self.chunks.glob("chunk-*.csv"))]
+        table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["case_id"])
+        table = table.drop_duplicates("case_id", keep="last").set_index("case_id")
+        missing = [cid for cid in order if cid not in table.index]
+        if missing:
+            raise RuntimeError(f"{len(missing)} cases have no result (first: {missing[0]})")
+        table = table.loc[order].reset_index()
+        table = table.drop(columns=["index"], errors="ignore")
+        atomic_write_text(self.dir / "cases.csv", table.to_csv(index=False))
+        self._index_trajectories(set(order))
+        return table
+
+    def _index_trajectories(self, wanted: set[str]) -> None:
+        # Chunk composition depends on what a resumed run still had to do, so the case -> file
+        # map lives in its own table and cases.csv stays identical between runs.
+        entries = {}
+        for f in sorted(self.chunks.glob("chunk-*.npz")):
+            if not f.with_suffix(".csv").exists():
+                f.unlink()  # trajectories of a chunk killed before its rows were written
+                continue
+            with np.load(f) as data:
+                for key in data.files:
+                    cid = key.split("/", 1)[0]
+                    if cid in wanted:
+                        entries[cid] = f"chunks/{f.name}"
+        index = pd.DataFrame(sorted(entries.items()), columns=["case_id", "file"])
+        atomic_write_text(self.dir / "trajectories.csv", index.to_csv(index=False))
+
+    def write_limits(self, limits: list[dict]) -> None:
+        atomic_write_text(self.dir / "limits.json", json.dumps(limits, indent=2, default=_json_default) + "\n")
+
+    def write_manifest(self, resolved: dict, *, n_cases: int, wall_s: float, executor: str,
+                       workers: int, resumed: int) -> None:
+        manifest = {
+            "study": resolved["name"],
+            "config_hash": config_hash(resolved),
+            "git_sha": _git_sha(),
+            "versions": _versions(),
+            "platform": platform.platform(),
+            "cases": n_cases,
+            "resumed_cases": resumed,
+            "wall_time_s": wall_s,
+            "executor": executor,
+            "workers": workers,
+        }
+        atomic_write_text(self.dir / "manifest.json", json.dumps(manifest, indent=2) + "\n")
+
+    def trajectory(self, case_id: str) -> dict[str, np.ndarray]:
+        """The stored trajectory of one case (for reports)."""
+        index = pd.read_csv(self.dir / "trajectories.csv", dtype=str)
+        matches = index.loc[index["case_id"] == case_id, "file"]
+        if matches.empty:
+            raise KeyError(f"no stored trajectory for case {case_id}")
+        with np.load(self.dir / matches.iloc[0]) as data:
+            return {key.split("/", 1)[1]: data[key] for key in data.files if key.startswith(case_id + "/")}
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")

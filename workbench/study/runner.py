@@ -1,0 +1,123 @@
+"""The study runner: expand → run chunks (resumably) → cases.csv → limits.json → manifest."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from workbench.sim.scenarios import scenario_from_dict
+from workbench.study.cases import Case, expand, group_key
+from workbench.study.executors import execute
+from workbench.study.limits import find_limits
+from workbench.study.results import ResultStore
+from workbench.study.schema import StudyConfig
+
+__all__ = ["RunSummary", "run_study", "plan_tasks", "estimate_seconds"]
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a run did."""
+
+    out_dir: Path
+    cases: int
+    ran: int
+    resumed: int
+    failed: int
+    limits: int
+    wall_s: float
+
+
+def plan_tasks(cases: list[Case], chunk_size: int) -> list[list[dict]]:
+    """Chunks of cases that share a compiled loop, in expansion order within each group."""
+    groups: dict[str, list[Case]] = defaultdict(list)
+    for case in cases:
+        groups[group_key(case)].append(case)
+    tasks = []
+    for members in groups.values():
+        for i in range(0, len(members), chunk_size):
+            tasks.append([
+                {"case_id": c.case_id, "index": c.index, "point": c.point,
+                 "controller": c.controller, "resolved": c.resolved}
+                for c in members[i : i + chunk_size]
+            ])
+    return tasks
+
+
+def estimate_seconds(cases: list[Case], workers: int) -> float:
+    """Rough wall-time estimate: ~0.3 ms per simulated second for a compiled LQR case plus ~1 ms
+    design, ~2 s per tuned design (measured on a 2-core CI machine)."""
+    total = 0.0
+    for case in cases:
+        ctrl = case.resolved["controller"]["kind"]
+        total += 2.0 if ctrl == "lqr_tuned" else 1e-3
+        scenario = case.resolved["scenario"]
+        if scenario is not None:
+            total += 3e-4 * _duration(scenario)
+    return total / max(workers, 1)
+
+
+def _duration(scenario: dict) -> float:
+    return float(scenario_from_dict(scenario).duration_s)
+
+
+def run_study(
+    config: StudyConfig,
+    out_root: Path,
+    *,
+    workers: int | None = None,
+    executor: str | None = None,
+    scheduler: str | None = None,
+    fresh: bool = False,
+    progress: bool = True,
+    run_cases: bool = True,
+    run_limits: bool = True,
+) -> RunSummary:
+    """Run a study into ``out_root/<name>/``, resuming from finished chunks unless ``fresh``.
+
+    Parameters
+    ----------
+    workers, executor, scheduler
+        Override the study's ``execution`` section.
+    run_cases, run_limits
+        ``workbench limits`` runs only the limits.
+    """
+    start = time.perf_counter()
+    exe = config.execution
+    workers = exe.workers if workers is None else workers
+    executor = exe.executor if executor is None else executor
+    scheduler = exe.scheduler if scheduler is None else scheduler
+    store = ResultStore(out_root, config.name)
+    store.remove_stale_temporaries()
+    if fresh:
+        store.clear()
+    resolved = config.model_dump(mode="json")
+    store.write_config(resolved)
+    cases = expand(config) if run_cases else []
+    done = store.finished_case_ids() if cases else set()
+    todo = [c for c in cases if c.case_id not in done]
+    tasks = plan_tasks(todo, exe.chunk_size)
+    failed = 0
+    with tqdm(total=len(todo), desc=config.name, unit="case", disable=not progress or not todo) as bar:
+        def on_result(result: dict) -> None:
+            nonlocal failed
+            store.write_chunk(result)
+            failed += sum(1 for r in result["rows"] if r.get("error"))
+            bar.update(len(result["rows"]))
+
+        execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
+                keep_trajectories=exe.trajectories == "all",
+                pad_to=exe.chunk_size if len(todo) > exe.chunk_size else None, on_result=on_result)
+    if cases:
+        store.assemble_cases([c.case_id for c in cases])
+    limits = find_limits(config) if run_limits and config.limits else []
+    if run_limits:
+        store.write_limits(limits)
+    wall = time.perf_counter() - start
+    store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
+                         workers=workers, resumed=len(cases) - len(todo))
+    return RunSummary(store.dir, len(cases), len(todo), len(cases) - len(todo), failed, len(limits), wall)

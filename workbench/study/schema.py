@@ -1,0 +1,327 @@
+"""Study file schema (pydantic v2). Unknown keys are rejected everywhere; defaults live here only.
+
+A study says which robot (``model``), which controllers, which scenarios, what to sweep, which
+stability limits to find and how to execute. Units are SI unless the key says otherwise
+(``slope_deg``). ``workbench schema`` prints the JSON Schema of :class:`StudyConfig`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+
+from workbench.control.bryson import BrysonMaxima, bryson_field_names
+from workbench.control.requirements import Requirements
+from workbench.control.tuner import SearchSpace
+from workbench.models.friction import FRICTION_MODES
+from workbench.params import BallbotParams, param_names
+from workbench.sim.closed_loop import COMPILE_MODES
+from workbench.sim.scenarios import SCENARIO_KINDS
+
+__all__ = [
+    "StudyConfig",
+    "ModelSpec",
+    "LqrSpec",
+    "TunedLqrSpec",
+    "ControllerSpec",
+    "ScenarioSpec",
+    "SweepSpec",
+    "LimitSpec",
+    "ExecutionSpec",
+    "SimSpec",
+    "CRITERIA",
+]
+
+CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
+
+
+class Strict(BaseModel):
+    """Base: unknown keys are errors, values are validated on assignment too."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class ModelSpec(Strict):
+    """The robot: model family, parameter overrides (BallbotParams field names), floor, motor."""
+
+    kind: Literal["planar"] = "planar"
+    params: dict[str, FiniteFloat] = Field(default_factory=dict)
+    slope_deg: Annotated[float, Field(gt=-90, lt=90, allow_inf_nan=False)] = 0.0
+    friction: Literal[FRICTION_MODES] = "auto"  # type: ignore[valid-type]
+    coordinates: Literal["absolute", "relative"] = "absolute"
+    torque_limit_Nm: PositiveFloat = 30.0
+
+    @field_validator("params")
+    @classmethod
+    def _known_and_valid(cls, value: dict[str, float]) -> dict[str, float]:
+        unknown = sorted(set(value) - set(param_names()))
+        if unknown:
+            raise ValueError(
+                f"unknown parameter {', '.join(unknown)}; valid names: {', '.join(param_names())}"
+            )
+        BallbotParams(**value)  # raises ValueError naming the field
+        return value
+
+    def ballbot_params(self) -> BallbotParams:
+        """The BallbotParams these overrides describe."""
+        return BallbotParams(**self.params)
+
+
+class BrysonSpec(Strict):
+    """Bryson maxima; missing entries take the thesis defaults (see BrysonMaxima)."""
+
+    theta_rad: PositiveFloat | None = None
+    pitch_deg: PositiveFloat | None = None
+    theta_dot_rad_s: PositiveFloat | None = None
+    pitch_rate_deg_s: PositiveFloat | None = None
+    theta_int_rad_times_s: PositiveFloat | None = None
+    torque_Nm: PositiveFloat | None = None
+
+    def maxima(self) -> BrysonMaxima:
+        """The BrysonMaxima with defaults filled in."""
+        return BrysonMaxima().replace(**{k: v for k, v in self.model_dump().items() if v is not None})
+
+
+assert set(BrysonSpec.model_fields) == set(bryson_field_names())
+
+
+class LqrSpec(Strict):
+    """LQR from Bryson maxima (``bryson``) or explicit diagonal weights (``q_diag`` + ``r_diag``)."""
+
+    kind: Literal["lqr"]
+    integral: bool = True
+    bryson: BrysonSpec | None = None
+    q_diag: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
+    r_diag: list[PositiveFloat] | None = None
+    discrete_hz: PositiveFloat | None = None
+    sample_hz: PositiveFloat = 100.0
+
+    @model_validator(mode="after")
+    def _one_weighting(self) -> "LqrSpec":
+        if (self.q_diag is None) != (self.r_diag is None):
+            raise ValueError("q_diag and r_diag go together")
+        if self.q_diag is not None and self.bryson is not None:
+            raise ValueError("give either bryson or q_diag/r_diag, not both")
+        return self
+
+
+class RequirementsSpec(Strict):
+    """Requirement bounds (defaults: thesis 3.1.2, Table 7.1)."""
+
+    max_pitch_overshoot_deg: PositiveFloat = Requirements.max_pitch_overshoot_deg
+    settling_window_s: tuple[FiniteFloat, FiniteFloat] = Requirements.settling_window_s
+    noise_frequency_hz: PositiveFloat = Requirements.noise_frequency_hz
+    noise_attenuation: Annotated[float, Field(ge=0, lt=1)] = Requirements.noise_attenuation
+    step_rates_rad_s: tuple[FiniteFloat, ...] = Requirements.step_rates_rad_s
+    step_hold_s: PositiveFloat = Requirements.step_hold_s
+    min_decay_rate_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "RequirementsSpec":
+        Requirements(**self.model_dump())
+        return self
+
+    def requirements(self, torque_limit_Nm: float) -> Requirements:
+        """Requirements with the motor limit of the model."""
+        return Requirements(torque_limit_Nm=torque_limit_Nm, **self.model_dump())
+
+
+class SearchSpec(Strict):
+    """Tuner search effort (ranges keep their defaults; see SearchSpace)."""
+
+    levels: Annotated[int, Field(ge=1, le=9)] = 3
+    refine_rounds: Annotated[int, Field(ge=0, le=50)] = 8
+
+
+class TunedLqrSpec(Strict):
+    """Integral LQR whose weights the requirement-driven tuner picks at each design point."""
+
+    kind: Literal["lqr_tuned"]
+    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
+    search: SearchSpec = Field(default_factory=SearchSpec)
+    discrete_hz: PositiveFloat | None = None
+    sample_hz: PositiveFloat = 100.0
+
+    def search_space(self, torque_limit_Nm: float) -> SearchSpace:
+        """The tuner's search space."""
+        return SearchSpace(levels=self.search.levels, refine_rounds=self.search.refine_rounds,
+                           torque_Nm=torque_limit_Nm)
+
+
+# New controller kinds join this union (discriminated by ``kind``).
+ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec], Field(discriminator="kind")]
+
+
+def _scenario_spec(kind: str, cls: type) -> type[BaseModel]:
+    """A pydantic model mirroring a scenario dataclass (same fields and defaults)."""
+    fields: dict[str, Any] = {"kind": (Literal[kind], ...)}  # type: ignore[valid-type]
+    for f in dataclasses.fields(cls):
+        if f.name != "kind":
+            annotation = FiniteFloat | None if f.default is None else FiniteFloat
+            fields[f.name] = (annotation, f.default)
+
+    def build(self):
+        return cls(**{k: v for k, v in self.model_dump().items() if k != "kind"})
+
+    def check(self):
+        self.build()  # the dataclass validates its own values and names the field
+        return self
+
+    base = type(f"_{cls.__name__}Base", (Strict,), {"build": build, "__doc__": cls.__doc__})
+    return create_model(
+        f"{cls.__name__}Spec",
+        __base__=base,
+        __validators__={"check": model_validator(mode="after")(check)},
+        **fields,
+    )
+
+
+_SCENARIO_SPECS = {kind: _scenario_spec(kind, cls) for kind, cls in SCENARIO_KINDS.items()}
+ScenarioSpec = Annotated[Union[tuple(_SCENARIO_SPECS.values())], Field(discriminator="kind")]  # type: ignore[misc]
+
+
+class RangeSpec(Strict):
+    """Sampling ranges: dotted path -> [min, max]."""
+
+    n: Annotated[int, Field(ge=1, le=1_000_000)]
+    seed: int = 0
+    ranges: dict[str, tuple[FiniteFloat, FiniteFloat]]
+
+    @field_validator("ranges")
+    @classmethod
+    def _ordered(cls, value):
+        if not value:
+            raise ValueError("needs at least one parameter")
+        for path, (lo, hi) in value.items():
+            if not lo <= hi:
+                raise ValueError(f"{path}: range needs min <= max, got [{lo}, {hi}]")
+        return value
+
+
+class SweepSpec(Strict):
+    """What to vary. The components combine as a product (grid × zip × random × lhs)."""
+
+    grid: dict[str, list[FiniteFloat]] | None = None
+    zip: dict[str, list[FiniteFloat]] | None = None
+    random: RangeSpec | None = None
+    lhs: RangeSpec | None = None
+
+    @model_validator(mode="after")
+    def _not_empty(self) -> "SweepSpec":
+        parts = [self.grid, self.zip, self.random, self.lhs]
+        if all(p is None for p in parts):
+            raise ValueError("empty sweep: give grid, zip, random or lhs (or leave sweep out)")
+        for name in ("grid", "zip"):
+            values = getattr(self, name)
+            if values is None:
+                continue
+            if not values:
+                raise ValueError(f"{name}: needs at least one parameter")
+            for path, points in values.items():
+                if not points:
+                    raise ValueError(f"{name}.{path}: empty list of values")
+        if self.zip:
+            lengths = {len(v) for v in self.zip.values()}
+            if len(lengths) > 1:
+                raise ValueError(f"zip: all lists need the same length, got {sorted(lengths)}")
+        return self
+
+
+class LimitSpec(Strict):
+    """A stability limit to find by boundary search over one dotted parameter."""
+
+    parameter: str
+    range: tuple[FiniteFloat, FiniteFloat]
+    criterion: Literal[CRITERIA]  # type: ignore[valid-type]
+    gain: Literal["fixed", "retuned"] = "retuned"
+    controller: str | None = None
+    tolerance: PositiveFloat | None = None
+    scan_points: Annotated[int, Field(ge=3, le=2001)] = 41
+
+    @model_validator(mode="after")
+    def _check(self) -> "LimitSpec":
+        lo, hi = self.range
+        if not lo < hi:
+            raise ValueError(f"range: needs min < max, got [{lo}, {hi}]")
+        if self.gain == "fixed" and self.parameter.startswith("controllers."):
+            raise ValueError("gain: fixed cannot be combined with a controller parameter")
+        return self
+
+    @property
+    def abs_tolerance(self) -> float:
+        """Bracket width at which the search stops (default 1e-3 of the range)."""
+        lo, hi = self.range
+        return self.tolerance if self.tolerance is not None else 1e-3 * (hi - lo)
+
+
+class SimSpec(Strict):
+    """Closed-loop simulation settings (SimOptions, less the torque limit, which is the model's)."""
+
+    dt_s: PositiveFloat = 1e-3
+    fall_pitch_deg: Annotated[float, Field(gt=0, lt=180)] = 45.0
+    compile: Literal[COMPILE_MODES] = "auto"  # type: ignore[valid-type]
+
+
+class ExecutionSpec(Strict):
+    """How to run the cases."""
+
+    executor: Literal["local", "dask"] = "local"
+    workers: Annotated[int, Field(ge=1, le=256)] = 1
+    scheduler: str | None = None
+    chunk_size: Annotated[int, Field(ge=1, le=10_000)] = 64
+    trajectories: Literal["all", "none"] = "all"
+    sim: SimSpec = Field(default_factory=SimSpec)
+
+
+class StudyConfig(Strict):
+    """A whole study."""
+
+    name: str
+    description: str = ""
+    model: ModelSpec = Field(default_factory=ModelSpec)
+    controllers: dict[str, ControllerSpec]
+    scenarios: list[ScenarioSpec] = Field(default_factory=list)
+    sweep: SweepSpec | None = None
+    limits: list[LimitSpec] = Field(default_factory=list)
+    execution: ExecutionSpec = Field(default_factory=ExecutionSpec)
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, value: str) -> str:
+        # The name becomes a folder under results/: no separators, no "..", nothing hidden.
+        if not _NAME.match(value) or ".." in value:
+            raise ValueError(
+                "must be 1-80 characters of letters, digits, '_', '-', '.', starting with a letter "
+                "or digit, without '..' (it names the results folder)"
+            )
+        return value
+
+    @field_validator("controllers")
+    @classmethod
+    def _some_controllers(cls, value):
+        if not value:
+            raise ValueError("needs at least one controller")
+        for name in value:
+            if not _NAME.match(name) or "." in name:
+                raise ValueError(f"controller name {name!r}: letters, digits, '_' and '-' only")
+        return value
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> "StudyConfig":
+        for i, limit in enumerate(self.limits):
+            if limit.controller is not None and limit.controller not in self.controllers:
+                raise ValueError(
+                    f"limits.{i}.controller: {limit.controller!r} is not one of "
+                    f"{', '.join(self.controllers)}"
+                )
+            if limit.criterion != "linear_stable" and not self.scenarios:
+                raise ValueError(f"limits.{i}: criterion {limit.criterion} needs scenarios")
+        return self
