@@ -98,6 +98,11 @@ def planar_model_summary(
         "controllable": analysis.controllable,
         "controllability_rank": analysis.controllability_rank,
         "pbh_margin": analysis.pbh_margin,
+        "observability": {
+            name: {"outputs": list(o.outputs), "rank": o.rank, "observable": o.observable,
+                   "pbh_margin": o.pbh_margin}
+            for name, o in analysis.observability.items()
+        },
         "trim": {
             "x": trim.x.tolist(),
             "u": trim.u.tolist(),
@@ -133,6 +138,9 @@ def _summary_text(summary: dict) -> str:
         f"transmission zeros torque -> theta [rad/s]: {pairs(summary['transmission_zeros'])}",
         f"controllable: {summary['controllable']} (rank {summary['controllability_rank']}, "
         f"PBH margin {summary['pbh_margin']:.3g})",
+        "observable from: " + ", ".join(
+            f"{name} {'yes' if o['observable'] else 'no'} (rank {o['rank']})"
+            for name, o in summary["observability"].items()),
         f"trim: x = {trim['x']}, u = {trim['u']} N m (lean {trim['lean_deg']:.6f} deg, "
         f"rolling {trim['rolling_speed_rad_s']} rad/s, friction {trim['friction_torque_Nm']:.6g} N m)",
     ]

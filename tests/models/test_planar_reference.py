@@ -111,3 +111,14 @@ def test_damping_enters_linearization_as_minus_c_times_b():
     A0, B0 = planar_model().linearize()
     np.testing.assert_allclose(A[:, :2], A0[:, :2], rtol=1e-12)
     np.testing.assert_allclose(B, B0, rtol=1e-12)
+
+
+def test_observability_by_sensor_set():
+    """θ and θ̇ do not enter the linearized pitch dynamics (columns 1 and 3 of A are zero below
+    the kinematic rows), so the IMU alone sees only ψ, ψ̇ (rank 2); the encoders' θ − ψ carries
+    both, and makes the whole state observable."""
+    analysis = analyze_linear(planar_model())
+    obs = analysis.observability
+    assert obs["imu"].rank == 2 and not obs["imu"].observable and obs["imu"].pbh_margin < 1e-12
+    assert obs["encoders"].observable and obs["encoders+imu"].observable
+    assert obs["encoders+imu"].pbh_margin > 0

@@ -81,3 +81,32 @@ def test_nonlinear_upright_limit_brackets_the_change():
     ctx = _Context(config, config.limits[0], "soft", None)
     assert evaluate_criterion(ctx, a)[0] is True
     assert evaluate_criterion(ctx, b)[0] is False
+
+
+SOFT = {"kind": "lqr", "bryson": {"pitch_deg": 30, "theta_rad": 10, "theta_dot_rad_s": 50,
+                                  "pitch_rate_deg_s": 60, "theta_int_rad_times_s": 30}}
+
+
+def test_settles_and_meets_requirements_criteria():
+    config = study(
+        [{"parameter": "scenarios.initial_tilt.pitch_deg", "range": [1.0, 40.0],
+          "criterion": "settles", "scan_points": 5, "tolerance": 0.5},
+         {"parameter": "model.params.body_mass", "range": [30.0, 150.0], "controller": "tuned",
+          "criterion": "meets_requirements", "gain": "fixed", "scan_points": 7, "tolerance": 2.0}],
+        scenarios=[{"kind": "initial_tilt", "pitch_deg": 3, "duration_s": 8}],
+        controllers={"soft": SOFT, "tuned": {"kind": "lqr_tuned", "search": {"levels": 3, "refine_rounds": 8}}},
+    )
+    settles = find_limit(config, config.limits[0], "soft")
+    upright = find_limit(config, config.limits[0].model_copy(update={"criterion": "upright"}), "soft")
+    assert settles["status"] == "found"
+    # Settling is the stricter property: it cannot hold beyond where the robot stays upright.
+    assert settles["value"] <= upright["value"] + 0.5
+    # The gain tuned for the 50 kg robot meets the thesis requirements there (tuner test), and
+    # stops meeting them somewhere as the mass moves away with the gain held fixed.
+    req = find_limit(config, config.limits[1], "tuned")
+    assert req["status"] == "found", req
+    nominal = [ok for v, ok in req["scan"] if v == 50.0]
+    assert nominal == [True]
+    for crossing in req["crossings"]:
+        a, b = crossing["bracket"]
+        assert b - a <= 2.0 + 1e-9

@@ -9,7 +9,15 @@ import numpy as np
 
 from workbench.models.base import Model, TrimPoint
 
-__all__ = ["LinearAnalysis", "analyze_linear", "pbh_margin", "ball_angle_output"]
+__all__ = [
+    "LinearAnalysis",
+    "Observability",
+    "analyze_linear",
+    "ball_angle_output",
+    "observability",
+    "pbh_margin",
+    "sensor_outputs",
+]
 
 
 @dataclass(frozen=True)
@@ -37,6 +45,8 @@ class LinearAnalysis:
     pbh_margin : float
         Distance to uncontrollability: min over poles λ of σ_min([A − λI, B]) / ‖[A, B]‖₂
         (0 = uncontrollable; a scale-free conditioning figure, unlike the rank).
+    observability : dict of str to Observability
+        For each sensor set of :func:`sensor_outputs`.
     """
 
     trim: TrimPoint
@@ -49,6 +59,54 @@ class LinearAnalysis:
     controllability_rank: int
     controllable: bool
     pbh_margin: float
+    observability: dict
+
+
+@dataclass(frozen=True)
+class Observability:
+    """Observability of (A, C) for one sensor set.
+
+    Attributes
+    ----------
+    outputs : tuple of str
+        What is measured.
+    rank : int
+        Rank of [C; CA; ...; CA^(n-1)].
+    observable : bool
+    pbh_margin : float
+        min over poles λ of σ_min([A − λI; C]) / ‖[A; C]‖₂ (0 = unobservable).
+    """
+
+    outputs: tuple[str, ...]
+    rank: int
+    observable: bool
+    pbh_margin: float
+
+
+def observability(A: np.ndarray, C: np.ndarray, outputs: tuple[str, ...]) -> Observability:
+    """Rank and PBH margin of the observability of (A, C) (by duality with controllability)."""
+    rank = int(np.linalg.matrix_rank(ct.obsv(A, C)))
+    return Observability(tuple(outputs), rank, rank == A.shape[0], pbh_margin(A.T, C.T))
+
+
+def sensor_outputs(model: Model) -> dict[str, tuple[tuple[str, ...], np.ndarray]]:
+    """Sensor sets of a ballbot: motor encoders only, IMU only, and both.
+
+    Encoders measure the ball angle relative to the body (θ − ψ); the IMU measures the body pitch
+    and pitch rate.
+    """
+    nq = model.nx // 2
+    enc = np.zeros((1, model.nx))
+    enc[0, :nq] = model.rolling_direction
+    enc[0, model.index("psi")] -= 1.0
+    imu = np.zeros((2, model.nx))
+    imu[0, model.index("psi")] = 1.0
+    imu[1, model.index("psi_dot")] = 1.0
+    return {
+        "encoders": (("ball_angle_relative",), enc),
+        "imu": (("pitch", "pitch_rate"), imu),
+        "encoders+imu": (("ball_angle_relative", "pitch", "pitch_rate"), np.vstack([enc, imu])),
+    }
 
 
 def ball_angle_output(model: Model) -> np.ndarray:
@@ -109,4 +167,6 @@ def analyze_linear(model: Model, trim: TrimPoint | None = None) -> LinearAnalysi
         controllability_rank=rank,
         controllable=rank == model.nx,
         pbh_margin=pbh_margin(A, B),
+        observability={name: observability(A, Cs, outputs)
+                       for name, (outputs, Cs) in sensor_outputs(model).items()},
     )
