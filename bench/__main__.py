@@ -14,7 +14,7 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop, sweep
+from bench import closed_loop, mpc, sweep
 
 
 def _machine() -> dict:
@@ -49,8 +49,10 @@ def _markdown(report: dict) -> str:
                   "| implementation | median [ms] | min–max [ms] | runs | ratio to baseline |",
                   "|---|---|---|---|---|"]
         for name, row in bench["results"].items():
+            extra = (f" (closed-loop cost ratio {row['closed_loop_cost_ratio']:.6f})"
+                     if "closed_loop_cost_ratio" in row else "")
             lines.append(f"| {name} | {row['median_ms']:.3f} | {row['min_ms']:.3f}–{row['max_ms']:.3f} | "
-                         f"{row['repeats']} | {row['ratio_to_baseline']:.2f} |")
+                         f"{row['repeats']} | {row['ratio_to_baseline']:.3f}{extra} |")
         extras = {k: v for k, v in bench.items()
                   if k not in ("benchmark", "baseline", "description", "results")}
         lines += [""] + [f"- {k}: {v:.3g}" for k, v in extras.items()] + [""]
@@ -60,7 +62,7 @@ def _markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--only", choices=["closed_loop", "sweep"], default=None)
+    parser.add_argument("--only", choices=["closed_loop", "mpc", "sweep"], default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
     report = {
@@ -68,7 +70,7 @@ def main(argv=None) -> int:
         "machine": _machine(),
         "benchmarks": [],
     }
-    suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "sweep": sweep.run}
+    suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "mpc": mpc.run, "sweep": sweep.run}
     for name, suite in suites.items():
         if args.only in (None, name):
             report["benchmarks"].append(suite())

@@ -59,6 +59,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 41
+  scenarios: null
 - parameter: model.params.com_height
   range:
   - 0.1
@@ -68,6 +69,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 41
+  scenarios: null
 - parameter: model.params.com_height
   range:
   - 0.1
@@ -77,6 +79,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 21
+  scenarios: null
 execution:
   executor: local
   workers: 1

@@ -69,6 +69,7 @@ limits:
   controller: null
   tolerance: 0.002
   scan_points: 21
+  scenarios: null
 - parameter: model.params.com_height
   range:
   - 0.1
@@ -78,6 +79,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 21
+  scenarios: null
 execution:
   executor: local
   workers: 1

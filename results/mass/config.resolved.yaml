@@ -70,6 +70,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 41
+  scenarios: null
 - parameter: model.params.body_mass
   range:
   - 5.0
@@ -79,6 +80,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 21
+  scenarios: null
 execution:
   executor: local
   workers: 1

@@ -53,6 +53,7 @@ limits:
   controller: null
   tolerance: 0.05
   scan_points: 25
+  scenarios: null
 - parameter: model.slope_deg
   range:
   - -60.0
@@ -62,6 +63,7 @@ limits:
   controller: null
   tolerance: 0.05
   scan_points: 25
+  scenarios: null
 - parameter: model.slope_deg
   range:
   - 0.0
@@ -71,6 +73,7 @@ limits:
   controller: null
   tolerance: null
   scan_points: 41
+  scenarios: null
 execution:
   executor: local
   workers: 1

@@ -93,7 +93,8 @@ def test_thesis_velocity_scenarios_produce_metrics(model, controller, scenario):
     m = metrics(traj)
     assert not m.fell
     for name, value in m.as_dict().items():
-        if name != "fall_time_s":
+        # Compiled loops time no individual step, so their solve-time metrics are NaN.
+        if name not in ("fall_time_s", "solve_time_median_ms", "solve_time_max_ms"):
             assert value is not None and not (isinstance(value, float) and math.isnan(value)), name
     assert m.peak_torque_Nm > 0 and m.control_energy_J > 0 and m.tracking_rms_rad_s > 0
     # The ball follows the commanded rate by the end of the plateau.

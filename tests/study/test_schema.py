@@ -34,6 +34,8 @@ BAD = [
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nlimits:\n  - {parameter: model.params.com_height, range: [1, 3], criterion: upright}\n", 1, "(top level)", "needs scenarios"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: initial_tilt, pitch_deg: .nan}\n", 5, "scenarios.0.pitch_deg", "finite"),
     ("name: ok\ncontrollers: {}\n", 2, "controllers", "at least one controller"),
+    ("name: ok\ncontrollers:\n  mpc: {kind: nmpc, horizon_s: -1}\n", 3, "controllers.mpc.horizon_s", "greater than 0"),
+    ("name: ok\ncontrollers:\n  mpc: {kind: nmpc, backend: acados}\n", 3, "controllers.mpc.backend", "'rti' or 'ipopt'"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr\n", 4, "(yaml)", ""),
     ("- just\n- a list\n", 1, "(top level)", "mapping"),
 ]

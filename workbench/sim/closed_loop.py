@@ -402,6 +402,9 @@ def _simulate_python(model, controller, scenario, options):
     limit, bound = options.torque_limit_Nm, math.radians(options.fall_pitch_deg)
     tilt = _tilt_indices(model)
     controller.reset(sig.x0)
+    preview = getattr(controller, "set_reference", None)
+    if callable(preview):  # controllers that plan ahead (MPC) see the whole reference
+        preview(sig.t, sig.theta_ref, sig.theta_dot_ref)
     fell, fall_time = False, float("nan")
     for k in range(n):
         if fell:

@@ -24,6 +24,11 @@ window, e.g. the 8 s of a velocity step or the whole run after an initial tilt):
     the relative rate averaged over its end samples).
 ``fell``, ``fall_time_s``
     Whether the run ended by a fall (or a non-finite state) and when [s] (NaN if not).
+``solve_time_median_ms``, ``solve_time_max_ms``
+    Median and largest controller step time [ms] for controllers that report it (MPC); NaN for
+    compiled loops, where no step is timed on its own.
+``failed_steps``, ``fallback_steps``
+    Steps whose solve failed, and steps whose torque came from a fallback (shifted plan or LQR).
 """
 
 from __future__ import annotations
@@ -54,6 +59,10 @@ class Metrics:
     control_energy_J: float
     fell: bool
     fall_time_s: float
+    solve_time_median_ms: float = math.nan
+    solve_time_max_ms: float = math.nan
+    failed_steps: int = 0
+    fallback_steps: int = 0
 
     def as_dict(self) -> dict:
         """Plain dict, for tables."""
@@ -119,6 +128,7 @@ def metrics(traj: Trajectory) -> Metrics:
     drive = _drive_rate(traj)
     energy = float(np.sum(np.abs(u * 0.5 * (drive[1:] + drive[:-1]))) * dt)
     tracking = _ball_rate(traj) - traj.theta_dot_ref
+    times = np.array([info.solve_time_s for info in traj.step_info]) * 1e3
     return Metrics(
         settling_time_s=settle,
         pitch_overshoot_deg=math.degrees(peak),
@@ -130,4 +140,8 @@ def metrics(traj: Trajectory) -> Metrics:
         control_energy_J=energy,
         fell=traj.fell,
         fall_time_s=traj.fall_time_s,
+        solve_time_median_ms=float(np.median(times)) if times.size else math.nan,
+        solve_time_max_ms=float(np.max(times)) if times.size else math.nan,
+        failed_steps=sum(1 for info in traj.step_info if not info.success),
+        fallback_steps=sum(1 for info in traj.step_info if info.fallback),
     )

@@ -15,9 +15,11 @@ from workbench.models.base import Model, has_friction
 from workbench.models.planar import planar_model
 from workbench.params import BallbotParams
 from workbench.sim.closed_loop import SimOptions
-from workbench.study.schema import BrysonSpec, RequirementsSpec, TunedLqrSpec
+from workbench.control.mpc import build_mpc
+from workbench.study.schema import BrysonSpec, NmpcSpec, RequirementsSpec, TunedLqrSpec
 
 __all__ = [
+    "weights",
     "ControllerBuild",
     "build_model",
     "design_controller",
@@ -62,16 +64,20 @@ class ControllerBuild:
         self.info = info
 
 
+def weights(model: Model, spec: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Q, R of an ``lqr`` or ``nmpc`` spec: explicit diagonals or Bryson maxima."""
+    if spec.get("q_diag") is not None:
+        return np.diag(spec["q_diag"]), np.diag(spec["r_diag"])
+    bryson = BrysonSpec(**(spec.get("bryson") or {})).maxima()
+    return bryson_weights(model, bryson, integral=spec.get("integral", True))
+
+
 def lqr_design(model: Model, spec: dict, torque_limit_Nm: float) -> LqrDesign:
     """The LQR design a ``kind: lqr`` or ``kind: lqr_tuned`` spec describes at this model."""
     kind = spec["kind"]
     if kind == "lqr":
         integral = spec.get("integral", True)
-        if spec.get("q_diag") is not None:
-            Q, R = np.diag(spec["q_diag"]), np.diag(spec["r_diag"])
-        else:
-            bryson = BrysonSpec(**(spec.get("bryson") or {})).maxima()
-            Q, R = bryson_weights(model, bryson, integral=integral)
+        Q, R = weights(model, spec)
         return design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=spec.get("discrete_hz"))
     if kind == "lqr_tuned":
         tuned = TunedLqrSpec(**{k: v for k, v in spec.items() if k != "name"})
@@ -92,6 +98,13 @@ def design_controller(model: Model, spec: dict, torque_limit_Nm: float = 30.0) -
     ValueError
         If the design is impossible here (no trim, no stabilizing Riccati solution, ...).
     """
+    if spec["kind"] == "nmpc":
+        nmpc = NmpcSpec(**{k: v for k, v in spec.items() if k != "name"})
+        Q, R = weights(model, spec)
+        mpc = build_mpc(model, Q=Q, R=R, integral=nmpc.integral, config=nmpc.mpc_config(torque_limit_Nm))
+        # No linear gain to judge by eigenvalues: linear criteria report "not applicable".
+        info = {"cl_max_real_pole": float(np.max(mpc.design.poles_s.real)), "gain": ""}
+        return ControllerBuild(mpc, None, info)
     design = lqr_design(model, spec, torque_limit_Nm)
     controller = LqrController(model, design, spec.get("sample_hz", 100.0))
     info = {

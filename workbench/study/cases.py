@@ -77,7 +77,8 @@ def group_key(case: Case) -> str:
     ctrl = case.resolved["controller"]
     key = {
         "model": [model["kind"], friction, model["coordinates"], model["torque_limit_Nm"]],
-        "controller": [ctrl["kind"], ctrl.get("sample_hz"), ctrl.get("integral", True)],
+        "controller": [ctrl["kind"], ctrl.get("sample_hz"), ctrl.get("integral", True),
+                       ctrl.get("dt_s"), ctrl.get("horizon_s"), ctrl.get("backend")],
         "scenario": case.resolved["scenario"],
         "sim": case.resolved["sim"],
     }

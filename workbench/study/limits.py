@@ -13,7 +13,8 @@ Criteria
     ``gain: fixed`` the gain is designed once at the nominal study point (the thesis's L = 0.9 m
     is such a limit); with ``gain: retuned`` it is redesigned at every point.
 ``upright``
-    No run of the study's scenarios falls (nonlinear model, saturation).
+    No run of the study's scenarios (or of the limit's ``scenarios``, by index) falls
+    (nonlinear model, saturation).
 ``settles``
     Upright, and every run's pitch settles inside its scenario window.
 ``meets_requirements``
@@ -102,12 +103,15 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
         margin = spectral_margin(model, build.design)
         return margin > 0, margin
     if criterion == "meets_requirements":
+        if build.design is None:
+            raise NotImplementedError("meets_requirements judges LQR designs (the tuner's table)")
         req = requirements_for(spec, data["model"]["torque_limit_Nm"])
         ((results, _),) = assess_designs(model, [build.design], req, sample_hz=spec.get("sample_hz", 100.0),
                                          options=_options(data))
         return bool(results) and all(r.passed for r in results), None
     options = _options(data)
-    for scenario_spec in config.scenarios:
+    chosen = ctx.limit.scenarios if ctx.limit.scenarios is not None else range(len(config.scenarios))
+    for scenario_spec in (config.scenarios[i] for i in chosen):
         (traj,) = simulate_batch([model], [build.controller], scenario_spec.build(), options)
         m = metrics(traj)
         if m.fell or (criterion == "settles" and not math.isfinite(m.settling_time_s)):

@@ -26,6 +26,7 @@ __all__ = [
     "ModelSpec",
     "LqrSpec",
     "TunedLqrSpec",
+    "NmpcSpec",
     "ControllerSpec",
     "ScenarioSpec",
     "SweepSpec",
@@ -156,8 +157,48 @@ class TunedLqrSpec(Strict):
                            torque_Nm=torque_limit_Nm)
 
 
+class NmpcSpec(Strict):
+    """Nonlinear MPC (see workbench.control.mpc); weights as for ``lqr`` (Bryson or explicit)."""
+
+    kind: Literal["nmpc"]
+    integral: bool = True
+    bryson: BrysonSpec | None = None
+    q_diag: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
+    r_diag: list[PositiveFloat] | None = None
+    horizon_s: PositiveFloat = 1.0
+    dt_s: PositiveFloat = 0.02
+    torque_limit_Nm: PositiveFloat | None = None
+    tilt_limit_deg: Annotated[float, Field(gt=0, lt=90)] = 20.0
+    tilt_penalty: PositiveFloat = 1e4
+    tilt_constraint: Literal["soft", "hard"] = "soft"
+    torque_rate_limit_Nm_s: PositiveFloat | None = None
+    backend: Literal["rti", "ipopt"] = "rti"
+    sqp_iterations: Annotated[int, Field(ge=1, le=20)] = 1
+
+    @model_validator(mode="after")
+    def _check(self) -> "NmpcSpec":
+        if (self.q_diag is None) != (self.r_diag is None):
+            raise ValueError("q_diag and r_diag go together")
+        if self.q_diag is not None and self.bryson is not None:
+            raise ValueError("give either bryson or q_diag/r_diag, not both")
+        self.mpc_config(30.0)  # horizon covers >= 2 steps, ...
+        return self
+
+    def mpc_config(self, model_torque_limit_Nm: float):
+        """The MpcConfig (torque limit defaults to the model's motor)."""
+        from workbench.control.mpc import MpcConfig
+
+        limit = self.torque_limit_Nm if self.torque_limit_Nm is not None else model_torque_limit_Nm
+        return MpcConfig(
+            horizon_s=self.horizon_s, dt_s=self.dt_s, torque_limit_Nm=limit,
+            tilt_limit_deg=self.tilt_limit_deg, tilt_penalty=self.tilt_penalty,
+            tilt_constraint=self.tilt_constraint, torque_rate_limit_Nm_s=self.torque_rate_limit_Nm_s,
+            backend=self.backend, sqp_iterations=self.sqp_iterations,
+        )
+
+
 # New controller kinds join this union (discriminated by ``kind``).
-ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec], Field(discriminator="kind")]
+ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec, NmpcSpec], Field(discriminator="kind")]
 
 
 def _scenario_spec(kind: str, cls: type) -> type[BaseModel]:
@@ -245,6 +286,7 @@ class LimitSpec(Strict):
     controller: str | None = None
     tolerance: PositiveFloat | None = None
     scan_points: Annotated[int, Field(ge=3, le=2001)] = 41
+    scenarios: list[Annotated[int, Field(ge=0)]] | None = None  # indices; default: all
 
     @model_validator(mode="after")
     def _check(self) -> "LimitSpec":
@@ -324,4 +366,10 @@ class StudyConfig(Strict):
                 )
             if limit.criterion != "linear_stable" and not self.scenarios:
                 raise ValueError(f"limits.{i}: criterion {limit.criterion} needs scenarios")
+            for index in limit.scenarios or []:
+                if index >= len(self.scenarios):
+                    raise ValueError(
+                        f"limits.{i}.scenarios: index {index} out of range "
+                        f"(the study has {len(self.scenarios)} scenarios)"
+                    )
         return self

@@ -1,0 +1,128 @@
+"""NMPC on one planar OCP: workbench RTI vs workbench IPOPT vs do-mpc, side by side.
+
+OCP: planar ballbot at Table 3.2 with integral action (5 states), N = 50 steps of 20 ms, RK4 per
+step, |u| ≤ 30 N m, soft |ψ| ≤ 20°, the same Q, R (soft Bryson design) and discrete-Riccati
+terminal cost for all three. Closed loop: 3 s from a 10° tilt on the nonlinear plant (1 kHz RK4,
+controller at 50 Hz). do-mpc gets the identical discrete-time model (the workbench's RK4 step as
+its ``discrete`` dynamics) and the identical cost, bounds and soft constraint, solved by IPOPT.
+Baseline: the workbench's IPOPT back end. Also: RTI solve time against the horizon N.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import numpy as np
+
+from workbench import planar_model
+from workbench.control.bryson import BrysonMaxima, bryson_weights
+from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.control.protocol import StepInfo
+from workbench.sim.closed_loop import simulate
+from workbench.sim.scenarios import InitialTilt
+
+MAXIMA = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
+                      theta_int_rad_times_s=30)
+SCENARIO = InitialTilt(pitch_deg=10, duration_s=3)
+
+
+def _closed_loop_cost(traj, design) -> float:
+    x = traj.x[:-1]
+    z = np.concatenate([[0.0], np.cumsum(x[:-1, 0]) * traj.dt_control_s])
+    xa = np.column_stack([x, z])
+    return float(np.sum(np.einsum("ki,ij,kj->k", xa, design.Q, xa) + design.R[0, 0] * traj.u[:, 0] ** 2))
+
+
+class _DoMpcController:
+    """do-mpc's MPC behind the workbench controller protocol (same integral state as ours)."""
+
+    def __init__(self, model, reference_mpc):
+        import do_mpc
+
+        d = reference_mpc.design
+        F = reference_mpc._pieces["F"]
+        self.dt_s = reference_mpc.dt_s
+        self.design = d
+        m = do_mpc.model.Model("discrete")
+        x = m.set_variable("_x", "x", (5, 1))
+        u = m.set_variable("_u", "u", (1, 1))
+        m.set_rhs("x", F(x, u, model.p, np.zeros(2)))
+        m.set_expression("psi", x[1])
+        m.setup()
+        mpc = do_mpc.controller.MPC(m)
+        mpc.settings.n_horizon = reference_mpc.config.steps
+        mpc.settings.t_step = reference_mpc.dt_s
+        mpc.settings.state_discretization = "discrete"
+        mpc.settings.store_full_solution = False
+        mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
+                                    "ipopt.tol": 1e-9}
+        lterm = x.T @ d.Q @ x + d.R[0, 0] * u**2
+        mpc.set_objective(lterm=lterm, mterm=x.T @ d.S @ x)
+        mpc.set_rterm(u=0.0)
+        mpc.bounds["lower", "_u", "u"] = -reference_mpc.config.torque_limit_Nm
+        mpc.bounds["upper", "_u", "u"] = reference_mpc.config.torque_limit_Nm
+        lim = math.radians(reference_mpc.config.tilt_limit_deg)
+        mpc.set_nl_cons("tilt_up", x[1], ub=lim, soft_constraint=True, penalty_term_cons=1e4)
+        mpc.set_nl_cons("tilt_down", -x[1], ub=lim, soft_constraint=True, penalty_term_cons=1e4)
+        mpc.setup()
+        self._mpc = mpc
+        self._C = d.C_int
+
+    def reset(self, x0):
+        self._z = np.zeros(1)
+        self._mpc.reset_history()
+        self._mpc.x0 = np.concatenate([x0, self._z])
+        self._mpc.set_initial_guess()
+
+    def step(self, t, x, ref):
+        start = time.perf_counter()
+        u = np.array(self._mpc.make_step(np.concatenate([x, self._z]).reshape(-1, 1))).ravel()
+        self._z = self._z + self.dt_s * (self._C @ x)
+        solved = self._mpc.solver_stats.get("success", True)
+        return u, StepInfo(bool(solved), str(self._mpc.solver_stats.get("return_status")),
+                           time.perf_counter() - start, int(self._mpc.solver_stats.get("iter_count", 0)))
+
+
+def _row(times_ms: list[float], base_median: float, cost: float, base_cost: float) -> dict:
+    return {
+        "median_ms": statistics.median(times_ms), "min_ms": min(times_ms), "max_ms": max(times_ms),
+        "repeats": len(times_ms), "ratio_to_baseline": statistics.median(times_ms) / base_median,
+        "closed_loop_cost_ratio": cost / base_cost,
+    }
+
+
+def run() -> dict:
+    """Per-step solve times of the three back ends and RTI scaling with the horizon."""
+    model = planar_model()
+    Q, R = bryson_weights(model, MAXIMA, integral=True)
+    results, costs, times = {}, {}, {}
+    controllers = {
+        "workbench_rti": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti")),
+        "workbench_ipopt": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt")),
+    }
+    try:
+        controllers["do_mpc"] = _DoMpcController(model, controllers["workbench_ipopt"])
+    except ImportError:
+        pass  # do-mpc is a bench extra; without it the row is missing, and says so below
+    for name, controller in controllers.items():
+        traj = simulate(model, controller, SCENARIO)
+        times[name] = [1e3 * i.solve_time_s for i in traj.step_info]
+        costs[name] = _closed_loop_cost(traj, controllers["workbench_ipopt"].design)
+    base = statistics.median(times["workbench_ipopt"])
+    for name in controllers:
+        results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])
+    scaling = {}
+    for n in (25, 50, 100, 200):
+        mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=n * 0.02))
+        traj = simulate(model, mpc, InitialTilt(pitch_deg=10, duration_s=2))
+        scaling[f"rti_N{n}_median_ms"] = statistics.median(1e3 * i.solve_time_s for i in traj.step_info)
+    return {
+        "benchmark": "nmpc_planar_N50",
+        "baseline": "workbench_ipopt",
+        "description": "NMPC step time, planar OCP N = 50, dt = 20 ms, |u| <= 30 N m, 3 s closed loop from 10°"
+                       + ("" if "do_mpc" in controllers else " (do-mpc not installed: pip install '.[bench]')"),
+        "results": results,
+        **scaling,
+    }

@@ -1,0 +1,129 @@
+"""Nonlinear MPC: LQR equivalence, hard torque limit, recovery beyond LQR, failures as data."""
+
+import math
+
+import numpy as np
+import pytest
+
+from workbench import planar_model
+from workbench.control.bryson import BrysonMaxima, bryson_weights
+from workbench.control.feedback import LqrController
+from workbench.control.lqr import design_lqr
+from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.sim.closed_loop import simulate
+from workbench.sim.metrics import metrics
+from workbench.sim.scenarios import InitialTilt, VelocityPulse
+
+SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
+                    theta_int_rad_times_s=30)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return planar_model()
+
+
+@pytest.fixture(scope="module")
+def weights(model):
+    return bryson_weights(model, SOFT, integral=True)
+
+
+@pytest.mark.parametrize("backend", ["rti", "ipopt"])
+def test_unconstrained_first_move_equals_discrete_lqr(model, weights, backend):
+    Q, R = weights
+    mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend=backend))
+    x = model.state(psi=math.radians(0.1))
+    u, info = mpc.step(0.0, x, np.zeros(2))
+    assert info.success and not info.fallback
+    lqr = design_lqr(model, Q=Q, R=R, integral=True, discrete_hz=1 / 0.02)
+    expected = lqr.trim.u - lqr.K @ np.concatenate([x, [0.0]])
+    assert u[0] == pytest.approx(expected[0], rel=1e-4)
+
+
+def test_torque_never_exceeds_the_limit(model, weights):
+    Q, R = weights
+    mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(torque_limit_Nm=20.0))
+    for scenario in (InitialTilt(pitch_deg=12, duration_s=4), VelocityPulse(rate_rad_s=5, hold_s=3, after_s=2)):
+        traj = simulate(model, mpc, scenario)
+        assert np.max(np.abs(traj.u_cmd)) <= 20.0 + 1e-9
+        assert metrics(traj).failed_steps == 0
+
+
+def test_mpc_recovers_where_saturated_lqr_falls(model):
+    """Documented case (thesis 5.4 weights, 30 N m): from an 18° tilt the saturated LQR falls,
+    the MPC, planning with the limit, recovers. (Largest recoverable tilts: `lqr_vs_mpc` study.)"""
+    Q, R = bryson_weights(model, BrysonMaxima(), integral=True)
+    scenario = InitialTilt(pitch_deg=18, duration_s=6)
+    lqr = simulate(model, LqrController(model, design_lqr(model, Q=Q, R=R, integral=True)), scenario)
+    mpc = simulate(model, build_mpc(model, Q=Q, R=R), scenario)
+    assert lqr.fell
+    assert not mpc.fell and abs(mpc.state("psi")[-1]) < math.radians(0.5)
+
+
+def test_rti_closed_loop_cost_matches_ipopt(model, weights):
+    Q, R = weights
+    scenario = InitialTilt(pitch_deg=10, duration_s=2)
+
+    def cost(traj, design):
+        x = traj.x[:-1]
+        z = np.concatenate([[0.0], np.cumsum(x[:-1, 0]) * traj.dt_control_s])
+        xa = np.column_stack([x, z])
+        return float(np.sum(np.einsum("ki,ij,kj->k", xa, design.Q, xa) + design.R[0, 0] * traj.u[:, 0] ** 2))
+
+    rti = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti"))
+    ipopt = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt"))
+    c_rti = cost(simulate(model, rti, scenario), rti.design)
+    c_ipopt = cost(simulate(model, ipopt, scenario), ipopt.design)
+    assert c_rti == pytest.approx(c_ipopt, rel=0.01)
+
+
+def test_infeasible_problem_is_reported_and_falls_back(model, weights):
+    """A hard 5° tilt bound from an 8° start is infeasible at first: the steps are reported as
+    failed, the LQR fallback is applied and clipped, and the run goes on."""
+    Q, R = weights
+    for backend in ("rti", "ipopt"):
+        mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend=backend, tilt_constraint="hard",
+                                                         tilt_limit_deg=5.0))
+        traj = simulate(model, mpc, InitialTilt(pitch_deg=8, duration_s=2))
+        m = metrics(traj)
+        assert m.failed_steps > 0 and m.fallback_steps == m.failed_steps
+        assert {i.fallback for i in traj.step_info if not i.success} == {"lqr"}
+        assert np.max(np.abs(traj.u)) <= 30 + 1e-9 and not traj.fell
+
+
+def test_shifted_plan_fallback_after_a_failed_solve(model, weights, monkeypatch):
+    Q, R = weights
+    mpc = build_mpc(model, Q=Q, R=R)
+    original = mpc._solve_rti
+    calls = {"n": 0}
+
+    def flaky(*args):
+        calls["n"] += 1
+        if 20 <= calls["n"] < 23:
+            return False, "injected failure", 0, None, None
+        return original(*args)
+
+    monkeypatch.setattr(mpc, "_solve_rti", flaky)
+    traj = simulate(model, mpc, InitialTilt(pitch_deg=5, duration_s=2))
+    fallbacks = [i.fallback for i in traj.step_info]
+    assert fallbacks[19:22] == ["shifted_plan"] * 3
+    assert metrics(traj).fallback_steps == 3 and not traj.fell
+
+
+def test_preview_anticipates_a_velocity_step(model, weights):
+    Q, R = weights
+    scenario = VelocityPulse(rate_rad_s=2, start_s=1.0, hold_s=2, after_s=1)
+    mpc = simulate(model, build_mpc(model, Q=Q, R=R), scenario)
+    lqr = simulate(model, LqrController(model, design_lqr(model, Q=Q, R=R, integral=True)), scenario)
+    before = mpc.t[:-1] < 0.98
+    assert np.max(np.abs(mpc.u[before])) > 0.1  # the MPC leans into the coming step
+    assert np.max(np.abs(lqr.u[lqr.t[:-1] < 0.98])) < 1e-12  # the LQR cannot know it
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="mpc.backend"):
+        MpcConfig(backend="acados")
+    with pytest.raises(ValueError, match="mpc.dt_s"):
+        MpcConfig(dt_s=0)
+    with pytest.raises(ValueError, match="two steps"):
+        MpcConfig(horizon_s=0.02, dt_s=0.02)
