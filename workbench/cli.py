@@ -170,8 +170,88 @@ def _params_and_slope(args: argparse.Namespace) -> BallbotParams:
     return params
 
 
+def _parse_at(text: str, model) -> tuple[np.ndarray, np.ndarray]:
+    valid = ", ".join(model.state_names + model.input_names)
+    x, u = model.trim().x.copy(), model.trim().u.copy()
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--at {item!r}: expected NAME=VALUE; valid names: {valid}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise UsageError(f"--at {name}: {value!r} is not a number") from None
+        if name in model.state_names:
+            x[model.index(name)] = number
+        elif name in model.input_names:
+            u[model.input_names.index(name)] = number
+        else:
+            raise UsageError(f"--at: unknown name {name!r}; valid names: {valid}")
+    return x, u
+
+
+def spatial_model_summary(params: BallbotParams, *, slope_deg: float = 0.0, at: str = "") -> dict:
+    """Linear analysis of the 3-D model at its trim or at an operating point, with coupling."""
+    import control as ct
+
+    from workbench.models.coupling import coupling_report
+    from workbench.models.spatial import spatial_model, torque_map
+
+    model = spatial_model(params, slope=math.radians(slope_deg))
+    trim = model.trim()
+    if not trim.success:
+        raise ValueError(f"no trim point: {trim.message}")
+    x, u = _parse_at(at, model) if at else (trim.x, trim.u)
+    A, B = model.linearize(x, u)
+    rank = int(np.linalg.matrix_rank(ct.ctrb(A, B)))
+    return {
+        "model": model.name,
+        "state_names": list(model.state_names),
+        "input_names": list(model.input_names),
+        "params": {name: getattr(params, name) for name in param_names()},
+        "slope_deg": slope_deg,
+        "operating_point": {"x": x.tolist(), "u": u.tolist()},
+        "E": model.mass_matrix(x).tolist(),
+        "A": A.tolist(),
+        "B": B.tolist(),
+        "eigenvalues": _pairs(np.sort_complex(np.linalg.eigvals(A))),
+        "transmission_zeros": [],  # multi-input: see the planar command for torque -> theta zeros
+        "controllable": rank == model.nx,
+        "controllability_rank": rank,
+        "torque_map": torque_map(params).tolist(),
+        "trim": {"x": trim.x.tolist(), "u": trim.u.tolist()},
+        "coupling": coupling_report(model, A, B),
+    }
+
+
+def _spatial_text(summary: dict) -> str:
+    coupling = summary["coupling"]
+    lines = [
+        f"3-D ballbot (slope {summary['slope_deg']} deg), operating point x = "
+        f"{np.round(summary['operating_point']['x'], 6).tolist()}, u = {summary['operating_point']['u']}",
+        f"states: {', '.join(summary['state_names'])}   inputs: {', '.join(summary['input_names'])} [N m]",
+        "A:", _matrix_text(summary["A"]), "B:", _matrix_text(summary["B"]),
+        "eigenvalues [rad/s]: " + ", ".join(
+            f"{re:.6f}" if abs(im) < 1e-12 else f"{re:.6f}{im:+.6f}j" for re, im in summary["eigenvalues"]),
+        f"controllable: {summary['controllable']} (rank {summary['controllability_rank']})",
+        "coupling (off-diagonal / diagonal block norms, A then B in planar-equivalent inputs):",
+        "  A: " + ", ".join(f"{k} {v:.3g}" for k, v in coupling["A"].items()),
+        "  B: " + ", ".join(f"{k} {v:.3g}" for k, v in coupling["B"].items()),
+    ]
+    return "\n".join(lines)
+
+
 def _cmd_model(args: argparse.Namespace) -> int:
     params = _params_and_slope(args)
+    if args.kind == "spatial":
+        try:
+            summary = spatial_model_summary(params, slope_deg=args.slope_deg, at=args.at or "")
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+        print(json.dumps(summary, indent=2) if args.json else _spatial_text(summary))
+        return 0
+    if args.at:
+        raise UsageError("--at: only for the spatial model")
     try:
         summary = planar_model_summary(
             params,
@@ -366,8 +446,10 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="workbench", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     model = commands.add_parser("model", help="build a model and print its linear analysis")
-    model.add_argument("kind", choices=["planar"], help="model family")
+    model.add_argument("kind", choices=["planar", "spatial"], help="model family")
     _add_model_options(model)
+    model.add_argument("--at", metavar="NAME=VALUE,...",
+                       help="spatial: linearize at this state/input (others at the trim)")
     model.add_argument("--coordinates", choices=PLANAR_COORDINATES, default="absolute")
     model.add_argument(
         "--rolling-speed", type=float, default=0.0, help="trim at this ball rate [rad/s]"

@@ -24,6 +24,8 @@ _POSITIVE = (
     "com_height",
     "gravity",
     "wheel_radius",
+    "body_yaw_inertia",
+    "wheel_zenith_deg",
 )
 
 
@@ -69,6 +71,15 @@ class BallbotParams:
     static_friction_torque : float
         Breakaway torque C_S [N m]: at rest, friction balances the active torque up to this value.
         If it is below the rolling resistance at zero speed, that value is the limit instead.
+    body_yaw_inertia : float
+        Body inertia about its own vertical axis [kg m^2] (3-D model only). Not in Table 3.2: the
+        default is a uniform 50 kg cylinder of radius 0.25 m, ½·50·0.25² = 1.5625.
+    wheel_zenith_deg : float
+        Angle between the body axis and the line from the ball centre to each omniwheel's contact
+        point [deg] (3-D model; 45° is the common choice of Rezero and Fankhauser's ballbot).
+    wheel_azimuth_deg : float
+        Azimuth of wheel 1 in the body frame, measured from the body x axis [deg]; wheels 2 and 3
+        follow at +120° and +240° (3-D model).
 
     Raises
     ------
@@ -96,6 +107,9 @@ class BallbotParams:
     rolling_resistance_f0: float = 0.0
     rolling_resistance_f2: float = 0.0
     static_friction_torque: float = 0.0
+    body_yaw_inertia: float = 1.5625
+    wheel_zenith_deg: float = 45.0
+    wheel_azimuth_deg: float = 0.0
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -108,7 +122,9 @@ class BallbotParams:
                 raise ValueError(f"BallbotParams.{field.name}: must be finite, got {value!r}")
             if field.name in _POSITIVE and value <= 0.0:
                 raise ValueError(f"BallbotParams.{field.name}: must be > 0, got {value!r}")
-            if value < 0.0:
+            if field.name == "wheel_zenith_deg" and not value < 90.0:
+                raise ValueError(f"BallbotParams.{field.name}: must be in (0, 90), got {value!r}")
+            if value < 0.0 and field.name != "wheel_azimuth_deg":
                 raise ValueError(f"BallbotParams.{field.name}: must be >= 0, got {value!r}")
             # Store floats so that the parameter vector and any hash of it are type-stable.
             object.__setattr__(self, field.name, float(value))

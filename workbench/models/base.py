@@ -77,6 +77,8 @@ class Model:
     reference_states : tuple of str
         The position and rate states that a ball-rate reference moves (θ_ref, θ̇_ref), with the
         body states held at their trim values.
+    tilt_states : tuple of str
+        The body tilt angles (fall detection watches these).
     param_names : tuple of str
         Order of the parameter vector ``p``.
     params : BallbotParams
@@ -121,6 +123,7 @@ class Model:
     input_names: tuple[str, ...]
     disturbance_names: tuple[str, ...]
     reference_states: tuple[str, str]
+    tilt_states: tuple[str, ...]
     param_names: tuple[str, ...]
     params: BallbotParams
     slope_rad: float

@@ -20,6 +20,7 @@ __all__ = [
     "MechanicalSystem",
     "euler_lagrange",
     "virtual_work_force",
+    "power_force",
     "rayleigh_force",
 ]
 
@@ -98,6 +99,19 @@ def virtual_work_force(q: ca.SX, torques_and_angles: Sequence[tuple[ca.SX, ca.SX
     force = ca.SX.zeros(q.shape[0], 1)
     for torque, angle in torques_and_angles:
         force += torque * ca.gradient(angle, q)
+    return force
+
+
+def power_force(qd: ca.SX, torques_and_rates: Sequence[tuple[ca.SX, ca.SX]]) -> ca.SX:
+    """Generalized force of torques acting through rates linear in q̇: Q = Σ τ_k ∂ω_k/∂q̇.
+
+    For rotations that are not derivatives of a coordinate (an omniwheel's spin relative to the
+    body, say), the power τ·ω = Qᵀq̇ defines the generalized force; for ω = dα/dt it equals
+    :func:`virtual_work_force`.
+    """
+    force = ca.SX.zeros(qd.shape[0], 1)
+    for torque, rate in torques_and_rates:
+        force += torque * ca.gradient(rate, qd)
     return force
 
 

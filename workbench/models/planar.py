@@ -254,6 +254,7 @@ def planar_model(
         input_names=("torque",),
         disturbance_names=("push_force",),
         reference_states=(_STATE_NAMES[coordinates][0], _STATE_NAMES[coordinates][2]),
+        tilt_states=("psi",),
         param_names=names,
         params=params,
         slope_rad=float(slope),

@@ -172,7 +172,7 @@ def _plant_period(model: Model, n_sub: int, dt_s: float) -> ca.Function:
 
 
 def _tilt_indices(model: Model) -> list[int]:
-    return [model.index(name) for name in model.state_names if name.startswith("psi") and not name.endswith("_dot")]
+    return [model.index(name) for name in model.tilt_states]
 
 
 def _finite_and_upright(model: Model, x, fall_bound):

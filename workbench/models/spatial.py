@@ -1,0 +1,223 @@
+"""3-D ballbot: ball rolling on a (sloped) floor, body with three Euler angles, three omniwheels.
+
+Coordinates q = (θx, θy, ψx, ψy, ψz) (thesis 4.4): θx, θy integrate the ball's angular velocity
+about the floor's two in-plane axes (no spin about the floor normal, no slip), ψ the body's
+Z-Y-X Euler angles (yaw ψz, then pitch ψy, then roll ψx: R = Rz(ψz) Ry(ψy) Rx(ψx)). The ball centre
+is at R_s (θy e_x' − θx e_y) with e_x' the downhill direction of the floor, which descends in +x at
+the angle γ (same convention as the planar model). So (θy, ψy) is the planar model's (θ, ψ) in the
+xz plane and (θx, ψx) its mirror image in the yz plane.
+
+Omniwheel i (i = 1, 2, 3) touches the ball at the body-frame direction
+c_i = (sin β cos α_i, sin β sin α_i, cos β) (zenith β = ``wheel_zenith_deg``, azimuths
+α_i = ``wheel_azimuth_deg`` + 120°(i − 1)). It drives along d_i = (−sin α_i, cos α_i, 0), its axle is
+a_i = d_i × c_i and its rollers slip freely along a_i. No slip along d_i gives the wheel's spin
+relative to the body, φ̇_i = −(R_s/r_w) a_i·(ω_ball − ω_body) (the planar model's relation for each
+wheel). Kinetic energy: ball (translation + rotation), body (translation of its centre of mass +
+rotation with inertia diag(J_roll, J_pitch, J_yaw) about it), each wheel's point mass m_w at
+(R_s + r_w) c_i, and each wheel's spin J_w (φ̇_i + a_i·ω_body)². The inputs are the three motor
+torques τ_i (on wheel i, reaction on the body), entering through their power τ_i φ̇_i.
+
+Friction and ball–body damping are not modelled in 3-D yet (the parameters must be zero).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from workbench.models.base import Model, bind_params, model_param_names, param_vector
+from workbench.models.friction import FrictionModel
+from workbench.models.lagrange import euler_lagrange, power_force
+from workbench.params import BallbotParams
+
+__all__ = ["spatial_model", "wheel_geometry", "torque_map", "wheel_torques", "equivalent_torques",
+           "SPATIAL_STATE_NAMES"]
+
+_Q = ("theta_x", "theta_y", "psi_x", "psi_y", "psi_z")
+SPATIAL_STATE_NAMES = _Q + tuple(f"{name}_dot" for name in _Q)
+
+
+def _rx(a):
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, ca.cos(a), -ca.sin(a)),
+                      ca.horzcat(0, ca.sin(a), ca.cos(a)))
+
+
+def _ry(a):
+    return ca.vertcat(ca.horzcat(ca.cos(a), 0, ca.sin(a)), ca.horzcat(0, 1, 0),
+                      ca.horzcat(-ca.sin(a), 0, ca.cos(a)))
+
+
+def _rz(a):
+    return ca.vertcat(ca.horzcat(ca.cos(a), -ca.sin(a), 0), ca.horzcat(ca.sin(a), ca.cos(a), 0),
+                      ca.horzcat(0, 0, 1))
+
+
+def wheel_geometry(zenith_rad, azimuth_rad, module=ca):
+    """Contact directions c_i, drive directions d_i and axles a_i (rows, body frame)."""
+    rows_c, rows_d, rows_a = [], [], []
+    for i in range(3):
+        alpha = azimuth_rad + 2 * math.pi * i / 3
+        c = [module.sin(zenith_rad) * module.cos(alpha), module.sin(zenith_rad) * module.sin(alpha),
+             module.cos(zenith_rad)]
+        d = [-module.sin(alpha), module.cos(alpha), 0 * alpha]
+        a = [d[1] * c[2] - d[2] * c[1], d[2] * c[0] - d[0] * c[2], d[0] * c[1] - d[1] * c[0]]
+        rows_c.append(c)
+        rows_d.append(d)
+        rows_a.append(a)
+    return rows_c, rows_d, rows_a
+
+
+def torque_map(params: BallbotParams) -> np.ndarray:
+    """M with (u_yz, u_xz, u_yaw) = M τ for the three wheel torques τ [N m].
+
+    u_xz and u_yz are the planar-equivalent ball–body torques of the xz and yz planes (the planar
+    model's input, about the body y and x axes), u_yaw the torque on the body about its vertical
+    axis. From the power balance Σ τ_i φ̇_i = T·(ω_ball − ω_body) with φ̇ = −(R_s/r_w) A ω_rel:
+    T = −(R_s/r_w) Aᵀ τ, and (u_yz, u_xz, u_yaw) = (T_x, T_y, −T_z). Valid at upright; at a tilt
+    the body axes differ from the world's.
+    """
+    _, _, axles = wheel_geometry(math.radians(params.wheel_zenith_deg),
+                                 math.radians(params.wheel_azimuth_deg), np)
+    A = np.array(axles, dtype=float)
+    T = -(params.ball_radius / params.wheel_radius) * A.T
+    return np.diag([1.0, 1.0, -1.0]) @ T
+
+
+def equivalent_torques(params: BallbotParams, wheel: np.ndarray) -> np.ndarray:
+    """(u_yz, u_xz, u_yaw) of wheel torques (see :func:`torque_map`)."""
+    return torque_map(params) @ np.asarray(wheel, float)
+
+
+def wheel_torques(params: BallbotParams, equivalent: np.ndarray) -> np.ndarray:
+    """Wheel torques that produce the planar-equivalent torques (u_yz, u_xz, u_yaw)."""
+    return np.linalg.solve(torque_map(params), np.asarray(equivalent, float))
+
+
+def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) -> Model:
+    """Build the 3-D ballbot model (10 states, three wheel torques).
+
+    Parameters
+    ----------
+    params : BallbotParams, optional
+    slope : float
+        Floor slope γ [rad], floor descending in +x.
+
+    Returns
+    -------
+    Model
+        ``state_names`` :data:`SPATIAL_STATE_NAMES`, ``input_names``
+        ("torque_1", "torque_2", "torque_3") — motor torques on the wheels [N m];
+        ``disturbance_names`` ("push_force", "push_force_y") — horizontal force on the body's
+        centre of mass along x and y [N].
+
+    Raises
+    ------
+    ValueError
+        If friction or damping parameters are non-zero (not modelled in 3-D yet).
+    """
+    params = BallbotParams() if params is None else params
+    for name in ("ball_body_damping", "rolling_resistance_f0", "rolling_resistance_f2",
+                 "static_friction_torque"):
+        if getattr(params, name) != 0:
+            raise ValueError(f"{name}: friction and damping are not modelled in the spatial model yet "
+                             "(must be 0)")
+    if not np.isfinite(slope):
+        raise ValueError(f"slope: must be finite, got {slope!r}")
+    names = model_param_names()
+    p = ca.SX.sym("p", len(names))
+    P = {name: p[i] for i, name in enumerate(names)}
+    q = ca.SX.sym("q", 5)
+    qd = ca.SX.sym("qd", 5)
+    u = ca.SX.sym("u", 3)
+    w = ca.SX.sym("w", 2)
+    th_x, th_y, ps_x, ps_y, ps_z = (q[i] for i in range(5))
+    Rs, L, g, gamma, rw = P["ball_radius"], P["com_height"], P["gravity"], P["slope"], P["wheel_radius"]
+
+    def rate(expr):
+        return ca.jtimes(expr, q, qd)
+
+    e_down = ca.vertcat(ca.cos(gamma), 0, -ca.sin(gamma))  # floor's downhill direction
+    e_y = ca.vertcat(0, 1, 0)
+    ball = Rs * (th_y * e_down - th_x * e_y)
+    omega_ball = rate(th_x) * e_down + rate(th_y) * e_y  # world frame, no spin about the normal
+    R = _rz(ps_z) @ _ry(ps_y) @ _rx(ps_x)
+    # Body angular velocity in body coordinates for Z-Y-X Euler angles.
+    omega_body = ca.vertcat(
+        rate(ps_x) - ca.sin(ps_y) * rate(ps_z),
+        ca.cos(ps_x) * rate(ps_y) + ca.sin(ps_x) * ca.cos(ps_y) * rate(ps_z),
+        -ca.sin(ps_x) * rate(ps_y) + ca.cos(ps_x) * ca.cos(ps_y) * rate(ps_z),
+    )
+    body = ball + R @ ca.vertcat(0, 0, L)
+    omega_rel = R.T @ omega_ball - omega_body  # ball relative to body, body frame
+    contacts, _, axles = wheel_geometry(P["wheel_zenith_deg"] * math.pi / 180,
+                                        P["wheel_azimuth_deg"] * math.pi / 180)
+
+    def translational(mass, position):
+        v = rate(position)
+        return 0.5 * mass * ca.dot(v, v)
+
+    inertia = ca.diag(ca.vertcat(P["body_roll_inertia"], P["body_pitch_inertia"], P["body_yaw_inertia"]))
+    kinetic = (translational(P["ball_mass"], ball) + 0.5 * P["ball_inertia"] * ca.dot(omega_ball, omega_ball)
+               + translational(P["body_mass"], body) + 0.5 * ca.bilin(inertia, omega_body, omega_body))
+    potential = g * (P["ball_mass"] * ball[2] + P["body_mass"] * body[2])
+    forces = []
+    for i in range(3):
+        c = ca.vertcat(*contacts[i])
+        a = ca.vertcat(*axles[i])
+        spin = -(Rs / rw) * ca.dot(a, omega_rel)  # wheel relative to body [rad/s]
+        wheel_centre = ball + R @ ((Rs + rw) * c)
+        kinetic += translational(P["wheel_mass"], wheel_centre)
+        kinetic += 0.5 * P["wheel_inertia"] * (spin + ca.dot(a, omega_body)) ** 2
+        potential += g * P["wheel_mass"] * wheel_centre[2]
+        forces.append((u[i], spin))
+    force = power_force(qd, forces) + w[0] * ca.jacobian(body[0], q).T + w[1] * ca.jacobian(body[1], q).T
+    system = euler_lagrange(q, qd, kinetic, potential, force)
+    x = ca.vertcat(q, qd)
+    qdd = system.accelerations()
+    xdot = ca.vertcat(qd, qdd)
+    xdot0 = ca.substitute(xdot, w, ca.DM.zeros(2))
+    f_p = ca.Function("f_p", [x, u, p], [xdot0], ["x", "u", "p"], ["xdot"])
+    f_w_p = ca.Function("f_w_p", [x, u, w, p], [xdot], ["x", "u", "w", "p"], ["xdot"])
+    jacobian_p = ca.Function("jacobian_p", [x, u, p], [ca.jacobian(xdot0, x), ca.jacobian(xdot0, u)],
+                             ["x", "u", "p"], ["A", "B"])
+    energy_p = ca.Function("energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"], ["T", "U"])
+    mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
+    zero = ca.Function("friction_torque_p", [x, u, p], [ca.SX(0)], ["x", "u", "p"], ["torque"])
+    # Trim unknowns z = (psi_x, psi_y, tau_1, tau_2, tau_3) rolling along x at rate w_roll.
+    z = ca.SX.sym("z", 5)
+    w_roll = ca.SX.sym("w_roll")
+    x_trim = ca.vertcat(0, 0, z[0], z[1], 0, 0, w_roll, 0, 0, 0)
+    trim_map_p = ca.Function("trim_map_p", [z, w_roll, p], [x_trim, z[2:]], ["z", "w", "p"], ["x", "u"])
+    residual = f_p(x_trim, z[2:], p)[5:]
+    trim_solver = ca.rootfinder("trim_solver", "newton",
+                                ca.Function("trim_equations", [z, ca.vertcat(w_roll, p)], [residual]),
+                                {"error_on_fail": True, "abstol": 1e-12, "max_iter": 50})
+    p_value = param_vector(params, slope)
+    return Model(
+        name="spatial",
+        state_names=SPATIAL_STATE_NAMES,
+        input_names=("torque_1", "torque_2", "torque_3"),
+        disturbance_names=("push_force", "push_force_y"),
+        reference_states=("theta_y", "theta_y_dot"),
+        tilt_states=("psi_x", "psi_y"),
+        param_names=names,
+        params=params,
+        slope_rad=float(slope),
+        friction=FrictionModel("none"),
+        p=p_value,
+        f=bind_params(f_p, p_value),
+        f_p=f_p,
+        f_w_p=f_w_p,
+        f_smooth_p=f_p,
+        f_rolling_p=f_p,
+        jacobian_p=jacobian_p,
+        energy_p=energy_p,
+        mass_matrix_p=mass_matrix_p,
+        friction_torque_p=zero,
+        rolling_friction_torque_p=zero,
+        rolling_direction=np.array([0.0, 1.0, 0.0, 0.0, 0.0]),
+        trim_map_p=trim_map_p,
+        trim_solver=trim_solver,
+    )
