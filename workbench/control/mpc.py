@@ -47,6 +47,7 @@ from workbench.control.feedback import reference_matrix
 from workbench.control.lqr import LqrDesign, design_lqr
 from workbench.control.protocol import StepInfo
 from workbench.models.base import Model, TrimPoint
+from workbench.sim.jit import function_options, register_cache
 
 __all__ = ["MpcConfig", "MpcController", "build_mpc", "MPC_BACKENDS"]
 
@@ -114,13 +115,11 @@ class MpcConfig:
 # ----------------------------------------------------------------------------------------------
 # Compiled pieces, built once per model structure and horizon (parameters are inputs).
 
-_CACHE: dict = {}
+_CACHE: dict = register_cache({})
 
 
 def _jit_options() -> dict:
-    from workbench.sim.closed_loop import _function_options
-
-    return _function_options("auto")
+    return function_options("auto")
 
 
 def _stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:

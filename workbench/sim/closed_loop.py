@@ -13,9 +13,7 @@ Python loop over controller periods with the plant periods still compiled.
 
 from __future__ import annotations
 
-import functools
 import math
-import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -25,11 +23,11 @@ import numpy as np
 
 from workbench.control.protocol import CompiledLaw, Controller, StepInfo
 from workbench.models.base import Model
+from workbench.sim.jit import COMPILE_MODES, function_options, register_cache
 from workbench.sim.scenarios import Scenario, ScenarioSignals
 
 __all__ = ["SimOptions", "Trajectory", "simulate", "simulate_batch", "COMPILE_MODES"]
 
-COMPILE_MODES = ("auto", "jit", "none")
 
 
 @dataclass(frozen=True)
@@ -131,21 +129,6 @@ def _substeps(controller_dt: float, dt_s: float) -> int:
             f"controller period {controller_dt} s is not a whole multiple of sim.dt_s {dt_s} s"
         )
     return n
-
-
-@functools.lru_cache(maxsize=1)
-def _have_compiler() -> bool:
-    return shutil.which("gcc") is not None or shutil.which("cc") is not None
-
-
-def _function_options(compile_mode: str) -> dict:
-    if compile_mode == "jit" or (compile_mode == "auto" and _have_compiler()):
-        return {
-            "jit": True,
-            "compiler": "shell",
-            "jit_options": {"flags": ["-O2"], "verbose": False},
-        }
-    return {}
 
 
 def _plant_period(model: Model, n_sub: int, dt_s: float) -> ca.Function:
@@ -344,7 +327,7 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
 # Compiled loops are expensive to build (C compilation) and pure functions of their key, so they
 # are memoized per process. Entries hold the model's dynamics Function so that an id() reused by a
 # new object can never hit a stale entry.
-_LOOPS: dict = {}
+_LOOPS: dict = register_cache({})
 
 
 def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
@@ -379,7 +362,7 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
             loop = loop.map(n_cases, "thread", options.batch_threads) if options.batch_threads > 1 \
                 else loop.map(n_cases, "serial")
         args = [ca.MX.sym(loop.name_in(i), loop.sparsity_in(i)) for i in range(loop.n_in())]
-        fn = ca.Function("closed_loop", args, loop(*args), _function_options(options.compile))
+        fn = ca.Function("closed_loop", args, loop(*args), function_options(options.compile))
         if len(_LOOPS) > 64:
             _LOOPS.clear()
         entry = (model.f_w_p, fn)
@@ -434,7 +417,7 @@ def _simulate_python(model, controller, scenario, options):
     )
 
 
-_PLANTS: dict = {}
+_PLANTS: dict = register_cache({})
 
 
 def _cached_plant(model: Model, n_sub: int, dt_s: float) -> ca.Function:
