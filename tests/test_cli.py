@@ -61,6 +61,8 @@ def test_text_output(capsys):
         (["--set", "com_height=-1"], "com_height"),
         (["--slope-deg", "95"], "--slope-deg"),
         (["--set", "com_height=0.1", "--slope-deg", "60"], "trim"),
+        (["--rolling-speed", "nan"], "--rolling-speed"),
+        (["--set", "static_friction_torque=1", "--friction", "none"], "mode 'none'"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
@@ -115,6 +117,8 @@ def test_lqr_explicit_weights_and_discrete(capsys):
         (["--bryson", "pitch_deg=-3"], "pitch_deg"),
         (["--q-diag", "1", "1", "1", "1"], "--r-diag"),
         (["--q-diag", "1", "1", "--r-diag", "1"], "Q: expected shape"),
+        (["--bryson", "pitch_deg=3", "--r-diag", "1"], "--r-diag goes with --q-diag"),
+        (["--tune", "--r-diag", "1"], "--r-diag goes with --q-diag"),
     ],
 )
 def test_lqr_bad_input(capsys, argv, needle):

@@ -243,6 +243,8 @@ def _spatial_text(summary: dict) -> str:
 
 def _cmd_model(args: argparse.Namespace) -> int:
     params = _params_and_slope(args)
+    if not math.isfinite(args.rolling_speed):
+        raise UsageError(f"--rolling-speed: must be finite, got {args.rolling_speed}")
     if args.kind == "spatial":
         try:
             summary = spatial_model_summary(params, slope_deg=args.slope_deg, at=args.at or "")
@@ -336,9 +338,13 @@ def _cmd_lqr(args: argparse.Namespace) -> int:
     try:
         requirements = Requirements(torque_limit_Nm=args.torque_limit,
                                     min_decay_rate_rad_s=args.min_decay_rate)
+        if not math.isfinite(args.torque_limit):
+            raise ValueError(f"--torque-limit: must be finite, got {args.torque_limit}")
     except ValueError as err:
         raise UsageError(str(err)) from None
     tuned = None
+    if args.r_diag is not None and args.q_diag is None:
+        raise UsageError("--r-diag goes with --q-diag (not with --bryson or --tune)")
     try:
         if args.tune:
             result = tune_lqr(model, requirements, SearchSpace(torque_Nm=args.torque_limit),
@@ -375,7 +381,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from workbench.study.cases import expand
 
     config = _load(args.study)
-    print(f"{args.study}: valid study {config.name!r} with {len(expand(config))} cases, "
+    try:
+        cases = expand(config)
+    except ValueError as err:
+        raise UsageError(f"{args.study}: {str(err).splitlines()[0]}") from None
+    print(f"{args.study}: valid study {config.name!r} with {len(cases)} cases, "
           f"{len(config.limits)} limits")
     return 0
 
@@ -392,6 +402,8 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     from workbench.study.runner import estimate_seconds, run_study
 
     config = _load(args.study)
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     workers = args.workers if args.workers is not None else config.execution.workers
     if args.dry_run:
         cases = expand(config) if run_cases else []

@@ -41,12 +41,50 @@ def test_unconstrained_first_move_equals_discrete_lqr(model, weights, backend):
 
 
 def test_torque_never_exceeds_the_limit(model, weights):
+    """The plan itself respects the bound (the final clip is only a safety net): every accepted
+    QP answer is checked for feasibility, and the plan the controller keeps is inside it."""
     Q, R = weights
     mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(torque_limit_Nm=20.0))
-    for scenario in (InitialTilt(pitch_deg=12, duration_s=4), VelocityPulse(rate_rad_s=5, hold_s=3, after_s=2)):
+    for scenario, reaches in ((InitialTilt(pitch_deg=12, duration_s=4), True),
+                              (VelocityPulse(rate_rad_s=5, hold_s=3, after_s=2), False)):
         traj = simulate(model, mpc, scenario)
         assert np.max(np.abs(traj.u_cmd)) <= 20.0 + 1e-9
+        if reaches:
+            assert np.max(np.abs(traj.u_cmd)) > 19.9  # the limit is really reached
         assert metrics(traj).failed_steps == 0
+        assert np.max(np.abs(mpc._U)) <= 20.0 + 1e-6
+
+
+def test_torque_rate_limit_is_respected(model, weights):
+    Q, R = weights
+    rate = 200.0  # N m/s: at 20 ms steps, at most 4 N m change per step
+    mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(torque_rate_limit_Nm_s=rate))
+    traj = simulate(model, mpc, InitialTilt(pitch_deg=8, duration_s=3))
+    assert metrics(traj).failed_steps == 0 and not traj.fell
+    du = np.diff(np.concatenate([[0.0], traj.u[:, 0]]))
+    assert np.max(np.abs(du)) <= rate * 0.02 + 1e-6
+    free = simulate(model, build_mpc(model, Q=Q, R=R), InitialTilt(pitch_deg=8, duration_s=3))
+    assert np.max(np.abs(np.diff(free.u[:, 0]))) > rate * 0.02  # the bound is active
+
+
+def test_more_sqp_iterations_do_not_change_the_converged_answer(model, weights):
+    Q, R = weights
+    scenario = InitialTilt(pitch_deg=10, duration_s=1)
+    one = simulate(model, build_mpc(model, Q=Q, R=R), scenario)
+    three = simulate(model, build_mpc(model, Q=Q, R=R, config=MpcConfig(sqp_iterations=3)), scenario)
+    assert all(i.iterations == 3 for i in three.step_info)
+    np.testing.assert_allclose(one.u, three.u, atol=0.05)
+
+
+def test_prediction_model_knows_the_slope():
+    """On a 5° slope the MPC (designed and predicting on the slope) holds the leaning trim:
+    u = −(M_s + M_b) g R_s sin γ (hand derivation, as for the planar trim)."""
+    sloped = planar_model(slope=math.radians(5))
+    Q, R = bryson_weights(sloped, SOFT, integral=True)
+    traj = simulate(sloped, build_mpc(sloped, Q=Q, R=R), InitialTilt(pitch_deg=2, duration_s=15))
+    assert not traj.fell
+    # The soft design's integral settles over tens of seconds; 0.2 % is its residue at 15 s.
+    assert traj.u[-1, 0] == pytest.approx(-52.5 * 9.81 * 0.16 * math.sin(math.radians(5)), rel=2e-3)
 
 
 def test_mpc_recovers_where_saturated_lqr_falls(model):

@@ -234,3 +234,23 @@ def test_bad_sim_options():
         SimOptions(compile="gpu")
     with pytest.raises(ValueError, match="whole multiple"):
         simulate(planar_model(), lqr_controller(planar_model()), InitialTilt(), SimOptions(dt_s=3e-3))
+
+
+def test_initial_tilt_is_the_same_physical_start_in_both_coordinates():
+    class Zero:
+        dt_s = 0.01
+
+        def reset(self, x0):
+            pass
+
+        def step(self, t, x, ref):
+            return np.zeros(1), StepInfo()
+
+    absolute = planar_model()
+    relative = planar_model(coordinates="relative")
+    scenario = InitialTilt(pitch_deg=3.0, duration_s=0.5)
+    a = simulate(absolute, Zero(), scenario)
+    r = simulate(relative, Zero(), scenario)
+    np.testing.assert_allclose(r.state("psi"), a.state("psi"), atol=1e-10)
+    np.testing.assert_allclose(r.state("phi") + r.state("psi"), a.state("theta"), atol=1e-10)
+    assert a.state("theta")[0] == 0.0

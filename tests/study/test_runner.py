@@ -79,6 +79,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_table(write_study, tmp_path
     assert main(["run", str(path), "--out", str(reference), "--quiet"]) == 0
     killed = tmp_path / "killed"
     chunks = killed / "small" / "chunks"
+    kills = 0
     for attempt in range(3):  # kill at a different moment each time
         proc = subprocess.Popen([sys.executable, "-m", "workbench.cli", "run", str(path), "--out",
                                  str(killed), "--quiet"], cwd=REPO, stdout=subprocess.DEVNULL,
@@ -92,6 +93,8 @@ def test_sigkill_then_resume_gives_the_uninterrupted_table(write_study, tmp_path
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
+        kills += proc.returncode == -signal.SIGKILL
+    assert kills >= 1  # the test is about killed runs: at least one must really have been killed
     assert main(["run", str(path), "--out", str(killed), "--quiet"]) == 0
     pd.testing.assert_frame_equal(_cases(reference / "small" / "cases.csv"), _cases(killed / "small" / "cases.csv"))
     assert not list(chunks.glob(".*.tmp")) and not list(chunks.glob(".traj.*"))
@@ -124,3 +127,27 @@ def test_dry_run_prints_count_and_estimate(write_study, capsys, tmp_path):
 def test_store_refuses_names_outside_results(tmp_path):
     with pytest.raises(ValueError, match="outside"):
         ResultStore(tmp_path, "../escape")
+
+
+def test_changed_study_is_not_resumed_into_a_mixed_table(write_study, tmp_path):
+    first = load_study(write_study(SMALL_STUDY))
+    run_study(first, tmp_path / "a", progress=False)
+    changed_text = SMALL_STUDY.replace("grid: {model.params.body_mass: [40, 60, 80]}", "grid: {model.params.body_pitch_inertia: [10, 14]}")
+    changed = load_study(write_study(changed_text, "changed.yaml"))
+    summary = run_study(changed, tmp_path / "a", progress=False)
+    assert summary.resumed == 0
+    run_study(changed, tmp_path / "b", progress=False)
+    pd.testing.assert_frame_equal(_cases(tmp_path / "a" / "small" / "cases.csv"),
+                                  _cases(tmp_path / "b" / "small" / "cases.csv"))
+
+
+def test_limits_command_keeps_the_case_record(write_study, tmp_path, capsys):
+    import json
+
+    text = SMALL_STUDY + "limits:\n  - {parameter: model.params.com_height, range: [0.3, 3.0], criterion: linear_stable, gain: fixed, scan_points: 5}\n"
+    path = write_study(text)
+    assert main(["run", str(path), "--out", str(tmp_path), "--quiet"]) == 0
+    assert main(["limits", str(path), "--out", str(tmp_path), "--quiet"]) == 0
+    manifest = json.loads((tmp_path / "small" / "manifest.json").read_text())
+    assert manifest["cases"] == 24 and "limits_run" in manifest
+    assert len(json.loads((tmp_path / "small" / "limits.json").read_text())) == 2

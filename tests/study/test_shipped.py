@@ -23,3 +23,14 @@ def test_shipped_study_validates_and_runs(path, tmp_path, capsys):
     table = pd.read_csv(folder / "cases.csv")
     assert len(table) > 0 and (table["error"].isna()).all()
     assert (folder / "report.md").exists()
+
+
+def test_lqr_vs_mpc_finds_each_controllers_largest_recoverable_tilt(tmp_path, capsys):
+    import json
+
+    path = next(p for p in STUDIES if p.stem == "lqr_vs_mpc")
+    assert main(["limits", str(path), "--out", str(tmp_path), "--quiet"]) == 0
+    limits = {d["controller"]: d for d in json.loads((tmp_path / "lqr_vs_mpc" / "limits.json").read_text())}
+    assert limits["lqr"]["status"] == limits["mpc"]["status"] == "found"
+    # Planning with the 30 N m limit buys several degrees of recoverable tilt over clipping.
+    assert limits["mpc"]["value"] > limits["lqr"]["value"] + 3.0

@@ -116,6 +116,9 @@ class MpcConfig:
 # Compiled pieces, built once per model structure and horizon (parameters are inputs).
 
 _CACHE: dict = register_cache({})
+# A small quadratic term on the tilt slack keeps the QP strictly convex; 1 per rad² is negligible
+# next to the exact penalty ρ = 1e4 per rad, and (unlike 1e-6) leaves DAQP well conditioned.
+_SLACK_CURVATURE = 1.0
 
 
 def _jit_options() -> dict:
@@ -206,7 +209,7 @@ def _ipopt_solver(F: ca.Function, N: int, n: int, nu: int, cfg: MpcConfig, tilt_
     R = ca.SX.sym("R", nu, nu)
     P = ca.SX.sym("P", n, n)
     lim = math.radians(cfg.tilt_limit_deg)
-    J = cfg.tilt_penalty * s + 1e-6 * s**2
+    J = cfg.tilt_penalty * s + _SLACK_CURVATURE * s**2
     g, lbg, ubg = [X[:, 0] - x0], [0.0] * n, [0.0] * n
     for k in range(N):
         e = X[:, k] - XR[:, k]
@@ -242,6 +245,34 @@ def _blas_controller():
     from threadpoolctl import ThreadpoolController
 
     return ThreadpoolController()
+
+
+def _kkt_problem(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol: float = 1e-6) -> str:
+    """Why (w, λ) is not a KKT point of the QP, or "" if it is (CasADi's sign convention:
+    H w + g + Aᵀλ_a + λ_x = 0, λ > 0 on active upper bounds, λ < 0 on active lower bounds).
+
+    Buffered calls carry no solver status, so the answer itself is checked. DAQP is a dual
+    active-set method: its iterates stay dual feasible and it stops once the primal is feasible,
+    so an iterate that stopped early shows up as primal infeasibility here. Complementarity is
+    checked on the variable bounds only: on the pair of soft-tilt rows of one stage DAQP may
+    return degenerate multipliers that cancel (+ρ on one, −ρ on the other) at an optimal primal.
+    """
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(lam_a)) and np.all(np.isfinite(lam_x))):
+        return "non-finite solution"
+    Aw = A @ w
+    # Rows (soft-tilt bounds in rad, rate bounds in N m) are accepted to 1e-3: DAQP's own
+    # stopping test is scaled and leaves up to ~5e-4 there; the torque bounds are exact.
+    row_tol = 1e-3
+    if (np.any(w < lbx - tol) or np.any(w > ubx + tol) or np.any(Aw < lba - row_tol)
+            or np.any(Aw > uba + row_tol)):
+        return "infeasible answer"
+    scale = 1.0 + np.max(np.abs(g))
+    if np.max(np.abs(H @ w + g + A.T @ lam_a + lam_x)) > tol * scale:
+        return "not stationary"
+    slack = 1e-5 * scale
+    if np.any((lam_x > slack) & (w < ubx - 1e-5)) or np.any((lam_x < -slack) & (w > lbx + 1e-5)):
+        return "complementarity violated"
+    return ""
 
 
 class _BufferedCall:
@@ -418,7 +449,7 @@ class MpcController:
             M = N * nu
             Hs = np.zeros((M + 1, M + 1))
             Hs[:M, :M] = 2 * H
-            Hs[M, M] = 2e-6
+            Hs[M, M] = 2 * _SLACK_CURVATURE
             gs = np.concatenate([2 * g, [self.config.tilt_penalty]])
             psi_rows = G[self._tilt :: n]
             psi_nom = (X[self._tilt, 1:] + c[self._tilt])
@@ -439,17 +470,10 @@ class MpcController:
                 uba = np.concatenate([uba, step - du_nom])
             lbx = np.concatenate([-lim - u_flat, [0.0]])
             ubx = np.concatenate([lim - u_flat, [np.inf if self._soft else 0.0]])
-            w, _, _, _ = self._qp(Hs, gs, A, lba, uba, lbx, ubx)
-            w = w.copy()
-            # Buffered calls carry no solver stats, so the answer is checked directly: finite and
-            # primal feasible (bounds and constraint rows) to 1e-6.
-            if not np.all(np.isfinite(w)):
-                return False, "qp: non-finite solution", 0, None, None
-            Aw = A @ w
-            tol = 1e-6
-            if (np.any(w < lbx - tol) or np.any(w > ubx + tol) or np.any(Aw < lba - tol)
-                    or np.any(Aw > uba + tol)):
-                return False, "qp: infeasible answer", 0, None, None
+            w, _, lam_a, lam_x = (r.copy() for r in self._qp(Hs, gs, A, lba, uba, lbx, ubx))
+            problem = _kkt_problem(Hs, gs, A, lba, uba, lbx, ubx, w, lam_a, lam_x)
+            if problem:
+                return False, f"qp: {problem}", 0, None, None
             du = w[:-1].reshape(nu, N, order="F")
             U = U + du
             dX = c + (G @ w[:-1]).reshape(n, N, order="F")
@@ -528,8 +552,10 @@ def build_mpc(
     N, n, nu = cfg.steps, design.A.shape[0], model.nu
     rate = cfg.torque_rate_limit_Nm_s is not None
     # Compiled pieces depend on the structure only; weights, gains and parameters are inputs.
-    key = (id(model.f_smooth_p), cfg.dt_s, N, integral, design.C_int.tobytes(), cfg.backend, rate,
-           cfg.tilt_limit_deg, cfg.tilt_penalty, cfg.torque_rate_limit_Nm_s)
+    key = (id(model.f_smooth_p), cfg.dt_s, N, integral, design.C_int.tobytes(), cfg.backend, rate)
+    if cfg.backend == "ipopt":
+        # IPOPT's NLP has the bounds and the penalty built in; the RTI QP takes them at run time.
+        key += (cfg.tilt_limit_deg, cfg.tilt_penalty, cfg.torque_rate_limit_Nm_s)
     entry = _CACHE.get(key)
     if entry is None or entry[0] is not model.f_smooth_p:
         F = _stage_function(model, cfg.dt_s, integral, design.C_int)

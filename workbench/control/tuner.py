@@ -152,7 +152,12 @@ def _step_results(req: Requirements, step_metrics) -> list[RequirementResult]:
     settles = [m.settling_time_s for _, m in step_metrics]
     lo, hi = req.settling_window_s
     width = max(hi - lo, 1.0)
-    distance = max((lo - s) if s < lo else (s - hi) if s > hi else 0.0 for s in settles)
+
+    def outside(s: float) -> float:
+        return (lo - s) if s < lo else (s - hi) if s > hi else 0.0
+
+    worst = max(settles, key=outside)
+    distance = outside(worst)
     peak = max(m.peak_torque_Nm for _, m in step_metrics)
     sat = max(m.saturated_fraction for _, m in step_metrics)
     finite = [s for s in settles if math.isfinite(s)]
@@ -165,9 +170,9 @@ def _step_results(req: Requirements, step_metrics) -> list[RequirementResult]:
                           overshoot <= req.max_pitch_overshoot_deg,
                           _log_excess(overshoot, req.max_pitch_overshoot_deg), "deg",
                           "worst velocity step"),
-        RequirementResult("settling_time", distance, f"in [{lo:g}, {hi:g}] s", distance <= 0,
-                          2.0 if math.isinf(distance) else max(0.0, distance) / width, "s outside",
-                          f"settling times {settle_range}"),
+        RequirementResult("settling_time", worst, f"in [{lo:g}, {hi:g}] s", distance <= 0,
+                          2.0 if math.isinf(distance) else max(0.0, distance) / width, "s",
+                          f"worst step; settling times {settle_range}"),
         RequirementResult("peak_torque", peak, f"<= {req.torque_limit_Nm:g} N m",
                           peak <= req.torque_limit_Nm * (1 + 1e-9),
                           _log_excess(peak, req.torque_limit_Nm), "N m",

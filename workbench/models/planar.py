@@ -107,6 +107,11 @@ def planar_model(
     if not np.isfinite(slope):
         raise ValueError(f"slope: must be finite, got {slope!r}")
     friction_model = friction if isinstance(friction, FrictionModel) else FrictionModel(friction)
+    if friction_model.mode == "none" and has_friction(params):
+        raise ValueError(
+            "friction: mode 'none' drops the friction terms, but the parameters have friction "
+            "coefficients; use 'stick_slip', 'smooth' or 'auto', or set them to 0"
+        )
     friction_model = friction_model.resolved(has_friction(params))
 
     names = model_param_names()

@@ -25,6 +25,7 @@ __all__ = [
     "StartOnSlope",
     "SCENARIO_KINDS",
     "scenario_from_dict",
+    "tilted",
 ]
 
 
@@ -90,6 +91,22 @@ def _signals(scenario, model, dt, duration, rate=None, x0=None, push=None, slope
     )
 
 
+def tilted(model: Model, x: np.ndarray, tilt_rad: float) -> np.ndarray:
+    """The state with the body tilted by ``tilt_rad`` (first tilt state) and the ball where it was.
+
+    In relative coordinates (φ = θ − ψ) tilting the body alone changes φ too; the absolute ball
+    angle θ = d·q (d = ``model.rolling_direction``) is kept.
+    """
+    out = np.array(x, dtype=float)
+    nq = model.nx // 2
+    tilt = model.index(model.tilt_states[0])
+    ball = model.index(model.reference_states[0])
+    d = model.rolling_direction
+    out[tilt] += tilt_rad
+    out[ball] -= d[tilt] * tilt_rad / d[ball] if tilt < nq else 0.0
+    return out
+
+
 @dataclass(frozen=True)
 class InitialTilt:
     """Recover from an initial body tilt, no reference motion (thesis 4.2.4, 5.4: 3°).
@@ -109,9 +126,8 @@ class InitialTilt:
         return f"initial_tilt_{self.pitch_deg:g}deg"
 
     def signals(self, model: Model, dt_control_s: float, x_trim: np.ndarray) -> ScenarioSignals:
-        x0 = np.array(x_trim, dtype=float)
-        x0[model.index("psi")] += math.radians(self.pitch_deg)
-        return _signals(self, model, dt_control_s, self.duration_s, x0=x0)
+        return _signals(self, model, dt_control_s, self.duration_s,
+                        x0=tilted(model, x_trim, math.radians(self.pitch_deg)))
 
 
 @dataclass(frozen=True)

@@ -66,19 +66,18 @@ class ControllerBuild:
 
 def weights(model: Model, spec: dict) -> tuple[np.ndarray, np.ndarray]:
     """Q, R of an ``lqr`` or ``nmpc`` spec: explicit diagonals or Bryson maxima."""
-    if spec.get("q_diag") is not None:
+    if spec["q_diag"] is not None:
         return np.diag(spec["q_diag"]), np.diag(spec["r_diag"])
-    bryson = BrysonSpec(**(spec.get("bryson") or {})).maxima()
-    return bryson_weights(model, bryson, integral=spec.get("integral", True))
+    bryson = BrysonSpec(**(spec["bryson"] or {})).maxima()
+    return bryson_weights(model, bryson, integral=spec["integral"])
 
 
 def lqr_design(model: Model, spec: dict, torque_limit_Nm: float) -> LqrDesign:
     """The LQR design a ``kind: lqr`` or ``kind: lqr_tuned`` spec describes at this model."""
     kind = spec["kind"]
     if kind == "lqr":
-        integral = spec.get("integral", True)
         Q, R = weights(model, spec)
-        return design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=spec.get("discrete_hz"))
+        return design_lqr(model, Q=Q, R=R, integral=spec["integral"], discrete_hz=spec["discrete_hz"])
     if kind == "lqr_tuned":
         tuned = TunedLqrSpec(**{k: v for k, v in spec.items() if k != "name"})
         limit = torque_limit_Nm
@@ -106,7 +105,7 @@ def design_controller(model: Model, spec: dict, torque_limit_Nm: float = 30.0) -
         info = {"cl_max_real_pole": float(np.max(mpc.design.poles_s.real)), "gain": ""}
         return ControllerBuild(mpc, None, info)
     design = lqr_design(model, spec, torque_limit_Nm)
-    controller = LqrController(model, design, spec.get("sample_hz", 100.0))
+    controller = LqrController(model, design, spec["sample_hz"])
     info = {
         "cl_max_real_pole": float(np.max(design.poles_s.real)),
         "gain": " ".join(f"{v:.6g}" for v in design.K.ravel()),
@@ -116,6 +115,7 @@ def design_controller(model: Model, spec: dict, torque_limit_Nm: float = 30.0) -
 
 def requirements_for(spec: dict, torque_limit_Nm: float):
     """The requirement set a controller is judged by (its own for lqr_tuned, else the defaults)."""
-    req = spec.get("requirements")
-    return RequirementsSpec(**(req or {})).requirements(torque_limit_Nm)
+    # Only a tuned LQR carries its own requirements; others are judged by the thesis's.
+    own = spec["requirements"] if spec["kind"] == "lqr_tuned" else {}
+    return RequirementsSpec(**own).requirements(torque_limit_Nm)
 

@@ -67,6 +67,9 @@ def expand(config: StudyConfig) -> list[Case]:
     return cases
 
 
+_WEIGHT_KEYS = ("name", "bryson", "q_diag", "r_diag", "requirements", "search")
+
+
 def group_key(case: Case) -> str:
     """Cases with equal keys can share one compiled, vectorized loop."""
     model = case.resolved["model"]
@@ -77,8 +80,8 @@ def group_key(case: Case) -> str:
     ctrl = case.resolved["controller"]
     key = {
         "model": [model["kind"], friction, model["coordinates"], model["torque_limit_Nm"]],
-        "controller": [ctrl["kind"], ctrl.get("sample_hz"), ctrl.get("integral", True),
-                       ctrl.get("dt_s"), ctrl.get("horizon_s"), ctrl.get("backend")],
+        # Everything but the weights fixes a controller's compiled structure.
+        "controller": {k: v for k, v in ctrl.items() if k not in _WEIGHT_KEYS},
         "scenario": case.resolved["scenario"],
         "sim": case.resolved["sim"],
     }

@@ -72,7 +72,10 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
         options = dataclasses.replace(sim_options(first), batch_threads=threads)
         models = [m for _, m, _, _ in runnable]
         controllers = [b.controller for _, _, b, _ in runnable]
-        if pad_to is not None and len(models) < pad_to:
+        compiled = all(callable(getattr(c, "compiled_law", None)) for c in controllers)
+        # Padding only pays for compiled loops (one loop size per study); Python-loop
+        # controllers (MPC) would simply run the copies.
+        if compiled and pad_to is not None and len(models) < pad_to:
             extra = pad_to - len(models)
             models += [models[0]] * extra
             controllers += [controllers[0]] * extra

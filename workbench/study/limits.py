@@ -106,7 +106,7 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
         if build.design is None:
             raise NotImplementedError("meets_requirements judges LQR designs (the tuner's table)")
         req = requirements_for(spec, data["model"]["torque_limit_Nm"])
-        ((results, _),) = assess_designs(model, [build.design], req, sample_hz=spec.get("sample_hz", 100.0),
+        ((results, _),) = assess_designs(model, [build.design], req, sample_hz=spec["sample_hz"],
                                          options=_options(data))
         return bool(results) and all(r.passed for r in results), None
     options = _options(data)

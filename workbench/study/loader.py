@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,8 @@ from workbench.study.schema import StudyConfig
 from workbench.study.sweep import sweep_points
 
 __all__ = ["StudyError", "load_study", "validate_study_dict", "apply_overrides"]
+
+_KEYED = re.compile(r"^(limits|controllers|scenarios|sweep|model)(\.[A-Za-z0-9_]+)+: ")
 
 
 class StudyError(ValueError):
@@ -93,9 +96,14 @@ def validate_study_dict(data: Any, source: str = "<study>", root: yaml.Node | No
         lines = []
         for error in err.errors():
             keys = _data_path(data, error["loc"])
+            message = _message(error)
+            if not keys and _KEYED.match(message):
+                # Cross-field checks of the whole study name their key in the message.
+                named, message = message.split(": ", 1)
+                keys = [int(k) if k.isdigit() else k for k in named.split(".")]
             where = ".".join(str(k) for k in keys) or "(top level)"
             line = _node_line(root, keys)
-            lines.append(f"{source}:{line or 1} {where}: {_message(error)}")
+            lines.append(f"{source}:{line or 1} {where}: {message}")
         raise StudyError(lines) from None
     _check_paths(config, source, root)
     return config
@@ -107,6 +115,14 @@ def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfi
     for path, value in values.items():
         data = set_path(data, path, value)
     return StudyConfig.model_validate(data)
+
+
+def _values_to_check(spec, path: str) -> list[float]:
+    """Every value a sweep component can give a path: the listed ones, or a range's ends (the
+    schema's bounds are intervals, so the ends decide for everything between)."""
+    if hasattr(spec, "ranges"):
+        return list(dict.fromkeys(spec.ranges[path]))
+    return list(dict.fromkeys(spec[path]))
 
 
 def _check_paths(config: StudyConfig, source: str, root) -> None:
@@ -122,15 +138,20 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
                 continue
             names = spec.ranges if hasattr(spec, "ranges") else spec
             for path in names:
-                problem = _path_problem(config, path, points[0].get(path, 0.0))
-                if problem:
-                    keys = ["sweep", part] + (["ranges"] if hasattr(spec, "ranges") else []) + [path]
-                    lines.append(f"{source}:{_node_line(root, keys) or 1} sweep.{part}.{path}: {problem}")
+                for value in _values_to_check(spec, path):
+                    problem = _path_problem(config, path, value)
+                    if problem:
+                        keys = ["sweep", part] + (["ranges"] if hasattr(spec, "ranges") else []) + [path]
+                        where = ".".join(keys)
+                        lines.append(f"{source}:{_node_line(root, keys) or 1} {where}: {problem}")
+                        break
     for i, limit in enumerate(config.limits):
-        problem = _path_problem(config, limit.parameter, limit.range[0])
-        if problem:
-            line = _node_line(root, ["limits", i, "parameter"]) or 1
-            lines.append(f"{source}:{line} limits.{i}.parameter: {problem}")
+        for value in limit.range:
+            problem = _path_problem(config, limit.parameter, value)
+            if problem:
+                line = _node_line(root, ["limits", i, "parameter"]) or 1
+                lines.append(f"{source}:{line} limits.{i}.parameter: {problem}")
+                break
     if lines:
         raise StudyError(lines)
     if len(points) > 1_000_000:

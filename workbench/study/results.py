@@ -66,13 +66,25 @@ def _versions() -> dict:
     return out
 
 
-def _git_sha() -> str | None:
+def _git(*args: str) -> str | None:
+    # The repository the user runs from (the package may be installed elsewhere).
     try:
-        proc = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=False, timeout=5, cwd=Path(__file__).parent)
+        proc = subprocess.run(["git", *args], capture_output=True, text=True, check=False, timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
-    return proc.stdout.strip() or None
+    return proc.stdout.strip() if proc.returncode == 0 else None
+
+
+def code_fingerprint() -> str:
+    """SHA-256 over the workbench package's source files: results of other code are not resumed."""
+    import workbench
+
+    digest = hashlib.sha256()
+    root = Path(workbench.__file__).parent
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 class ResultStore:
@@ -112,6 +124,21 @@ class ResultStore:
         for name in ("cases.csv", "trajectories.csv", "limits.json", "manifest.json",
                      "config.resolved.yaml"):
             (self.dir / name).unlink(missing_ok=True)
+
+    def resumable(self, resolved: dict) -> tuple[bool, str]:
+        """Whether finished chunks here came from this configuration and this code."""
+        path = self.dir / "manifest.json"
+        if not path.exists():
+            return True, ""
+        try:
+            manifest = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return False, "unreadable manifest"
+        if manifest.get("config_hash") != config_hash(resolved):
+            return False, "the study configuration changed"
+        if manifest.get("code_fingerprint") != code_fingerprint():
+            return False, "the workbench code changed"
+        return True, ""
 
     def write_config(self, resolved: dict) -> None:
         atomic_write_text(self.dir / "config.resolved.yaml", yaml.safe_dump(resolved, sort_keys=False))
@@ -177,11 +204,14 @@ class ResultStore:
         atomic_write_text(self.dir / "limits.json", json.dumps(limits, indent=2, default=_json_default) + "\n")
 
     def write_manifest(self, resolved: dict, *, n_cases: int, wall_s: float, executor: str,
-                       workers: int, resumed: int) -> None:
+                       workers: int, resumed: int, limits_only: bool = False) -> None:
+        dirty = _git("status", "--porcelain")
         manifest = {
             "study": resolved["name"],
             "config_hash": config_hash(resolved),
-            "git_sha": _git_sha(),
+            "code_fingerprint": code_fingerprint(),
+            "git_sha": _git("rev-parse", "HEAD"),
+            "git_dirty": None if dirty is None else bool(dirty),
             "versions": _versions(),
             "platform": platform.platform(),
             "cases": n_cases,
@@ -190,7 +220,13 @@ class ResultStore:
             "executor": executor,
             "workers": workers,
         }
-        atomic_write_text(self.dir / "manifest.json", json.dumps(manifest, indent=2) + "\n")
+        path = self.dir / "manifest.json"
+        if limits_only and path.exists():
+            # `workbench limits` leaves the record of the cases alone and adds its own.
+            previous = json.loads(path.read_text())
+            previous["limits_run"] = {k: manifest[k] for k in ("code_fingerprint", "git_sha", "git_dirty", "wall_time_s")}
+            manifest = previous
+        atomic_write_text(path, json.dumps(manifest, indent=2) + "\n")
 
     def trajectory(self, case_id: str) -> dict[str, np.ndarray]:
         """The stored trajectory of one case (for reports)."""

@@ -93,9 +93,15 @@ def run_study(
     scheduler = exe.scheduler if scheduler is None else scheduler
     store = ResultStore(out_root, config.name)
     store.remove_stale_temporaries()
+    resolved = config.model_dump(mode="json")
+    if not fresh and run_cases:
+        ok, why = store.resumable(resolved)
+        if not ok:
+            # Rows from another configuration or other code must not mix into this table.
+            print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
+            fresh = True
     if fresh:
         store.clear()
-    resolved = config.model_dump(mode="json")
     store.write_config(resolved)
     cases = expand(config) if run_cases else []
     done = store.finished_case_ids() if cases else set()
@@ -119,5 +125,5 @@ def run_study(
         store.write_limits(limits)
     wall = time.perf_counter() - start
     store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
-                         workers=workers, resumed=len(cases) - len(todo))
+                         workers=workers, resumed=len(cases) - len(todo), limits_only=not run_cases)
     return RunSummary(store.dir, len(cases), len(todo), len(cases) - len(todo), failed, len(limits), wall)

@@ -37,6 +37,8 @@ __all__ = [
 ]
 
 CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements")
+# (states, inputs) of each model kind, for checking explicit weights.
+_DIMENSIONS = {"planar": (4, 1)}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
 
 
@@ -358,6 +360,18 @@ class StudyConfig(Strict):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "StudyConfig":
+        nx, nu = _DIMENSIONS[self.model.kind]
+        for name, spec in self.controllers.items():
+            if getattr(spec, "q_diag", None) is None:
+                continue
+            n = nx + (1 if spec.integral else 0)
+            if len(spec.q_diag) != n:
+                raise ValueError(
+                    f"controllers.{name}.q_diag: needs {n} entries for the {self.model.kind} model "
+                    f"({'with' if spec.integral else 'without'} integral action), got {len(spec.q_diag)}"
+                )
+            if len(spec.r_diag) != nu:
+                raise ValueError(f"controllers.{name}.r_diag: needs {nu} entries, got {len(spec.r_diag)}")
         for i, limit in enumerate(self.limits):
             if limit.controller is not None and limit.controller not in self.controllers:
                 raise ValueError(
@@ -365,7 +379,7 @@ class StudyConfig(Strict):
                     f"{', '.join(self.controllers)}"
                 )
             if limit.criterion != "linear_stable" and not self.scenarios:
-                raise ValueError(f"limits.{i}: criterion {limit.criterion} needs scenarios")
+                raise ValueError(f"limits.{i}.criterion: {limit.criterion} needs scenarios")
             for index in limit.scenarios or []:
                 if index >= len(self.scenarios):
                     raise ValueError(
