@@ -113,15 +113,17 @@ def _python_control(model, controller):
         theta = rate * (min(max(t, t_on), t_off) - t_on)
         return np.array([theta, theta_dot])
 
+    nx = model.nx
+
     def updfcn(t, s, u, params):
-        x, z = s[:4], s[4]
+        x, z = s[:nx], s[nx]
         err = x - (d.trim.x + E @ reference(t))
         torque = float(np.clip(d.trim.u[0] - d.K_state[0] @ err - d.K_integral[0, 0] * z, -LIMIT, LIMIT))
         return np.concatenate([np.array(f(x, torque)).ravel(), [d.C_int[0] @ err]])
 
-    sys = ct.nlsys(updfcn, None, states=5, inputs=0, outputs=5, name="ballbot")
+    sys = ct.nlsys(updfcn, None, states=nx + 1, inputs=0, outputs=nx + 1, name="ballbot")
     t = np.arange(0, SCENARIO.duration_s + 1e-9, 1e-3)
-    x0 = np.zeros(5)
+    x0 = np.zeros(nx + 1)
 
     def run():
         return ct.input_output_response(sys, t, 0, x0, solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10})
@@ -138,7 +140,7 @@ def run(repeats: int = 20) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         c_call, fn, args = _c_reference(model, controller, Path(tmp))
         S_ref = np.array(fn(*args)[0])
-        agreement = float(np.max(np.abs(S_ref[:4].T - reference_traj.x[1:])))
+        agreement = float(np.max(np.abs(S_ref[: model.nx].T - reference_traj.x[1:])))
         timings = {
             "workbench": _time(lambda: simulate(model, controller, SCENARIO), repeats),
             "c_reference": _time(c_call, repeats),

@@ -30,7 +30,8 @@ SCENARIO = InitialTilt(pitch_deg=10, duration_s=3)
 
 def _closed_loop_cost(traj, design) -> float:
     x = traj.x[:-1]
-    z = np.concatenate([[0.0], np.cumsum(x[:-1, 0]) * traj.dt_control_s])
+    theta = traj.state("theta")[:-1]
+    z = np.concatenate([[0.0], np.cumsum(theta[:-1]) * traj.dt_control_s])
     xa = np.column_stack([x, z])
     return float(np.sum(np.einsum("ki,ij,kj->k", xa, design.Q, xa) + design.R[0, 0] * traj.u[:, 0] ** 2))
 
@@ -49,8 +50,8 @@ class _DoMpcController:
         x = m.set_variable("_x", "x", (5, 1))
         u = m.set_variable("_u", "u", (1, 1))
         m.set_rhs("x", F(x, u, model.p, np.zeros(2)))
-        m.set_expression("psi", x[1])
         m.setup()
+        psi = x[model.index("psi")]
         mpc = do_mpc.controller.MPC(m)
         mpc.settings.n_horizon = reference_mpc.config.steps
         mpc.settings.t_step = reference_mpc.dt_s
@@ -64,8 +65,8 @@ class _DoMpcController:
         mpc.bounds["lower", "_u", "u"] = -reference_mpc.config.torque_limit_Nm
         mpc.bounds["upper", "_u", "u"] = reference_mpc.config.torque_limit_Nm
         lim = math.radians(reference_mpc.config.tilt_limit_deg)
-        mpc.set_nl_cons("tilt_up", x[1], ub=lim, soft_constraint=True, penalty_term_cons=1e4)
-        mpc.set_nl_cons("tilt_down", -x[1], ub=lim, soft_constraint=True, penalty_term_cons=1e4)
+        mpc.set_nl_cons("tilt_up", psi, ub=lim, soft_constraint=True, penalty_term_cons=1e4)
+        mpc.set_nl_cons("tilt_down", -psi, ub=lim, soft_constraint=True, penalty_term_cons=1e4)
         mpc.setup()
         self._mpc = mpc
         self._C = d.C_int

@@ -104,7 +104,8 @@ def test_rti_closed_loop_cost_matches_ipopt(model, weights):
 
     def cost(traj, design):
         x = traj.x[:-1]
-        z = np.concatenate([[0.0], np.cumsum(x[:-1, 0]) * traj.dt_control_s])
+        theta = traj.state("theta")[:-1]
+        z = np.concatenate([[0.0], np.cumsum(theta[:-1]) * traj.dt_control_s])
         xa = np.column_stack([x, z])
         return float(np.sum(np.einsum("ki,ij,kj->k", xa, design.Q, xa) + design.R[0, 0] * traj.u[:, 0] ** 2))
 

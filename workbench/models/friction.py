@@ -14,7 +14,7 @@ Three forms are offered:
     the breakaway limit C_S. Outside the band it is the dynamic value −sgn(ω) M_R(ω). The band must
     exceed the velocity change one integrator step can make under the largest friction torque,
     ``h * C_max / J_eff``, or the ball may step over it; the defaults suit RK4 at 1 kHz on
-    Table 3.2-like robots with C_max up to ~5 N m.
+    Table 3.2-like robots with C_max up to ~6 N m (J_eff ≈ 0.6 kg m²).
 ``smooth`` (optimization)
     −tanh(ω/ω_s) M_R(ω): differentiable everywhere. It has no static friction, and its error
     against the dynamic value is C_D(ω)·(1 − tanh(|ω|/ω_s)) ≤ 2·C_D(ω)·exp(−2|ω|/ω_s), e.g. below
