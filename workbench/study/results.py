@@ -205,7 +205,8 @@ class ResultStore:
 
     def write_manifest(self, resolved: dict, *, n_cases: int, wall_s: float, executor: str,
                        workers: int, resumed: int, limits_only: bool = False) -> None:
-        dirty = _git("status", "--porcelain")
+        # Code changes only: the results being written are always new.
+        dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":!results")
         manifest = {
             "study": resolved["name"],
             "config_hash": config_hash(resolved),
