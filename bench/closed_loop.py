@@ -72,7 +72,7 @@ def _c_reference(model, controller, workdir: Path):
                    check=True)
     fn = ca.external(name, str(so))
     s0 = np.concatenate([sig.x0, law.c0, [0.0]])
-    refs = np.vstack([sig.theta_ref[:-1], sig.theta_dot_ref[:-1]])
+    refs = sig.reference[:-1].T
     args = [s0, refs, sig.push.T, model.p, law.theta, np.array([LIMIT, np.radians(45.0)])]
     return lambda: fn(*args), fn, args
 
@@ -88,7 +88,7 @@ def _scipy(model, controller):
         z = 0.0
         xs = [x]
         for k in range(sig.t.size - 1):
-            r = np.array([sig.theta_ref[k], sig.theta_dot_ref[k]])
+            r = sig.reference[k]
             err = x - (d.trim.x + E @ r)
             u = float(np.clip(d.trim.u[0] - d.K_state[0] @ err - d.K_integral[0, 0] * z, -LIMIT, LIMIT))
             z += controller.dt_s * (d.C_int[0] @ err)

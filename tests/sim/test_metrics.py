@@ -17,10 +17,12 @@ def make_traj(t, psi, theta_dot, u_cmd, limit=30.0, theta_dot_ref=None, window=N
     if psi_dot is not None:
         x[:, 3] = psi_dot
     u_cmd = np.asarray(u_cmd, float).reshape(n - 1, 1)
+    rate_ref = np.zeros(n) if theta_dot_ref is None else theta_dot_ref
     return Trajectory(
-        t=t, x=x, u=np.clip(u_cmd, -limit, limit), u_cmd=u_cmd, theta_ref=np.zeros(n),
-        theta_dot_ref=np.zeros(n) if theta_dot_ref is None else theta_dot_ref,
-        push=np.zeros((n - 1, 1)), fell=False, fall_time_s=float("nan"),
+        t=t, x=x, u=np.clip(u_cmd, -limit, limit), u_cmd=u_cmd,
+        reference=np.column_stack([np.zeros(n), rate_ref]), reference_names=("theta", "theta_dot"),
+        push=np.zeros((n - 1, 1)), drive_rate=(x[:, 2] - x[:, 3])[:, None], tilt_names=("psi",),
+        fell=False, fall_time_s=float("nan"),
         state_names=("theta", "psi", "theta_dot", "psi_dot"), dt_control_s=float(t[1] - t[0]),
         torque_limit_Nm=limit, window=(0.0, float(t[-1])) if window is None else window,
         scenario="synthetic",

@@ -110,11 +110,9 @@ def sensor_outputs(model: Model) -> dict[str, tuple[tuple[str, ...], np.ndarray]
 
 
 def ball_angle_output(model: Model) -> np.ndarray:
-    """Row vector C with y = C x the absolute ball rotation θ [rad]."""
-    nq = model.nx // 2
-    row = np.zeros((1, model.nx))
-    row[0, :nq] = model.rolling_direction
-    return row
+    """Rows C with y = C x the outputs integral action integrates (planar: the absolute ball
+    rotation θ [rad]; 3-D: θx, θy and the yaw ψz)."""
+    return np.array(model.integral_outputs, dtype=float)
 
 
 def pbh_margin(A: np.ndarray, B: np.ndarray) -> float:

@@ -15,15 +15,15 @@ __all__ = ["LqrController", "reference_matrix"]
 
 
 def reference_matrix(model: Model) -> np.ndarray:
-    """E with x_ref = x_trim + E (θ_ref, θ̇_ref): moves the model's reference states only."""
-    E = np.zeros((model.nx, 2))
+    """E with x_ref = x_trim + E r: moves the model's reference states only."""
+    E = np.zeros((model.nx, len(model.reference_states)))
     for column, name in enumerate(model.reference_states):
         E[model.index(name), column] = 1.0
     return E
 
 
 class LqrController:
-    """u = u_trim − K_x (x − x_ref) − K_z z, z_{k+1} = z_k + dt (θ_k − θ_ref,k), sampled (ZOH).
+    """u = u_trim − K_x (x − x_ref) − K_z z, z_{k+1} = z_k + dt C_int (x_k − x_ref,k), sampled (ZOH).
 
     Parameters
     ----------
@@ -68,7 +68,7 @@ class LqrController:
             d.K_state.ravel(order="F"), d.K_integral.ravel(order="F"), d.trim.x, d.trim.u,
         ])
         # The reference map and integral rows are baked into the function: they are part of its key.
-        key = ("lqr", nx, nu, nz, self.dt_s, self._E.tobytes(), self._C.tobytes())
+        key = ("lqr", nx, nu, nz, self.dt_s, self._E.shape, self._E.tobytes(), self._C.tobytes())
         fn = _law_function(key, nx, nu, nz, self.dt_s, self._E, self._C)
         return CompiledLaw(function=fn, theta=values, c0=np.zeros(nz), structure=key)
 
@@ -86,7 +86,7 @@ def _law_function(key, nx, nu, nz, dt_s, E, C) -> ca.Function:
 def _build_law(nx, nu, nz, dt_s, E, C) -> ca.Function:
     x = ca.SX.sym("x", nx)
     z = ca.SX.sym("z", nz)
-    r = ca.SX.sym("r", 2)
+    r = ca.SX.sym("r", E.shape[1])
     theta = ca.SX.sym("theta", nu * nx + nu * nz + nx + nu)
     Kx = ca.reshape(theta[: nu * nx], nu, nx)
     Kz = ca.reshape(theta[nu * nx : nu * (nx + nz)], nu, nz)

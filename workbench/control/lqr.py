@@ -53,7 +53,7 @@ class LqrDesign:
     Q, R : numpy.ndarray
         Weights.
     state_names : tuple of str
-        Augmented state order; the integral state ``theta_int`` is last when present.
+        Augmented state order; the integral states (``theta_int``, ...) are last when present.
     integral : bool
         Whether the design has integral action.
     dt_s : float or None
@@ -197,7 +197,7 @@ def design_lqr(
     if integral:
         C_int = ball_angle_output(model)
         A, B = augment_integral(A, B, C_int)
-        names = names + (INTEGRAL_STATE,)
+        names = names + model.integral_names
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     R = np.atleast_2d(np.asarray(R, dtype=float))
     _check_weights(Q, R, A.shape[0], B.shape[1])

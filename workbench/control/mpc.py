@@ -128,21 +128,24 @@ def _jit_options() -> dict:
 def _stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:
     """F(x, u, p, r) -> x_next: RK4 on the (augmented) smooth-friction model over one step.
 
-    r = (θ_ref, θ̇_ref) at the step start; θ_ref ramps linearly inside the step.
+    r is the reference at the step start (positions, then rates, in the model's
+    ``reference_states`` order); the positions ramp linearly inside the step.
     """
     nx = model.nx
-    n = nx + (1 if integral else 0)
+    n_ref = len(model.reference_states)
+    half = n_ref // 2
+    n = nx + (C_int.shape[0] if integral else 0)
     x = ca.SX.sym("x", n)
     u = ca.SX.sym("u", model.nu)
     p = ca.SX.sym("p", len(model.p))
-    r = ca.SX.sym("r", 2)
+    r = ca.SX.sym("r", n_ref)
     C = ca.DM(C_int)
 
     def ode(state, tau):
         xdot = model.f_smooth_p(state[:nx], u, p)
         if not integral:
             return xdot
-        return ca.vertcat(xdot, C @ state[:nx] - (r[0] + r[1] * tau))
+        return ca.vertcat(xdot, C @ state[:nx] - (r[:half] + r[half:] * tau))
 
     k1 = ode(x, 0.0)
     k2 = ode(x + 0.5 * dt * k1, 0.5 * dt)
@@ -166,7 +169,7 @@ def _condenser(F: ca.Function, N: int, n: int, nu: int) -> ca.Function:
     uk = ca.SX.sym("uk", nu)
     xk1 = ca.SX.sym("xk1", n)
     p = ca.SX.sym("p", F.size1_in(2))
-    r = ca.SX.sym("r", 2)
+    r = ca.SX.sym("r", F.size1_in(3))
     sel = ca.SX.sym("sel", nu, M)  # places B_k in the stage's columns
     x_next = F(xk, uk, p, r)
     A = ca.jacobian(x_next, xk)
@@ -181,7 +184,7 @@ def _condenser(F: ca.Function, N: int, n: int, nu: int) -> ca.Function:
     Xb = ca.MX.sym("Xb", n, N + 1)
     Ub = ca.MX.sym("Ub", nu, N)
     pm = ca.MX.sym("p", F.size1_in(2))
-    REF = ca.MX.sym("REF", 2, N + 1)
+    REF = ca.MX.sym("REF", F.size1_in(3), N + 1)
     selectors = ca.DM(np.hstack([np.kron(np.eye(N)[k], np.eye(nu)) for k in range(N)]))
     start = ca.vertcat(ca.DM.zeros(n * M, 1), x0 - Xb[:, 0])
     out = acc(start, Xb[:, :N], Ub, Xb[:, 1:], ca.repmat(pm, 1, N), REF[:, :N], selectors)
@@ -193,8 +196,8 @@ def _condenser(F: ca.Function, N: int, n: int, nu: int) -> ca.Function:
                        ["x0", "Xb", "Ub", "p", "REF"], ["c", "Gamma"], _jit_options())
 
 
-def _ipopt_solver(F: ca.Function, N: int, n: int, nu: int, cfg: MpcConfig, tilt_index: int,
-                  rate: bool):
+def _ipopt_solver(F: ca.Function, N: int, n: int, nu: int, cfg: MpcConfig,
+                  tilt_indices: list[int], rate: bool):
     """The full NLP for IPOPT; weights, references and model parameters are NLP parameters."""
     X = ca.SX.sym("X", n, N + 1)
     U = ca.SX.sym("U", nu, N)
@@ -202,7 +205,7 @@ def _ipopt_solver(F: ca.Function, N: int, n: int, nu: int, cfg: MpcConfig, tilt_
     x0 = ca.SX.sym("x0", n)
     XR = ca.SX.sym("XR", n, N + 1)
     UR = ca.SX.sym("UR", nu)
-    REF = ca.SX.sym("REF", 2, N + 1)
+    REF = ca.SX.sym("REF", F.size1_in(3), N + 1)
     p = ca.SX.sym("p", F.size1_in(2))
     u_prev = ca.SX.sym("u_prev", nu)
     Q = ca.SX.sym("Q", n, n)
@@ -218,9 +221,10 @@ def _ipopt_solver(F: ca.Function, N: int, n: int, nu: int, cfg: MpcConfig, tilt_
         g.append(F(X[:, k], U[:, k], p, REF[:, k]) - X[:, k + 1])
         lbg += [0.0] * n
         ubg += [0.0] * n
-        g.append(ca.vertcat(X[tilt_index, k + 1] - s, X[tilt_index, k + 1] + s))
-        lbg += [-ca.inf, -lim]
-        ubg += [lim, ca.inf]
+        for tilt_index in tilt_indices:
+            g.append(ca.vertcat(X[tilt_index, k + 1] - s, X[tilt_index, k + 1] + s))
+            lbg += [-ca.inf, -lim]
+            ubg += [lim, ca.inf]
         if rate:
             prev = u_prev if k == 0 else U[:, k - 1]
             g.append(U[:, k] - prev)
@@ -320,7 +324,7 @@ class MpcController:
         self._E = reference_matrix(model)
         self._C = design.C_int
         self._integral = design.integral
-        self._tilt = model.index("psi")
+        self._tilts = [model.index(name) for name in model.tilt_states]
         self._ref_t = None
         if not np.allclose(design.Q, np.diag(np.diag(design.Q))):
             raise ValueError("mpc: Q must be diagonal")
@@ -346,10 +350,10 @@ class MpcController:
         self._plan_left = 0
         self._u_prev = np.array(self.design.trim.u, dtype=float)
 
-    def set_reference(self, t: np.ndarray, theta_ref: np.ndarray, theta_dot_ref: np.ndarray) -> None:
-        """Reference samples for preview over the horizon (called by ``simulate``)."""
+    def set_reference(self, t: np.ndarray, reference: np.ndarray) -> None:
+        """Reference samples (len(t), n_ref) for preview over the horizon (``simulate`` calls it)."""
         self._ref_t = np.asarray(t, float)
-        self._ref = np.vstack([theta_ref, theta_dot_ref])
+        self._ref = np.asarray(reference, float).T
 
     def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Solve (or fall back) and return the torque to apply now."""
@@ -393,17 +397,23 @@ class MpcController:
 
     # -- pieces ---------------------------------------------------------------------------------
     def _preview(self, t: float, ref: np.ndarray) -> np.ndarray:
+        """Reference over the horizon, (n_ref, N+1): positions then rates."""
         N, dt = self._N, self.dt_s
+        half = len(ref) // 2
+        tau = np.arange(N + 1) * dt
         if self._ref_t is None:
-            # No preview given: hold the current rate, integrate the angle.
-            tau = np.arange(N + 1) * dt
-            return np.vstack([ref[0] + ref[1] * tau, np.full(N + 1, ref[1])])
-        times = t + np.arange(N + 1) * dt
-        theta = np.interp(times, self._ref_t, self._ref[0])
-        rate = np.interp(times, self._ref_t, self._ref[1])
+            # No preview given: hold the current rates, integrate the positions.
+            ref = np.asarray(ref, float)
+            rates = np.repeat(ref[half:, None], N + 1, axis=1)
+            return np.vstack([ref[:half, None] + rates * tau, rates])
+        times = t + tau
+        out = np.vstack([np.interp(times, self._ref_t, row) for row in self._ref])
         beyond = times > self._ref_t[-1]
-        theta[beyond] = self._ref[0, -1] + self._ref[1, -1] * (times[beyond] - self._ref_t[-1])
-        return np.vstack([theta, rate])
+        if np.any(beyond):
+            late = times[beyond] - self._ref_t[-1]
+            out[:half, beyond] = self._ref[:half, -1:] + self._ref[half:, -1:] * late
+            out[half:, beyond] = self._ref[half:, -1:]
+        return out
 
     def _x_ref(self, REF: np.ndarray) -> np.ndarray:
         nx = self.model.nx
@@ -451,18 +461,24 @@ class MpcController:
             Hs[:M, :M] = 2 * H
             Hs[M, M] = 2 * _SLACK_CURVATURE
             gs = np.concatenate([2 * g, [self.config.tilt_penalty]])
-            psi_rows = G[self._tilt :: n]
-            psi_nom = (X[self._tilt, 1:] + c[self._tilt])
             A = np.zeros((pc["n_con"], M + 1))
-            A[:N, :-1] = psi_rows
-            A[:N, -1] = -1.0
-            A[N : 2 * N, :-1] = psi_rows
-            A[N : 2 * N, -1] = 1.0
-            lba = np.concatenate([np.full(N, -np.inf), -tilt_lim - psi_nom])
-            uba = np.concatenate([tilt_lim - psi_nom, np.full(N, np.inf)])
+            lba_parts, uba_parts = [], []
+            for j, tilt in enumerate(self._tilts):
+                psi_rows = G[tilt::n]
+                psi_nom = X[tilt, 1:] + c[tilt]
+                top = 2 * N * j
+                A[top : top + N, :-1] = psi_rows
+                A[top : top + N, -1] = -1.0
+                A[top + N : top + 2 * N, :-1] = psi_rows
+                A[top + N : top + 2 * N, -1] = 1.0
+                lba_parts += [np.full(N, -np.inf), -tilt_lim - psi_nom]
+                uba_parts += [tilt_lim - psi_nom, np.full(N, np.inf)]
+            lba = np.concatenate(lba_parts)
+            uba = np.concatenate(uba_parts)
+            rows = 2 * N * len(self._tilts)
             u_flat = U.ravel(order="F")
             if pc["rate"]:
-                A[2 * N :, :-1] = np.kron(np.eye(N) - np.eye(N, k=-1), np.eye(nu))
+                A[rows:, :-1] = np.kron(np.eye(N) - np.eye(N, k=-1), np.eye(nu))
                 step = self.config.torque_rate_limit_Nm_s * self.dt_s
                 prev = np.concatenate([self._u_prev, u_flat[:-nu]])
                 du_nom = u_flat - prev
@@ -562,14 +578,14 @@ def build_mpc(
         pieces = {"F": F, "rate": rate}
         if cfg.backend == "rti":
             pieces["condense"] = _condenser(F, N, n, nu)
-            n_con = 2 * N + (N * nu if rate else 0)
+            n_con = 2 * N * len(model.tilt_states) + (N * nu if rate else 0)
             pieces["n_con"] = n_con
             pieces["qp"] = ca.conic("mpc_qp", "daqp", {
                 "h": ca.Sparsity.dense(N * nu + 1, N * nu + 1),
                 "a": ca.Sparsity.dense(n_con, N * nu + 1),
             }, {"error_on_fail": False})
         else:
-            pieces["ipopt"] = _ipopt_solver(F, N, n, nu, cfg, model.index("psi"), rate)
+            pieces["ipopt"] = _ipopt_solver(F, N, n, nu, cfg, [model.index(t) for t in model.tilt_states], rate)
         entry = (model.f_smooth_p, pieces)
         _CACHE[key] = entry
     return MpcController(model, design, cfg, entry[1])

@@ -75,10 +75,17 @@ class Model:
     disturbance_names : tuple of str
         Order of the disturbance vector w of ``f_w_p`` (external forces) [N].
     reference_states : tuple of str
-        The position and rate states that a ball-rate reference moves (θ_ref, θ̇_ref), with the
-        body states held at their trim values.
+        The states a reference moves, positions then rates (planar: θ, θ̇; 3-D: θx, θy, ψz and
+        their rates), with the other states held at their trim values.
     tilt_states : tuple of str
         The body tilt angles (fall detection watches these).
+    integral_outputs : numpy.ndarray, shape (n_int, nx)
+        Rows of the outputs that integral action integrates (the ball angles, and the yaw in 3-D),
+        in the order of the position entries of ``reference_states``.
+    integral_names : tuple of str
+        Names of the corresponding integral states (``theta_int``, ...).
+    drive_rate_p : casadi.Function
+        ``(x, p) -> rates``: the rate each input does work through (power = u·rate) [rad/s].
     param_names : tuple of str
         Order of the parameter vector ``p``.
     params : BallbotParams
@@ -122,8 +129,11 @@ class Model:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     disturbance_names: tuple[str, ...]
-    reference_states: tuple[str, str]
+    reference_states: tuple[str, ...]
     tilt_states: tuple[str, ...]
+    integral_outputs: np.ndarray
+    integral_names: tuple[str, ...]
+    drive_rate_p: ca.Function
     param_names: tuple[str, ...]
     params: BallbotParams
     slope_rad: float

@@ -243,6 +243,7 @@ def planar_model(
     else:
         x_trim = ca.vertcat(-z[0], z[0], w, 0)
     trim_map_p = ca.Function("trim_map_p", [z, w, p], [x_trim, z[1]], ["z", "w", "p"], ["x", "u"])
+    drive_rate_p = ca.Function("drive_rate_p", [x, p], [relative_rate], ["x", "p"], ["rates"])
     residual = f_rolling_p(x_trim, z[1], p)[2:]
     trim_equations = ca.Function("trim_equations", [z, ca.vertcat(w, p)], [residual])
     trim_solver = ca.rootfinder(
@@ -253,6 +254,7 @@ def planar_model(
     )
 
     p_value = param_vector(params, slope)
+    direction_value = np.array(ca.DM(ca.evalf(direction))).ravel()
     return Model(
         name="planar",
         state_names=_STATE_NAMES[coordinates],
@@ -260,6 +262,9 @@ def planar_model(
         disturbance_names=("push_force",),
         reference_states=(_STATE_NAMES[coordinates][0], _STATE_NAMES[coordinates][2]),
         tilt_states=("psi",),
+        integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :],
+        integral_names=("theta_int",),
+        drive_rate_p=drive_rate_p,
         param_names=names,
         params=params,
         slope_rad=float(slope),
@@ -275,7 +280,7 @@ def planar_model(
         mass_matrix_p=mass_matrix_p,
         friction_torque_p=friction_torque_p,
         rolling_friction_torque_p=rolling_friction_torque_p,
-        rolling_direction=np.array(ca.DM(ca.evalf(direction))).ravel(),
+        rolling_direction=direction_value,
         trim_map_p=trim_map_p,
         trim_solver=trim_solver,
     )

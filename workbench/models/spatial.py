@@ -162,7 +162,7 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) ->
     kinetic = (translational(P["ball_mass"], ball) + 0.5 * P["ball_inertia"] * ca.dot(omega_ball, omega_ball)
                + translational(P["body_mass"], body) + 0.5 * ca.bilin(inertia, omega_body, omega_body))
     potential = g * (P["ball_mass"] * ball[2] + P["body_mass"] * body[2])
-    forces = []
+    forces, spins = [], []
     for i in range(3):
         c = ca.vertcat(*contacts[i])
         a = ca.vertcat(*axles[i])
@@ -172,6 +172,7 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) ->
         kinetic += 0.5 * P["wheel_inertia"] * (spin + ca.dot(a, omega_body)) ** 2
         potential += g * P["wheel_mass"] * wheel_centre[2]
         forces.append((u[i], spin))
+        spins.append(spin)
     force = power_force(qd, forces) + w[0] * ca.jacobian(body[0], q).T + w[1] * ca.jacobian(body[1], q).T
     system = euler_lagrange(q, qd, kinetic, potential, force)
     x = ca.vertcat(q, qd)
@@ -184,6 +185,7 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) ->
                              ["x", "u", "p"], ["A", "B"])
     energy_p = ca.Function("energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"], ["T", "U"])
     mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
+    drive_rate_p = ca.Function("drive_rate_p", [x, p], [ca.vertcat(*spins)], ["x", "p"], ["rates"])
     zero = ca.Function("friction_torque_p", [x, u, p], [ca.SX(0)], ["x", "u", "p"], ["torque"])
     # Trim unknowns z = (psi_x, psi_y, tau_1, tau_2, tau_3) rolling along x at rate w_roll.
     z = ca.SX.sym("z", 5)
@@ -200,8 +202,11 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) ->
         state_names=SPATIAL_STATE_NAMES,
         input_names=("torque_1", "torque_2", "torque_3"),
         disturbance_names=("push_force", "push_force_y"),
-        reference_states=("theta_y", "theta_y_dot"),
+        reference_states=("theta_x", "theta_y", "psi_z", "theta_x_dot", "theta_y_dot", "psi_z_dot"),
         tilt_states=("psi_x", "psi_y"),
+        integral_outputs=np.eye(10)[[0, 1, 4]],
+        integral_names=("theta_x_int", "theta_y_int", "psi_z_int"),
+        drive_rate_p=drive_rate_p,
         param_names=names,
         params=params,
         slope_rad=float(slope),

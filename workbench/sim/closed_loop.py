@@ -83,10 +83,16 @@ class Trajectory:
         Applied (saturated) input over each period [N m]; 0 after a fall.
     u_cmd : numpy.ndarray, shape (N, nu)
         Commanded input before saturation [N m].
-    theta_ref, theta_dot_ref : numpy.ndarray, shape (N + 1,)
-        References [rad], [rad/s].
+    reference : numpy.ndarray, shape (N + 1, n_ref)
+        Reference samples in the order of ``reference_names`` (positions, then rates).
+    reference_names : tuple of str
+        The model's ``reference_states``.
     push : numpy.ndarray, shape (N, nw)
         External force [N].
+    drive_rate : numpy.ndarray, shape (N + 1, nu)
+        The rate each input works through (power = u·rate) at the samples [rad/s].
+    tilt_names : tuple of str
+        The model's tilt states.
     fell : bool
     fall_time_s : float
         First sample time at which the fall was detected [s]; NaN if it did not fall.
@@ -105,9 +111,11 @@ class Trajectory:
     x: np.ndarray
     u: np.ndarray
     u_cmd: np.ndarray
-    theta_ref: np.ndarray
-    theta_dot_ref: np.ndarray
+    reference: np.ndarray
+    reference_names: tuple[str, ...]
     push: np.ndarray
+    drive_rate: np.ndarray
+    tilt_names: tuple[str, ...]
     fell: bool
     fall_time_s: float
     state_names: tuple[str, ...]
@@ -120,6 +128,20 @@ class Trajectory:
     def state(self, name: str) -> np.ndarray:
         """One state's time series by name."""
         return self.x[:, self.state_names.index(name)]
+
+    def ref(self, name: str) -> np.ndarray:
+        """One reference's time series by the state name it refers to."""
+        return self.reference[:, self.reference_names.index(name)]
+
+    @property
+    def theta_ref(self) -> np.ndarray:
+        """First reference position (planar θ_ref) [rad]."""
+        return self.reference[:, 0]
+
+    @property
+    def theta_dot_ref(self) -> np.ndarray:
+        """First reference rate (planar θ̇_ref) [rad/s]."""
+        return self.reference[:, self.reference.shape[1] // 2]
 
 
 def _substeps(controller_dt: float, dt_s: float) -> int:
@@ -170,7 +192,7 @@ def _loop_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float) -> ca.
     """One controller period of the compiled loop on s = (x, c, fell)."""
     nx, nc = model.nx, law.c0.size
     s = ca.MX.sym("s", nx + nc + 1)
-    r = ca.MX.sym("r", 2)
+    r = ca.MX.sym("r", len(model.reference_states))
     w = ca.MX.sym("w", model.nw)
     p = ca.MX.sym("p", len(model.p))
     theta = ca.MX.sym("theta", law.theta.size)
@@ -300,7 +322,7 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
     loop = compiled_loop(models[0], laws[0], n_periods, n_sub, options, n_cases)
     p_all = np.column_stack([_run_params(m, sig) for m, sig in zip(models, signals)])
     s0 = np.column_stack([np.concatenate([sig.x0, law.c0, [0.0]]) for sig, law in zip(signals, laws)])
-    refs = np.hstack([np.vstack([sig.theta_ref[:-1], sig.theta_dot_ref[:-1]]) for sig in signals])
+    refs = np.hstack([sig.reference[:-1].T for sig in signals])
     pushes = np.hstack([sig.push.T for sig in signals])
     thetas = np.column_stack([law.theta for law in laws])
     limits = np.array([options.torque_limit_Nm, math.radians(options.fall_pitch_deg)])
@@ -314,11 +336,13 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
         cols = slice(k * n_periods, (k + 1) * n_periods)
         states = S[:, cols]
         fell, fall_time = _first_fall(states[-1], sig.t)
+        x = np.vstack([sig.x0, states[:nx].T])
         out.append(Trajectory(
-            t=sig.t, x=np.vstack([sig.x0, states[:nx].T]),
+            t=sig.t, x=x,
             u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
-            theta_ref=sig.theta_ref, theta_dot_ref=sig.theta_dot_ref, push=sig.push, fell=fell,
-            fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
+            reference=sig.reference, reference_names=model.reference_states, push=sig.push,
+            drive_rate=_drive_rates(models[k], x, p_all[:, k]), tilt_names=model.tilt_states,
+            fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
             torque_limit_Nm=options.torque_limit_Nm, window=sig.window, scenario=sig.name,
         ))
     return out
@@ -348,7 +372,7 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
         period = _loop_period(model, law, n_sub, options.dt_s)
         accumulate = period.mapaccum("loop", n_periods, [0], [0])
         s0 = ca.MX.sym("s0", period.size1_in(0))
-        refs = ca.MX.sym("r", 2, n_periods)
+        refs = ca.MX.sym("r", len(model.reference_states), n_periods)
         push = ca.MX.sym("w", model.nw, n_periods)
         p = ca.MX.sym("p", len(model.p))
         theta = ca.MX.sym("theta", law.theta.size)
@@ -370,6 +394,10 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
     return entry[1]
 
 
+def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    return np.array(model.drive_rate_p.map(x.shape[0])(x.T, p)).T.reshape(x.shape[0], model.nu)
+
+
 def _simulate_python(model, controller, scenario, options):
     dt_c = controller.dt_s
     n_sub = _substeps(dt_c, options.dt_s)
@@ -387,7 +415,7 @@ def _simulate_python(model, controller, scenario, options):
     controller.reset(sig.x0)
     preview = getattr(controller, "set_reference", None)
     if callable(preview):  # controllers that plan ahead (MPC) see the whole reference
-        preview(sig.t, sig.theta_ref, sig.theta_dot_ref)
+        preview(sig.t, sig.reference)
     fell, fall_time = False, float("nan")
     for k in range(n):
         if fell:
@@ -395,7 +423,7 @@ def _simulate_python(model, controller, scenario, options):
             continue
         start = time.perf_counter()
         try:
-            cmd, info = controller.step(float(sig.t[k]), x[k], np.array([sig.theta_ref[k], sig.theta_dot_ref[k]]))
+            cmd, info = controller.step(float(sig.t[k]), x[k], sig.reference[k])
             cmd = np.asarray(cmd, float).reshape(model.nu)
         except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
             cmd = np.zeros(model.nu)
@@ -410,8 +438,9 @@ def _simulate_python(model, controller, scenario, options):
         if not finite or any(abs(x_new[i]) >= bound for i in tilt):
             fell, fall_time = True, float(sig.t[k + 1])
     return Trajectory(
-        t=sig.t, x=x, u=u, u_cmd=u_cmd, theta_ref=sig.theta_ref, theta_dot_ref=sig.theta_dot_ref,
-        push=sig.push, fell=fell, fall_time_s=fall_time, state_names=model.state_names,
+        t=sig.t, x=x, u=u, u_cmd=u_cmd, reference=sig.reference,
+        reference_names=model.reference_states, push=sig.push,
+        drive_rate=_drive_rates(model, x, p_run), tilt_names=model.tilt_states, fell=fell, fall_time_s=fall_time, state_names=model.state_names,
         dt_control_s=dt_c, torque_limit_Nm=limit, window=sig.window, scenario=sig.name,
         step_info=tuple(infos),
     )

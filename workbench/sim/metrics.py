@@ -3,8 +3,11 @@
 Definitions (samples are at the controller rate; the "window" is the scenario's evaluation
 window, e.g. the 8 s of a velocity step or the whole run after an initial tilt):
 
+The tilt is the body pitch ψ for planar models and the tilt magnitude √(ψx² + ψy²) for the
+3-D model; torques are taken over all inputs (per-wheel peaks in 3-D).
+
 ``settling_time_s``
-    Like MATLAB's ``stepinfo`` on the body pitch ψ: time from the window start after which
+    Like MATLAB's ``stepinfo`` on the body tilt ψ: time from the window start after which
     |ψ − ψ_final| stays within the band max(2 % of the peak deviation, 0.05°), ψ_final being ψ at
     the window end. ``inf`` if the run fell or ψ is still outside the band at the end of the window
     (the response has not settled); 0 if it never leaves the band.
@@ -18,10 +21,12 @@ window, e.g. the 8 s of a velocity step or the whole run after an initial tilt):
 ``saturated_fraction``
     Fraction of controller samples whose command exceeded the torque limit.
 ``tracking_rms_rad_s``
-    RMS of θ̇ − θ̇_ref over the run [rad/s].
+    RMS over the run of the ball-rate error θ̇ − θ̇_ref (its Euclidean norm over the two ball
+    axes in 3-D) [rad/s].
 ``control_energy_J``
-    Mechanical work the drive delivers or absorbs, ∫ |u (θ̇ − ψ̇)| dt [J] (u held over each period,
-    the relative rate averaged over its end samples).
+    Mechanical work the drives deliver or absorb, Σ ∫ |u_i ω_i| dt [J], ω_i the rate input i works
+    through (θ̇ − ψ̇ planar, the wheel spins in 3-D; u held over each period, ω averaged over its
+    end samples).
 ``fell``, ``fall_time_s``
     Whether the run ended by a fall (or a non-finite state) and when [s] (NaN if not).
 ``solve_time_median_ms``, ``solve_time_max_ms``
@@ -40,7 +45,7 @@ import numpy as np
 
 from workbench.sim.closed_loop import Trajectory
 
-__all__ = ["Metrics", "metrics", "METRIC_NAMES"]
+__all__ = ["Metrics", "metrics", "METRIC_NAMES", "tilt"]
 
 SETTLING_FRACTION = 0.02
 SETTLING_FLOOR_DEG = 0.05
@@ -72,16 +77,26 @@ class Metrics:
 METRIC_NAMES = tuple(Metrics.__dataclass_fields__)
 
 
-def _ball_rate(traj: Trajectory) -> np.ndarray:
-    if "theta_dot" in traj.state_names:
-        return traj.state("theta_dot")
-    return traj.state("phi_dot") + traj.state("psi_dot")
+def _tracking_errors(traj: Trajectory) -> np.ndarray:
+    """Ball-rate errors (samples × ball axes); the yaw-rate reference is not a ball rate."""
+    errors = []
+    half = len(traj.reference_names) // 2
+    for name in traj.reference_names[half:]:
+        if name == "psi_z_dot":
+            continue
+        if name == "phi_dot":  # relative coordinates: the ball rate is φ̇ + ψ̇
+            rate = traj.state("phi_dot") + traj.state("psi_dot")
+        else:
+            rate = traj.state(name)
+        errors.append(rate - traj.ref(name))
+    return np.column_stack(errors)
 
 
-def _drive_rate(traj: Trajectory) -> np.ndarray:
-    if "phi_dot" in traj.state_names:
-        return traj.state("phi_dot")
-    return traj.state("theta_dot") - traj.state("psi_dot")
+def tilt(traj: Trajectory) -> np.ndarray:
+    """Body tilt [rad]: the pitch for a planar model, the tilt magnitude √(ψx² + ψy²) in 3-D."""
+    if len(traj.tilt_names) == 1:
+        return traj.state(traj.tilt_names[0])
+    return np.sqrt(sum(traj.state(name) ** 2 for name in traj.tilt_names))
 
 
 def settling_time(t: np.ndarray, y: np.ndarray, window: tuple[float, float]) -> tuple[float, float]:
@@ -117,26 +132,26 @@ def metrics(traj: Trajectory) -> Metrics:
     -------
     Metrics
     """
-    psi = traj.state("psi")
+    psi = tilt(traj)
     dt = traj.dt_control_s
-    u_cmd = traj.u_cmd[:, 0]
-    u = traj.u[:, 0]
+    u_cmd = traj.u_cmd
+    u = traj.u
     if traj.fell:
         settle, peak = math.inf, float(np.nanmax(np.abs(psi - psi[0])))
     else:
         settle, peak = settling_time(traj.t, psi, traj.window)
-    drive = _drive_rate(traj)
+    drive = traj.drive_rate
     energy = float(np.sum(np.abs(u * 0.5 * (drive[1:] + drive[:-1]))) * dt)
-    tracking = _ball_rate(traj) - traj.theta_dot_ref
+    tracking = _tracking_errors(traj)
     times = np.array([info.solve_time_s for info in traj.step_info]) * 1e3
     return Metrics(
         settling_time_s=settle,
         pitch_overshoot_deg=math.degrees(peak),
         max_pitch_deg=math.degrees(float(np.max(np.abs(psi)))),
         peak_torque_Nm=float(np.max(np.abs(u_cmd))) if u_cmd.size else 0.0,
-        saturated_fraction=float(np.mean(np.abs(u_cmd) > traj.torque_limit_Nm * (1 + 1e-12)))
+        saturated_fraction=float(np.mean(np.any(np.abs(u_cmd) > traj.torque_limit_Nm * (1 + 1e-12), axis=1)))
         if u_cmd.size else 0.0,
-        tracking_rms_rad_s=float(np.sqrt(np.mean(tracking**2))),
+        tracking_rms_rad_s=float(np.sqrt(np.mean(np.sum(tracking**2, axis=1)))),
         control_energy_J=energy,
         fell=traj.fell,
         fall_time_s=traj.fall_time_s,

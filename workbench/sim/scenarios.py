@@ -2,8 +2,14 @@
 
 Each scenario is a frozen dataclass with sensible defaults and SI parameters (angles in degrees
 where the name says so). :meth:`signals` turns it into sampled signals at the controller rate:
-initial state, ball-angle reference (θ_ref, θ̇_ref), external push force, an optional slope
-override, and the time window in which settling and overshoot are judged.
+initial state, reference (in the model's ``reference_states`` order: positions, then rates),
+external push force, an optional slope override, and the time window in which settling and
+overshoot are judged.
+
+A scenario describes motion in the world: a ball speed along a heading, and a yaw rate. The 3-D
+model follows all of it (θ̇y = speed·cos(heading), θ̇x = −speed·sin(heading), ψ̇z = yaw rate); a
+planar model, which has one axis, follows the speed along that axis (the planar view of the same
+motion).
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ __all__ = [
     "Trapezoid",
     "Push",
     "StartOnSlope",
+    "TurnAtSpeed",
+    "reference_samples",
     "SCENARIO_KINDS",
     "scenario_from_dict",
     "tilted",
@@ -39,8 +47,9 @@ class ScenarioSignals:
         Sample times [s].
     x0 : numpy.ndarray, shape (nx,)
         Initial state.
-    theta_ref, theta_dot_ref : numpy.ndarray, shape (N + 1,)
-        Ball angle [rad] and rate [rad/s] references; θ_ref is the integral of θ̇_ref.
+    reference : numpy.ndarray, shape (N + 1, n_ref)
+        Reference samples in the model's ``reference_states`` order; positions are the
+        integrals of the rates.
     push : numpy.ndarray, shape (N, nw)
         External force held over each period [N].
     slope_rad : float or None
@@ -52,11 +61,20 @@ class ScenarioSignals:
     name: str
     t: np.ndarray
     x0: np.ndarray
-    theta_ref: np.ndarray
-    theta_dot_ref: np.ndarray
+    reference: np.ndarray
     push: np.ndarray
     slope_rad: float | None
     window: tuple[float, float]
+
+    @property
+    def theta_ref(self) -> np.ndarray:
+        """First reference position (the planar θ_ref) [rad]."""
+        return self.reference[:, 0]
+
+    @property
+    def theta_dot_ref(self) -> np.ndarray:
+        """First reference rate (the planar θ̇_ref) [rad/s]."""
+        return self.reference[:, self.reference.shape[1] // 2]
 
 
 def _check_positive(scenario, *names: str) -> None:
@@ -76,15 +94,31 @@ def _integrate_rate(rate: np.ndarray, dt: float) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
 
 
-def _signals(scenario, model, dt, duration, rate=None, x0=None, push=None, slope=None, window=None):
+def reference_samples(model: Model, t: np.ndarray, speed: np.ndarray, heading: np.ndarray,
+                      yaw_rate: np.ndarray) -> np.ndarray:
+    """Reference matrix (len(t), n_ref) for a ball speed [rad/s] along a heading [rad] and a yaw
+    rate [rad/s], in the model's ``reference_states`` order (see the module docstring)."""
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    rates = {
+        "theta": speed, "phi": speed,  # planar: the speed along its one axis
+        "theta_y": speed * np.cos(heading), "theta_x": -speed * np.sin(heading), "psi_z": yaw_rate,
+    }
+    half = len(model.reference_states) // 2
+    columns = [rates[name] for name in model.reference_states[:half]]
+    return np.column_stack([_integrate_rate(c, dt) for c in columns] + columns)
+
+
+def _signals(scenario, model, dt, duration, rate=None, x0=None, push=None, slope=None, window=None,
+             heading=None, yaw_rate=None):
     n, t = _samples(duration, dt)
-    rate = np.zeros(n + 1) if rate is None else rate(t)
+    speed = np.zeros(n + 1) if rate is None else rate(t)
+    heading = np.zeros(n + 1) if heading is None else heading(t)
+    yaw = np.zeros(n + 1) if yaw_rate is None else yaw_rate(t)
     return ScenarioSignals(
         name=scenario.label,
         t=t,
         x0=model.state() if x0 is None else x0,
-        theta_ref=_integrate_rate(rate, dt),
-        theta_dot_ref=rate,
+        reference=reference_samples(model, t, speed, heading, yaw),
         push=np.zeros((n, model.nw)) if push is None else push(t[:-1]),
         slope_rad=slope,
         window=(0.0, duration) if window is None else window,
@@ -135,12 +169,14 @@ class VelocityPulse:
     """Ball-rate step held for ``hold_s`` then back to zero (thesis 7.1: 1/3/5 rad/s, 8 s).
 
     Settling and overshoot are measured from the step to its end (the thesis's Table 7.1).
+    ``direction_deg`` is the heading of the motion (0: +x; 45: the diagonal) for the 3-D model.
     """
 
     rate_rad_s: float = 3.0
     hold_s: float = 8.0
     start_s: float = 1.0
     after_s: float = 8.0
+    direction_deg: float = 0.0
     kind: str = field(default="velocity_pulse", init=False)
 
     def __post_init__(self) -> None:
@@ -160,9 +196,10 @@ class VelocityPulse:
         def rate(t):
             return np.where((t >= t_on - 1e-12) & (t < t_off - 1e-12), self.rate_rad_s, 0.0)
 
+        heading = math.radians(self.direction_deg)
         return _signals(
             self, model, dt_control_s, self.duration_s, rate=rate, x0=np.array(x_trim, float),
-            window=(t_on, t_off),
+            window=(t_on, t_off), heading=lambda t: np.full(t.size, heading),
         )
 
 
@@ -215,7 +252,8 @@ class Push:
     """Horizontal push on the body's centre of mass (requirement 3.1.1).
 
     ``force_N`` defaults to ``weight_fraction`` (5 %) of the payload weight, the payload being
-    the body mass: 0.05 · 50 kg · 9.81 m/s² = 24.5 N at Table 3.2 values.
+    the body mass: 0.05 · 50 kg · 9.81 m/s² = 24.5 N at Table 3.2 values. ``direction_deg`` is
+    the push's heading (0: +x); a planar model feels its x component.
     """
 
     weight_fraction: float = 0.05
@@ -223,6 +261,7 @@ class Push:
     push_s: float = 0.5
     start_s: float = 1.0
     duration_s: float = 8.0
+    direction_deg: float = 0.0
     kind: str = field(default="push", init=False)
 
     def __post_init__(self) -> None:
@@ -241,18 +280,66 @@ class Push:
 
     def signals(self, model: Model, dt_control_s: float, x_trim: np.ndarray) -> ScenarioSignals:
         force = self.force(model)
-        index = model.disturbance_names.index("push_force")
+        heading = math.radians(self.direction_deg)
+        components = {"push_force": force * math.cos(heading), "push_force_y": force * math.sin(heading)}
 
         def push(t):
             out = np.zeros((t.size, model.nw))
             active = (t >= self.start_s - 1e-12) & (t < self.start_s + self.push_s - 1e-12)
-            out[active, index] = force
+            for index, name in enumerate(model.disturbance_names):
+                out[active, index] = components[name]
             return out
 
         return _signals(
             self, model, dt_control_s, self.duration_s, push=push, x0=np.array(x_trim, float),
             window=(self.start_s, self.duration_s),
         )
+
+
+@dataclass(frozen=True)
+class TurnAtSpeed:
+    """Accelerate to a ball rate, then turn at a yaw rate while keeping the speed (3-D).
+
+    The ball rate ramps up at ``accel_rad_s2`` to ``rate_rad_s`` along +x; after ``straight_s``
+    the heading (and the body's yaw reference) turns at ``yaw_rate_deg_s`` for ``turn_s``, then
+    the robot runs straight again for ``after_s``. A planar model sees only the speed.
+    """
+
+    rate_rad_s: float = 3.0
+    yaw_rate_deg_s: float = 45.0
+    accel_rad_s2: float = 3.0
+    straight_s: float = 3.0
+    turn_s: float = 4.0
+    after_s: float = 3.0
+    kind: str = field(default="turn", init=False)
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "accel_rad_s2", "straight_s", "turn_s", "after_s")
+
+    @property
+    def label(self) -> str:
+        return f"turn_{self.rate_rad_s:g}rad_s_{self.yaw_rate_deg_s:g}deg_s"
+
+    @property
+    def duration_s(self) -> float:
+        return self.straight_s + self.turn_s + self.after_s
+
+    def signals(self, model: Model, dt_control_s: float, x_trim: np.ndarray) -> ScenarioSignals:
+        t_turn, t_end = self.straight_s, self.straight_s + self.turn_s
+        yaw = math.radians(self.yaw_rate_deg_s)
+
+        def speed(t):
+            return np.minimum(t * self.accel_rad_s2, abs(self.rate_rad_s)) * math.copysign(1.0, self.rate_rad_s)
+
+        def yaw_rate(t):
+            return np.where((t >= t_turn - 1e-12) & (t < t_end - 1e-12), yaw, 0.0)
+
+        def heading(t):
+            return yaw * np.clip(t - t_turn, 0.0, self.turn_s)
+
+        return _signals(self, model, dt_control_s, self.duration_s, rate=speed,
+                        x0=np.array(x_trim, float), window=(t_turn, self.duration_s),
+                        heading=heading, yaw_rate=yaw_rate)
 
 
 @dataclass(frozen=True)
@@ -282,13 +369,14 @@ class StartOnSlope:
         )
 
 
-Scenario = InitialTilt | VelocityPulse | Trapezoid | Push | StartOnSlope
+Scenario = InitialTilt | VelocityPulse | Trapezoid | Push | TurnAtSpeed | StartOnSlope
 
 SCENARIO_KINDS: dict[str, type] = {
     "initial_tilt": InitialTilt,
     "velocity_pulse": VelocityPulse,
     "trapezoid": Trapezoid,
     "push": Push,
+    "turn": TurnAtSpeed,
     "slope": StartOnSlope,
 }
 
