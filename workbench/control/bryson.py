@@ -16,8 +16,8 @@ from workbench.models.base import Model
 
 __all__ = ["BrysonMaxima", "bryson_weights", "bryson_field_names"]
 
-# Which maximum weighs which state of the planar family. In relative coordinates the encoder
-# angle φ = θ − ψ takes the ball-angle maximum.
+# Which maximum weighs which state. In relative coordinates the encoder angle φ = θ − ψ takes the
+# ball-angle maximum; in 3-D both ball axes take the ball maxima and both tilts the pitch ones.
 _STATE_TO_FIELD = {
     "theta": "theta_rad",
     "phi": "theta_rad",
@@ -26,6 +26,19 @@ _STATE_TO_FIELD = {
     "phi_dot": "theta_dot_rad_s",
     "psi_dot": "pitch_rate_deg_s",
     INTEGRAL_STATE: "theta_int_rad_times_s",
+    "theta_x": "theta_rad",
+    "theta_y": "theta_rad",
+    "psi_x": "pitch_deg",
+    "psi_y": "pitch_deg",
+    "psi_z": "yaw_deg",
+    "theta_x_dot": "theta_dot_rad_s",
+    "theta_y_dot": "theta_dot_rad_s",
+    "psi_x_dot": "pitch_rate_deg_s",
+    "psi_y_dot": "pitch_rate_deg_s",
+    "psi_z_dot": "yaw_rate_deg_s",
+    "theta_x_int": "theta_int_rad_times_s",
+    "theta_y_int": "theta_int_rad_times_s",
+    "psi_z_int": "yaw_int_deg_times_s",
 }
 
 
@@ -50,7 +63,10 @@ class BrysonMaxima:
     theta_int_rad_times_s : float
         Integral of the ball angle error ∫(θ − θ_ref) dt [rad·s].
     torque_Nm : float
-        Drive torque [N m].
+        Drive torque [N m] (per wheel for the 3-D model).
+    yaw_deg, yaw_rate_deg_s, yaw_int_deg_times_s : float
+        Yaw error [deg], yaw rate error [deg/s] and its integral [deg·s] (3-D model only; not in
+        the thesis, whose yaw is uncontrolled: defaults chosen loose, 30°, 60°/s, 30°·s).
     """
 
     theta_rad: float = 1.0
@@ -59,6 +75,9 @@ class BrysonMaxima:
     pitch_rate_deg_s: float = 20.0
     theta_int_rad_times_s: float = 1.0
     torque_Nm: float = 30.0
+    yaw_deg: float = 30.0
+    yaw_rate_deg_s: float = 60.0
+    yaw_int_deg_times_s: float = 30.0
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
@@ -81,7 +100,7 @@ class BrysonMaxima:
     def si_value(self, field: str) -> float:
         """A maximum in SI units (degrees converted to radians)."""
         value = getattr(self, field)
-        return math.radians(value) if field.endswith("_deg") or field.endswith("_deg_s") else value
+        return math.radians(value) if "_deg" in field else value
 
 
 def bryson_field_names() -> tuple[str, ...]:
@@ -113,7 +132,7 @@ def bryson_weights(
         If a state of the model has no Bryson maximum.
     """
     maxima = BrysonMaxima() if maxima is None else maxima
-    names = model.state_names + ((INTEGRAL_STATE,) if integral else ())
+    names = model.state_names + (model.integral_names if integral else ())
     diag = []
     for name in names:
         if name not in _STATE_TO_FIELD:

@@ -9,7 +9,7 @@ import numpy as np
 
 from workbench.control.lqr import LqrDesign
 from workbench.control.protocol import CompiledLaw, StepInfo
-from workbench.models.base import Model
+from workbench.models.base import Model, heading_transform
 
 __all__ = ["LqrController", "reference_matrix"]
 
@@ -44,6 +44,8 @@ class LqrController:
         self.dt_s = 1.0 / sample_hz
         self._E = reference_matrix(model)
         self._C = design.C_int
+        self._model = model
+        self._heading = None if model.heading is None else model.index(model.heading[0])
         self._z = np.zeros(self._C.shape[0])
 
     def reset(self, x0: np.ndarray) -> None:
@@ -56,7 +58,10 @@ class LqrController:
         d = self.design
         x_ref = d.trim.x + self._E @ np.asarray(ref, float)
         err = np.asarray(x, float) - x_ref
-        u = d.trim.u - d.K_state @ err - d.K_integral @ self._z
+        full = np.concatenate([err, self._z])
+        if self._heading is not None:
+            full = heading_transform(self._model, x[self._heading], full.size) @ full
+        u = d.trim.u - d.K @ full
         self._z = self._z + self.dt_s * (self._C @ err)
         return u, StepInfo(solve_time_s=time.perf_counter() - start)
 
@@ -68,22 +73,24 @@ class LqrController:
             d.K_state.ravel(order="F"), d.K_integral.ravel(order="F"), d.trim.x, d.trim.u,
         ])
         # The reference map and integral rows are baked into the function: they are part of its key.
-        key = ("lqr", nx, nu, nz, self.dt_s, self._E.shape, self._E.tobytes(), self._C.tobytes())
-        fn = _law_function(key, nx, nu, nz, self.dt_s, self._E, self._C)
+        key = ("lqr", nx, nu, nz, self.dt_s, self._E.shape, self._E.tobytes(), self._C.tobytes(),
+               id(self._model.f_w_p) if self._heading is not None else None)
+        fn = _law_function(key, nx, nu, nz, self.dt_s, self._E, self._C,
+                           self._model if self._heading is not None else None)
         return CompiledLaw(function=fn, theta=values, c0=np.zeros(nz), structure=key)
 
 
 _LAWS: dict = {}
 
 
-def _law_function(key, nx, nu, nz, dt_s, E, C) -> ca.Function:
+def _law_function(key, nx, nu, nz, dt_s, E, C, heading_model) -> ca.Function:
     # One CasADi function per law structure and process: gains are inputs, not constants.
     if key not in _LAWS:
-        _LAWS[key] = _build_law(nx, nu, nz, dt_s, E, C)
+        _LAWS[key] = _build_law(nx, nu, nz, dt_s, E, C, heading_model)
     return _LAWS[key]
 
 
-def _build_law(nx, nu, nz, dt_s, E, C) -> ca.Function:
+def _build_law(nx, nu, nz, dt_s, E, C, heading_model) -> ca.Function:
     x = ca.SX.sym("x", nx)
     z = ca.SX.sym("z", nz)
     r = ca.SX.sym("r", E.shape[1])
@@ -93,6 +100,10 @@ def _build_law(nx, nu, nz, dt_s, E, C) -> ca.Function:
     x_trim = theta[nu * (nx + nz) : nu * (nx + nz) + nx]
     u_trim = theta[nu * (nx + nz) + nx :]
     err = x - (x_trim + ca.DM(E) @ r)
-    u = u_trim - Kx @ err - (Kz @ z if nz else 0)
+    full = ca.vertcat(err, z)
+    if heading_model is not None:
+        yaw = x[heading_model.index(heading_model.heading[0])]
+        full = heading_transform(heading_model, yaw, nx + nz, module=ca) @ full
+    u = u_trim - ca.horzcat(Kx, Kz) @ full if nz else u_trim - Kx @ full
     z_next = z + dt_s * (ca.DM(C) @ err) if nz else z
     return ca.Function("lqr_law", [x, z, r, theta], [u, z_next], ["x", "c", "r", "theta"], ["u", "c_next"])

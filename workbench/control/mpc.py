@@ -46,7 +46,7 @@ import numpy as np
 from workbench.control.feedback import reference_matrix
 from workbench.control.lqr import LqrDesign, design_lqr
 from workbench.control.protocol import StepInfo
-from workbench.models.base import Model, TrimPoint
+from workbench.models.base import Model, TrimPoint, heading_transform
 from workbench.sim.jit import function_options, register_cache
 
 __all__ = ["MpcConfig", "MpcController", "build_mpc", "MPC_BACKENDS"]
@@ -330,6 +330,8 @@ class MpcController:
             raise ValueError("mpc: Q must be diagonal")
         self._q_diag = np.diag(design.Q).copy()
         self._P = design.S
+        self._K = design.K
+        self._heading = None if model.heading is None else model.index(model.heading[0])
         self._soft = cfg.tilt_constraint == "soft"
         self._Rbar = np.kron(np.eye(self._N), design.R)
         if cfg.backend == "rti":
@@ -358,6 +360,12 @@ class MpcController:
     def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Solve (or fall back) and return the torque to apply now."""
         start = time.perf_counter()
+        if self._heading is not None:
+            # The terminal cost and the LQR guess/fallback were made at yaw 0: use them in the
+            # heading frame (the stage cost weighs both ball axes alike, so it needs no turning).
+            T = heading_transform(self.model, float(x[self._heading]), self._n)
+            self._P = T.T @ self.design.S @ T
+            self._K = self.design.K @ T
         REF = self._preview(t, ref)
         xhat = np.concatenate([np.asarray(x, float), self._z])
         XR = self._x_ref(REF)
@@ -386,7 +394,7 @@ class MpcController:
             fallback = "shifted_plan"
         else:
             err = xhat - XR[:, 0]
-            u = self.design.trim.u - self.design.K @ err
+            u = self.design.trim.u - self._K @ err
             self._X = self._U = None
             fallback = "lqr"
         u = np.clip(np.nan_to_num(u, nan=0.0), -self.config.torque_limit_Nm, self.config.torque_limit_Nm)
@@ -431,7 +439,7 @@ class MpcController:
         lim = self.config.torque_limit_Nm
         base = np.concatenate([d.trim.x, np.zeros(self._n - self.model.nx)])
         for k in range(self._N):
-            U[:, k] = np.clip(d.trim.u - d.K @ (X[:, k] - XR[:, k]), -lim, lim)
+            U[:, k] = np.clip(d.trim.u - self._K @ (X[:, k] - XR[:, k]), -lim, lim)
             X[:, k + 1] = base + d.Ad @ (X[:, k] - base) + d.Bd @ (U[:, k] - d.trim.u)
         return X, U
 
@@ -440,7 +448,7 @@ class MpcController:
         # iteration's continuity defect corrects it (that is what multiple shooting is for).
         lim = self.config.torque_limit_Nm
         XR_end = self._x_ref(REF)[:, -1]
-        u_last = np.clip(self.design.trim.u - self.design.K @ (X[:, -1] - XR_end), -lim, lim)
+        u_last = np.clip(self.design.trim.u - self._K @ (X[:, -1] - XR_end), -lim, lim)
         return np.column_stack([X[:, 1:], X[:, -1]]), np.column_stack([U[:, 1:], u_last])
 
     def _solve_rti(self, xhat, XR, REF):

@@ -13,7 +13,7 @@ from workbench.params import BallbotParams, param_names
 
 _TRIM_CONTINUATION_STEPS = 10
 
-__all__ = ["Model", "TrimPoint", "model_param_names", "param_vector"]
+__all__ = ["Model", "TrimPoint", "heading_transform", "model_param_names", "param_vector"]
 
 
 def model_param_names() -> tuple[str, ...]:
@@ -86,6 +86,10 @@ class Model:
         Names of the corresponding integral states (``theta_int``, ...).
     drive_rate_p : casadi.Function
         ``(x, p) -> rates``: the rate each input does work through (power = u·rate) [rad/s].
+    heading : tuple or None
+        ``(yaw_state, pairs)`` for models whose horizontal dynamics are the same in every heading
+        (3-D): the state pairs that rotate like a horizontal vector with the yaw. A linear design
+        made at yaw 0 is applied in the heading frame (errors rotated by −yaw). None: planar.
     param_names : tuple of str
         Order of the parameter vector ``p``.
     params : BallbotParams
@@ -134,6 +138,7 @@ class Model:
     integral_outputs: np.ndarray
     integral_names: tuple[str, ...]
     drive_rate_p: ca.Function
+    heading: tuple | None
     param_names: tuple[str, ...]
     params: BallbotParams
     slope_rad: float
@@ -312,6 +317,31 @@ class Model:
             u0 = trim.u if u0 is None else u0
         A, B = self.jacobian_p(np.asarray(x0, float), np.asarray(u0, float), self.p)
         return np.array(A), np.array(B)
+
+
+def heading_transform(model: "Model", yaw, n_total: int | None = None, module=np):
+    """Matrix T rotating the heading pairs (and the first two integral states) by −yaw.
+
+    Applied to a state error (plant states, then integral states), it gives the error in the
+    heading frame, in which a design linearized at yaw 0 holds. Identity for planar models.
+    """
+    n_total = model.nx + len(model.integral_names) if n_total is None else n_total
+    if model.heading is None:
+        return module.eye(n_total) if module is np else ca.DM.eye(n_total)
+    c, s = module.cos(yaw), module.sin(yaw)
+    pairs = [(model.index(a), model.index(b)) for a, b in model.heading[1]]
+    if n_total > model.nx:
+        pairs.append((model.nx, model.nx + 1))  # the integrals of the two ball angles
+    T = np.eye(n_total).tolist() if module is np else None
+    if module is np:
+        T = np.eye(n_total)
+        for i, j in pairs:
+            T[i, i], T[i, j], T[j, i], T[j, j] = c, s, -s, c
+        return T
+    T = ca.SX.eye(n_total) if isinstance(yaw, ca.SX) else ca.MX.eye(n_total)
+    for i, j in pairs:
+        T[i, i], T[i, j], T[j, i], T[j, j] = c, s, -s, c
+    return T
 
 
 def has_friction(params: BallbotParams) -> bool:

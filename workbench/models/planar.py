@@ -265,6 +265,7 @@ def planar_model(
         integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :],
         integral_names=("theta_int",),
         drive_rate_p=drive_rate_p,
+        heading=None,
         param_names=names,
         params=params,
         slope_rad=float(slope),

@@ -126,18 +126,20 @@ def _signals(scenario, model, dt, duration, rate=None, x0=None, push=None, slope
 
 
 def tilted(model: Model, x: np.ndarray, tilt_rad: float) -> np.ndarray:
-    """The state with the body tilted by ``tilt_rad`` (first tilt state) and the ball where it was.
+    """The state with the body tilted by ``tilt_rad`` (first tilt state: the pitch) and the ball
+    where it was.
 
-    In relative coordinates (φ = θ − ψ) tilting the body alone changes φ too; the absolute ball
-    angle θ = d·q (d = ``model.rolling_direction``) is kept.
+    In relative coordinates (φ = θ − ψ) tilting the body alone changes φ too: every tracked
+    output (``integral_outputs``: the absolute ball angles) is kept by adjusting its reference
+    coordinate.
     """
     out = np.array(x, dtype=float)
-    nq = model.nx // 2
     tilt = model.index(model.tilt_states[0])
-    ball = model.index(model.reference_states[0])
-    d = model.rolling_direction
     out[tilt] += tilt_rad
-    out[ball] -= d[tilt] * tilt_rad / d[ball] if tilt < nq else 0.0
+    for row, name in zip(model.integral_outputs, model.reference_states):
+        j = model.index(name)
+        if row[tilt] != 0 and row[j] != 0:
+            out[j] -= row[tilt] * tilt_rad / row[j]
     return out
 
 

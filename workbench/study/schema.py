@@ -87,6 +87,9 @@ class BrysonSpec(Strict):
     pitch_rate_deg_s: PositiveFloat | None = None
     theta_int_rad_times_s: PositiveFloat | None = None
     torque_Nm: PositiveFloat | None = None
+    yaw_deg: PositiveFloat | None = None
+    yaw_rate_deg_s: PositiveFloat | None = None
+    yaw_int_deg_times_s: PositiveFloat | None = None
 
     def maxima(self) -> BrysonMaxima:
         """The BrysonMaxima with defaults filled in."""
