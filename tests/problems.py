@@ -44,3 +44,19 @@ def lqr_controller(model, integral=True, **maxima):
     values.update(maxima)
     Q, R = bryson_weights(model, BrysonMaxima(**values), integral=integral)
     return LqrController(model, design_lqr(model, Q=Q, R=R, integral=integral))
+
+
+class ZeroTorque:
+    """A controller that never acts (protocol test double; the robot must fall)."""
+
+    dt_s = 0.01
+
+    def reset(self, x0):
+        pass
+
+    def step(self, t, x, ref):
+        import numpy as np
+
+        from workbench.control.protocol import StepInfo
+
+        return np.zeros(1), StepInfo()

@@ -11,7 +11,16 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["BallbotParams", "param_names"]
+__all__ = ["BallbotParams", "param_names", "real_number"]
+
+
+def real_number(owner: str, name: str, value) -> float:
+    """``value`` as a float, or a ValueError naming ``owner.name`` if it is not a finite real."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{owner}.{name}: expected a real number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{owner}.{name}: must be finite, got {value!r}")
+    return float(value)
 
 # Fields that must be strictly positive (a zero makes the mass matrix singular or the geometry void).
 _POSITIVE = (
@@ -113,13 +122,7 @@ class BallbotParams:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(
-                    f"BallbotParams.{field.name}: expected a real number, got {value!r}"
-                )
-            if not math.isfinite(value):
-                raise ValueError(f"BallbotParams.{field.name}: must be finite, got {value!r}")
+            value = real_number("BallbotParams", field.name, getattr(self, field.name))
             if field.name in _POSITIVE and value <= 0.0:
                 raise ValueError(f"BallbotParams.{field.name}: must be > 0, got {value!r}")
             if field.name == "wheel_zenith_deg" and not value < 90.0:

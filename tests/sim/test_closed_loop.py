@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.problems import lqr_controller
+from tests.problems import ZeroTorque, lqr_controller
 from workbench import BallbotParams, planar_model
 from workbench.control.protocol import StepInfo
 from workbench.sim.closed_loop import SimOptions, simulate, simulate_batch
@@ -104,16 +104,7 @@ def test_thesis_velocity_scenarios_produce_metrics(model, controller, scenario):
 
 
 def test_unstable_design_is_reported_as_fell(model, controller):
-    class Zero:
-        dt_s = 0.01
-
-        def reset(self, x0):
-            pass
-
-        def step(self, t, x, ref):
-            return np.zeros(1), StepInfo()
-
-    traj = simulate(model, Zero(), InitialTilt(pitch_deg=3.0))
+    traj = simulate(model, ZeroTorque(), InitialTilt(pitch_deg=3.0))
     assert traj.fell and 0 < traj.fall_time_s < 3
     m = metrics(traj)
     assert m.fell and math.isinf(m.settling_time_s)
@@ -237,20 +228,11 @@ def test_bad_sim_options():
 
 
 def test_initial_tilt_is_the_same_physical_start_in_both_coordinates():
-    class Zero:
-        dt_s = 0.01
-
-        def reset(self, x0):
-            pass
-
-        def step(self, t, x, ref):
-            return np.zeros(1), StepInfo()
-
     absolute = planar_model()
     relative = planar_model(coordinates="relative")
     scenario = InitialTilt(pitch_deg=3.0, duration_s=0.5)
-    a = simulate(absolute, Zero(), scenario)
-    r = simulate(relative, Zero(), scenario)
+    a = simulate(absolute, ZeroTorque(), scenario)
+    r = simulate(relative, ZeroTorque(), scenario)
     np.testing.assert_allclose(r.state("psi"), a.state("psi"), atol=1e-10)
     np.testing.assert_allclose(r.state("phi") + r.state("psi"), a.state("theta"), atol=1e-10)
     assert a.state("theta")[0] == 0.0

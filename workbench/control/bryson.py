@@ -13,6 +13,7 @@ import numpy as np
 
 from workbench.control.lqr import INTEGRAL_STATE
 from workbench.models.base import Model
+from workbench.params import real_number
 
 __all__ = ["BrysonMaxima", "bryson_weights", "bryson_field_names"]
 
@@ -81,11 +82,9 @@ class BrysonMaxima:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"bryson.{field.name}: expected a number, got {value!r}")
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"bryson.{field.name}: must be a finite number > 0, got {value!r}")
+            value = real_number("bryson", field.name, getattr(self, field.name))
+            if not value > 0:
+                raise ValueError(f"bryson.{field.name}: must be > 0, got {value!r}")
 
     def replace(self, **changes: float) -> "BrysonMaxima":
         """Copy with some maxima changed; unknown names raise a ValueError listing valid ones."""

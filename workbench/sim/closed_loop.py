@@ -24,7 +24,7 @@ import numpy as np
 from workbench.control.protocol import CompiledLaw, Controller, StepInfo
 from workbench.models.base import Model
 from workbench.sim.jit import COMPILE_MODES, function_options, register_cache
-from workbench.sim.scenarios import Scenario, ScenarioSignals
+from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
 
 __all__ = ["SimOptions", "Trajectory", "simulate", "simulate_batch", "COMPILE_MODES"]
 
@@ -70,7 +70,7 @@ class SimOptions:
 
 
 @dataclass(frozen=True)
-class Trajectory:
+class Trajectory(ReferenceColumns):
     """A closed-loop run, sampled at the controller rate.
 
     Attributes
@@ -132,16 +132,6 @@ class Trajectory:
     def ref(self, name: str) -> np.ndarray:
         """One reference's time series by the state name it refers to."""
         return self.reference[:, self.reference_names.index(name)]
-
-    @property
-    def theta_ref(self) -> np.ndarray:
-        """First reference position (planar θ_ref) [rad]."""
-        return self.reference[:, 0]
-
-    @property
-    def theta_dot_ref(self) -> np.ndarray:
-        """First reference rate (planar θ̇_ref) [rad/s]."""
-        return self.reference[:, self.reference.shape[1] // 2]
 
 
 def _substeps(controller_dt: float, dt_s: float) -> int:

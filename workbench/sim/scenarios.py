@@ -37,8 +37,24 @@ __all__ = [
 ]
 
 
+class ReferenceColumns:
+    """Named views on a ``reference`` array (positions, then rates)."""
+
+    reference: np.ndarray
+
+    @property
+    def theta_ref(self) -> np.ndarray:
+        """First reference position (the planar θ_ref) [rad]."""
+        return self.reference[:, 0]
+
+    @property
+    def theta_dot_ref(self) -> np.ndarray:
+        """First reference rate (the planar θ̇_ref) [rad/s]."""
+        return self.reference[:, self.reference.shape[1] // 2]
+
+
 @dataclass(frozen=True)
-class ScenarioSignals:
+class ScenarioSignals(ReferenceColumns):
     """Sampled scenario at controller rate (N periods of ``dt_control_s``).
 
     Attributes
@@ -65,16 +81,6 @@ class ScenarioSignals:
     push: np.ndarray
     slope_rad: float | None
     window: tuple[float, float]
-
-    @property
-    def theta_ref(self) -> np.ndarray:
-        """First reference position (the planar θ_ref) [rad]."""
-        return self.reference[:, 0]
-
-    @property
-    def theta_dot_ref(self) -> np.ndarray:
-        """First reference rate (the planar θ̇_ref) [rad/s]."""
-        return self.reference[:, self.reference.shape[1] // 2]
 
 
 def _check_positive(scenario, *names: str) -> None:
