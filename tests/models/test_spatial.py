@@ -102,3 +102,18 @@ def test_cli_spatial_json(capsys):
 def test_friction_is_refused_in_3d():
     with pytest.raises(ValueError, match="not modelled in the spatial model"):
         spatial_model(BallbotParams(rolling_resistance_f0=0.01))
+
+
+def test_per_plane_design_contains_the_planar_closed_loop_twice(model):
+    from workbench.control.bryson import BrysonMaxima, bryson_weights
+    from workbench.control.lqr import design_lqr
+    from workbench.control.per_plane import design_per_plane
+
+    maxima = BrysonMaxima(pitch_deg=30, theta_dot_rad_s=50)
+    design = design_per_plane(model, maxima)
+    planar = planar_model()
+    Q, R = bryson_weights(planar, maxima, integral=True)
+    planar_poles = design_lqr(planar, Q=Q, R=R, integral=True).poles
+    for pole in planar_poles:
+        assert np.sum(np.abs(design.poles - pole) < 1e-6) >= 2
+    assert design.stable and design.K.shape == (3, 13)

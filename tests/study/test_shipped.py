@@ -34,3 +34,17 @@ def test_lqr_vs_mpc_finds_each_controllers_largest_recoverable_tilt(tmp_path, ca
     assert limits["lqr"]["status"] == limits["mpc"]["status"] == "found"
     # Planning with the 30 N m limit buys several degrees of recoverable tilt over clipping.
     assert limits["mpc"]["value"] > limits["lqr"]["value"] + 3.0
+
+
+def test_planar_vs_3d_quantifies_the_planar_error(tmp_path, capsys):
+    path = next(p for p in STUDIES if p.stem == "planar_vs_3d")
+    assert main(["run", str(path), "--out", str(tmp_path), "--quiet"]) == 0
+    table = pd.read_csv(tmp_path / "planar_vs_3d" / "cases.csv")
+    err = table.pivot(index="scenarios.turn.rate_rad_s", columns="scenarios.turn.yaw_rate_deg_s",
+                      values="planar_tilt_error_deg")
+    # Straight runs: the per-plane design on the 3-D robot is exactly the planar prediction.
+    assert (err[0.0] < 1e-6).all()
+    # Turning: the error grows with speed and with turn rate (centripetal lean).
+    turning = err.loc[:, err.columns > 0]
+    assert (turning.diff(axis=0).iloc[1:] > 0).all().all() and (err.diff(axis=1).iloc[:, 1:] > 0).all().all()
+    assert not table["fell"].any()

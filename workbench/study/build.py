@@ -10,12 +10,14 @@ import numpy as np
 from workbench.control.bryson import bryson_weights
 from workbench.control.feedback import LqrController
 from workbench.control.lqr import LqrDesign, design_lqr
+from workbench.control.mpc import build_mpc
+from workbench.control.per_plane import design_per_plane
 from workbench.control.tuner import tune_lqr
 from workbench.models.base import Model, has_friction
 from workbench.models.planar import planar_model
+from workbench.models.spatial import spatial_model
 from workbench.params import BallbotParams
 from workbench.sim.closed_loop import SimOptions
-from workbench.control.mpc import build_mpc
 from workbench.study.schema import BrysonSpec, NmpcSpec, RequirementsSpec, TunedLqrSpec
 
 __all__ = [
@@ -33,8 +35,10 @@ __all__ = [
 def _structure(kind: str, friction: str, coordinates: str) -> Model:
     # One compiled structure per process and (kind, friction, coordinates); parameter values
     # are swapped in with Model.with_values, so sweeps never re-derive the model.
+    if kind == "spatial":
+        return spatial_model()
     if kind != "planar":
-        raise ValueError(f"model.kind: {kind!r} is not supported (planar)")
+        raise ValueError(f"model.kind: {kind!r} is not one of planar, spatial")
     return planar_model(friction=friction, coordinates=coordinates)
 
 
@@ -42,7 +46,9 @@ def build_model(model_spec: dict) -> Model:
     """The model of a resolved ``model`` section (compiled structure shared per process)."""
     params = BallbotParams(**model_spec["params"])
     friction = model_spec["friction"]
-    if friction == "auto":
+    if model_spec["kind"] == "spatial":
+        friction = "none"  # not modelled in 3-D (the schema refuses friction parameters)
+    elif friction == "auto":
         friction = "stick_slip" if has_friction(params) else "none"
     base = _structure(model_spec["kind"], friction, model_spec["coordinates"])
     return base.with_values(params, slope=math.radians(model_spec["slope_deg"]))
@@ -97,6 +103,16 @@ def design_controller(model: Model, spec: dict, torque_limit_Nm: float = 30.0) -
     ValueError
         If the design is impossible here (no trim, no stabilizing Riccati solution, ...).
     """
+    if spec["kind"] == "lqr_per_plane":
+        maxima = BrysonSpec(**(spec["bryson"] or {})).maxima()
+        if model.name == "spatial":
+            design = design_per_plane(model, maxima)
+        else:
+            Q, R = bryson_weights(model, maxima, integral=True)
+            design = design_lqr(model, Q=Q, R=R, integral=True)
+        info = {"cl_max_real_pole": float(np.max(design.poles_s.real)),
+                "gain": " ".join(f"{v:.6g}" for v in design.K.ravel())}
+        return ControllerBuild(LqrController(model, design, spec["sample_hz"]), design, info)
     if spec["kind"] == "nmpc":
         nmpc = NmpcSpec(**{k: v for k, v in spec.items() if k != "name"})
         Q, R = weights(model, spec)

@@ -14,6 +14,7 @@ import numpy as np
 
 from workbench.sim.closed_loop import simulate_batch
 from workbench.sim.metrics import METRIC_NAMES, metrics
+from workbench.models.spatial import torque_map
 from workbench.sim.scenarios import scenario_from_dict
 from workbench.study.build import build_model, design_controller, sim_options
 
@@ -85,6 +86,8 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
             for _, _, _, row in runnable:
                 row.update(_nan_metrics(), error=_short(err))
         else:
+            if first["model"]["kind"] == "spatial" and first["model"]["compare_planar"]:
+                _compare_with_planar(runnable, trajs, scenario, options)
             for (case, _, _, row), traj in zip(runnable, trajs):
                 row.update(metrics(traj).as_dict(), scenario=traj.scenario, scenario_kind=scenario.kind)
                 if keep_trajectories:
@@ -96,6 +99,43 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
                         "theta_dot_ref": traj.theta_dot_ref.astype(np.float32),
                     }
     return {"rows": rows, "trajectories": trajectories, "wall_s": time.perf_counter() - start}
+
+
+def _compare_with_planar(runnable, trajs, scenario, options) -> None:
+    """Run each 3-D case's planar twin (same parameters, slope, controller spec, scenario) and
+    record how far the planar prediction is from the 3-D robot.
+
+    ``planar_tilt_error_deg``: max over time of √((ψy − ψ_planar)² + ψx²) — the planar model
+    predicts the pitch in the direction of travel and no roll. ``planar_torque_error_Nm``: max
+    over time of |u_xz − u_planar|, u_xz the 3-D wheel torques' planar-equivalent torque about the
+    body's pitch axis (``torque_map``).
+    """
+    twins, controllers, keep = [], [], []
+    for i, (case, _, _, row) in enumerate(runnable):
+        spec = dict(case["resolved"]["model"], kind="planar", compare_planar=False)
+        try:
+            twin = build_model(spec)
+            build = design_controller(twin, case["resolved"]["controller"], spec["torque_limit_Nm"])
+        except Exception as err:  # noqa: BLE001 - the comparison is data too
+            row.update(planar_tilt_error_deg=math.nan, planar_torque_error_Nm=math.nan,
+                       error=f"planar twin: {_short(err)}")
+            continue
+        twins.append(twin)
+        controllers.append(build.controller)
+        keep.append(i)
+    if not twins:
+        return
+    planar_runs = simulate_batch(twins, controllers, scenario, options)
+    for i, planar in zip(keep, planar_runs):
+        (case, model, _, row), traj = runnable[i], trajs[i]
+        pitch_error = traj.state("psi_y") - planar.state("psi")
+        tilt_error = np.sqrt(pitch_error**2 + traj.state("psi_x") ** 2)
+        u_xz = traj.u_cmd @ torque_map(model.params)[1]
+        row.update(
+            planar_tilt_error_deg=float(np.degrees(np.max(tilt_error))),
+            planar_torque_error_Nm=float(np.max(np.abs(u_xz - planar.u_cmd[:, 0]))),
+            planar_fell=planar.fell,
+        )
 
 
 def _short(err: Exception) -> str:

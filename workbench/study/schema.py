@@ -27,6 +27,7 @@ __all__ = [
     "LqrSpec",
     "TunedLqrSpec",
     "NmpcSpec",
+    "PerPlaneLqrSpec",
     "ControllerSpec",
     "ScenarioSpec",
     "SweepSpec",
@@ -37,8 +38,8 @@ __all__ = [
 ]
 
 CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements")
-# (states, inputs) of each model kind, for checking explicit weights.
-_DIMENSIONS = {"planar": (4, 1)}
+# Sizes of each model kind, for checking explicit weights.
+_DIMENSIONS = {"planar": (4, 1, 1), "spatial": (10, 3, 3)}  # (states, inputs, integral states)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
 
 
@@ -55,12 +56,26 @@ PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 class ModelSpec(Strict):
     """The robot: model family, parameter overrides (BallbotParams field names), floor, motor."""
 
-    kind: Literal["planar"] = "planar"
+    kind: Literal["planar", "spatial"] = "planar"
     params: dict[str, FiniteFloat] = Field(default_factory=dict)
     slope_deg: Annotated[float, Field(gt=-90, lt=90, allow_inf_nan=False)] = 0.0
     friction: Literal[FRICTION_MODES] = "auto"  # type: ignore[valid-type]
     coordinates: Literal["absolute", "relative"] = "absolute"
     torque_limit_Nm: PositiveFloat = 30.0
+    compare_planar: bool = False
+
+    @model_validator(mode="after")
+    def _spatial_limits(self) -> "ModelSpec":
+        if self.kind == "spatial":
+            frictional = [k for k in ("ball_body_damping", "rolling_resistance_f0",
+                                      "rolling_resistance_f2", "static_friction_torque")
+                          if self.params.get(k, 0.0) != 0.0]
+            if frictional:
+                raise ValueError(f"params: {', '.join(frictional)} are not modelled in the spatial "
+                                 "model yet (must be 0)")
+        elif self.compare_planar:
+            raise ValueError("compare_planar: only for kind: spatial (it runs the planar twin)")
+        return self
 
     @field_validator("params")
     @classmethod
@@ -202,8 +217,18 @@ class NmpcSpec(Strict):
         )
 
 
+class PerPlaneLqrSpec(Strict):
+    """The planar integral LQR (Bryson maxima) in each tilt plane plus a yaw loop, mapped to the
+    wheels (3-D); on a planar model, the planar LQR itself."""
+
+    kind: Literal["lqr_per_plane"]
+    bryson: BrysonSpec | None = None
+    sample_hz: PositiveFloat = 100.0
+
+
 # New controller kinds join this union (discriminated by ``kind``).
-ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec, NmpcSpec], Field(discriminator="kind")]
+ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec, NmpcSpec, PerPlaneLqrSpec],
+                           Field(discriminator="kind")]
 
 
 def _scenario_spec(kind: str, cls: type) -> type[BaseModel]:
@@ -363,11 +388,11 @@ class StudyConfig(Strict):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "StudyConfig":
-        nx, nu = _DIMENSIONS[self.model.kind]
+        nx, nu, n_int = _DIMENSIONS[self.model.kind]
         for name, spec in self.controllers.items():
             if getattr(spec, "q_diag", None) is None:
                 continue
-            n = nx + (1 if spec.integral else 0)
+            n = nx + (n_int if spec.integral else 0)
             if len(spec.q_diag) != n:
                 raise ValueError(
                     f"controllers.{name}.q_diag: needs {n} entries for the {self.model.kind} model "
