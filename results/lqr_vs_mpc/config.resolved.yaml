@@ -12,6 +12,7 @@ model:
   friction: auto
   coordinates: absolute
   torque_limit_Nm: 30.0
+  compare_planar: false
 controllers:
   lqr:
     kind: lqr
@@ -48,16 +49,19 @@ scenarios:
   hold_s: 8.0
   start_s: 1.0
   after_s: 8.0
+  direction_deg: 0.0
 - kind: velocity_pulse
   rate_rad_s: 3.0
   hold_s: 8.0
   start_s: 1.0
   after_s: 8.0
+  direction_deg: 0.0
 - kind: velocity_pulse
   rate_rad_s: 5.0
   hold_s: 8.0
   start_s: 1.0
   after_s: 8.0
+  direction_deg: 0.0
 - kind: trapezoid
   accel_rad_s2: 1.0
   rate_rad_s: 3.0
@@ -82,6 +86,7 @@ scenarios:
   push_s: 0.5
   start_s: 1.0
   duration_s: 8.0
+  direction_deg: 0.0
 sweep: null
 limits:
 - parameter: scenarios.1.pitch_deg

@@ -11,6 +11,7 @@ model:
   friction: auto
   coordinates: absolute
   torque_limit_Nm: 30.0
+  compare_planar: false
 controllers:
   soft:
     kind: lqr
@@ -22,6 +23,9 @@ controllers:
       pitch_rate_deg_s: 60.0
       theta_int_rad_times_s: 30.0
       torque_Nm: null
+      yaw_deg: null
+      yaw_rate_deg_s: null
+      yaw_int_deg_times_s: null
     q_diag: null
     r_diag: null
     discrete_hz: null
@@ -40,6 +44,7 @@ scenarios:
   hold_s: 8.0
   start_s: 1.0
   after_s: 8.0
+  direction_deg: 0.0
 - kind: initial_tilt
   pitch_deg: 3.0
   duration_s: 10.0

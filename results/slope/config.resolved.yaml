@@ -10,6 +10,7 @@ model:
   friction: auto
   coordinates: absolute
   torque_limit_Nm: 30.0
+  compare_planar: false
 controllers:
   soft:
     kind: lqr
@@ -21,6 +22,9 @@ controllers:
       pitch_rate_deg_s: 60.0
       theta_int_rad_times_s: 30.0
       torque_Nm: null
+      yaw_deg: null
+      yaw_rate_deg_s: null
+      yaw_int_deg_times_s: null
     q_diag: null
     r_diag: null
     discrete_hz: null
