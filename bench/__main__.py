@@ -14,7 +14,7 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop, mpc, sweep
+from bench import closed_loop, mpc, spatial, sweep
 
 
 def _machine() -> dict:
@@ -62,7 +62,7 @@ def _markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--only", choices=["closed_loop", "mpc", "sweep"], default=None)
+    parser.add_argument("--only", choices=["closed_loop", "mpc", "spatial", "sweep"], default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
     report = {
@@ -70,7 +70,8 @@ def main(argv=None) -> int:
         "machine": _machine(),
         "benchmarks": [],
     }
-    suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "mpc": mpc.run, "sweep": sweep.run}
+    suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "mpc": mpc.run,
+              "spatial": spatial.run, "sweep": sweep.run}
     for name, suite in suites.items():
         if args.only in (None, name):
             report["benchmarks"].append(suite())

@@ -196,12 +196,15 @@ def _loop_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float) -> ca.
     x_next = ca.if_else(keep, x, x_new)
     c_next = ca.if_else(fell, c, c_next)
     fell_next = ca.logic_or(fell, ca.logic_not(ca.logic_and(finite, upright)))
+    # The drive rates (power = u·rate) at the period's start, computed in the compiled loop: a
+    # separate evaluation over the trajectory afterwards costs a third of the run.
     return ca.Function(
         "loop_period",
         [s, r, w, p, theta, limits],
-        [ca.vertcat(x_next, c_next, fell_next), ca.if_else(fell, 0, u_cmd), u],
+        [ca.vertcat(x_next, c_next, fell_next), ca.if_else(fell, 0, u_cmd), u,
+         model.drive_rate_p(x, p)],
         ["s", "r", "w", "p", "theta", "limits"],
-        ["s_next", "u_cmd", "u"],
+        ["s_next", "u_cmd", "u", "drive_rate"],
     )
 
 
@@ -317,8 +320,8 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
     thetas = np.column_stack([law.theta for law in laws])
     limits = np.array([options.torque_limit_Nm, math.radians(options.fall_pitch_deg)])
     limits_all = np.tile(limits[:, None], (1, n_cases))
-    S, U_cmd, U = loop(s0, refs, pushes, p_all, thetas, limits_all)
-    S, U_cmd, U = np.array(S), np.array(U_cmd), np.array(U)
+    S, U_cmd, U, RATES = loop(s0, refs, pushes, p_all, thetas, limits_all)
+    S, U_cmd, U, RATES = np.array(S), np.array(U_cmd), np.array(U), np.array(RATES)
     model = models[0]
     nx, nu = model.nx, model.nu
     out = []
@@ -331,7 +334,8 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
             t=sig.t, x=x,
             u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
             reference=sig.reference, reference_names=model.reference_states, push=sig.push,
-            drive_rate=_drive_rates(models[k], x, p_all[:, k]), tilt_names=model.tilt_states,
+            drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(models[k], x[-1:], p_all[:, k])]),
+            tilt_names=model.tilt_states,
             fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
             torque_limit_Nm=options.torque_limit_Nm, window=sig.window, scenario=sig.name,
         ))
@@ -384,8 +388,17 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
     return entry[1]
 
 
+_DRIVE: dict = register_cache({})
+
+
 def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return np.array(model.drive_rate_p.map(x.shape[0])(x.T, p)).T.reshape(x.shape[0], model.nu)
+    # Building a mapped Function costs more than the run it serves: keep one per length.
+    key = (id(model.drive_rate_p), x.shape[0])
+    entry = _DRIVE.get(key)
+    if entry is None or entry[0] is not model.drive_rate_p:
+        entry = (model.drive_rate_p, model.drive_rate_p.map(x.shape[0]))
+        _DRIVE[key] = entry
+    return np.array(entry[1](x.T, p)).T.reshape(x.shape[0], model.nu)
 
 
 def _simulate_python(model, controller, scenario, options):

@@ -1,0 +1,78 @@
+"""3-D model: cost of one compiled dynamics evaluation, and the 3-D NMPC step time.
+
+- dynamics: ``f(x, u)`` of the 3-D model mapped over 10 000 random states in one call, CasADi's
+  virtual machine against the same map JIT-compiled to C; per evaluation.
+- NMPC: the RTI back end on the 3-D model (10 states + 3 integrals, 3 wheel torques ≤ 30 N m,
+  N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time.
+  Baseline for the NMPC row: the planar RTI at N = 50 in the same run.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import casadi as ca
+import numpy as np
+
+from workbench import planar_model, spatial_model
+from workbench.control.bryson import BrysonMaxima, bryson_weights
+from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.sim.closed_loop import simulate
+from workbench.sim.jit import function_options
+from workbench.sim.scenarios import InitialTilt, TurnAtSpeed
+
+SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
+                    theta_int_rad_times_s=30)
+
+
+def _per_eval_us(fn: ca.Function, args, n: int, repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn(*args)
+        times.append(time.perf_counter() - start)
+    return 1e6 * statistics.median(times) / n
+
+
+def run() -> dict:
+    model = spatial_model()
+    n = 10_000
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(model.nx, n)) * 0.2
+    U = rng.normal(size=(model.nu, n))
+    x = ca.MX.sym("x", model.nx, n)
+    u = ca.MX.sym("u", model.nu, n)
+    mapped = model.f_p.map(n)
+    vm = ca.Function("f_vm", [x, u], [mapped(x, u, ca.DM(model.p))])
+    jit = ca.Function("f_jit", [x, u], [mapped(x, u, ca.DM(model.p))], function_options("jit"))
+    vm_us = _per_eval_us(vm, (X, U), n)
+    jit_us = _per_eval_us(jit, (X, U), n)
+
+    Q, R = bryson_weights(model, SOFT, integral=True)
+    start = time.perf_counter()
+    mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02))
+    build_s = time.perf_counter() - start
+    traj = simulate(model, mpc, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    steps = [1e3 * i.solve_time_s for i in traj.step_info]
+    planar = planar_model()
+    Qp, Rp = bryson_weights(planar, SOFT, integral=True)
+    base = simulate(planar, build_mpc(planar, Q=Qp, R=Rp), InitialTilt(pitch_deg=10, duration_s=3))
+    base_steps = [1e3 * i.solve_time_s for i in base.step_info]
+    b = statistics.median(base_steps)
+    return {
+        "benchmark": "spatial",
+        "baseline": "planar RTI N = 50 (per step)",
+        "description": "3-D dynamics evaluation and 3-D NMPC (RTI, N = 40, 13 states, 3 inputs), turn at speed",
+        "results": {
+            "nmpc_3d_rti_N40": {"median_ms": statistics.median(steps), "min_ms": min(steps),
+                                "max_ms": max(steps), "repeats": len(steps),
+                                "ratio_to_baseline": statistics.median(steps) / b},
+            "nmpc_planar_rti_N50": {"median_ms": b, "min_ms": min(base_steps), "max_ms": max(base_steps),
+                                    "repeats": len(base_steps), "ratio_to_baseline": 1.0},
+        },
+        "dynamics_eval_vm_us": vm_us,
+        "dynamics_eval_jit_us": jit_us,
+        "nmpc_3d_build_s": build_s,
+        "nmpc_3d_fell": float(traj.fell),
+    }
