@@ -40,8 +40,9 @@ def test_fixed_gain_com_height_limit_matches_dense_eigenvalue_scan():
     assert record["status"] == "found" and len(record["crossings"]) == len(expected) == 1
     assert record["value"] == pytest.approx(expected[0], abs=tol + spacing)
     assert record["crossings"][0]["direction"] == "holds_below"
-    # Not the thesis's 0.9 m: with Table 3.2 and the thesis's own weights the limit is ~1.18 m.
-    assert 1.1 < record["value"] < 1.25
+    # Not the thesis's 0.9 m: with Table 3.2 and the thesis's own weights the limit is 1.177 m
+    # (dense scan above, 4000 points over [0.2, 3.0]).
+    assert record["value"] == pytest.approx(1.177, abs=0.005)
 
 
 def test_every_crossing_is_reported():
@@ -110,3 +111,11 @@ def test_settles_and_meets_requirements_criteria():
     for crossing in req["crossings"]:
         a, b = crossing["bracket"]
         assert b - a <= 2.0 + 1e-9
+
+
+def test_linear_criterion_is_not_applicable_to_mpc():
+    config = study([{"parameter": "model.params.com_height", "range": [0.3, 2.0],
+                     "criterion": "linear_stable", "gain": "retuned", "scan_points": 3}],
+                   controllers={"mpc": {"kind": "nmpc", "horizon_s": 0.4}})
+    record = find_limit(config, config.limits[0], "mpc")
+    assert record["status"] == "not_applicable" and "linear gain" in record["message"]

@@ -42,7 +42,11 @@ from workbench.study.build import build_model, design_controller, requirements_f
 from workbench.study.loader import apply_overrides
 from workbench.study.schema import LimitSpec, StudyConfig
 
-__all__ = ["find_limits", "find_limit", "evaluate_criterion"]
+__all__ = ["find_limits", "find_limit", "evaluate_criterion", "CriterionNotApplicable"]
+
+
+class CriterionNotApplicable(ValueError):
+    """The criterion cannot judge this controller (e.g. eigenvalues of an MPC)."""
 
 
 @dataclass
@@ -99,12 +103,12 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
         return False, (-math.inf if criterion == "linear_stable" else None)
     if criterion == "linear_stable":
         if build.design is None:
-            raise NotImplementedError("linear_stable needs a controller with a linear gain")
+            raise CriterionNotApplicable("linear_stable needs a controller with a linear gain")
         margin = spectral_margin(model, build.design)
         return margin > 0, margin
     if criterion == "meets_requirements":
         if build.design is None:
-            raise NotImplementedError("meets_requirements judges LQR designs (the tuner's table)")
+            raise CriterionNotApplicable("meets_requirements judges LQR designs (the tuner's table)")
         req = requirements_for(spec, data["model"]["torque_limit_Nm"])
         ((results, _),) = assess_designs(model, [build.design], req, sample_hz=spec["sample_hz"],
                                          options=_options(data))
@@ -140,7 +144,7 @@ def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
     grid = np.linspace(lo, hi, limit.scan_points)
     try:
         scan = [evaluate_criterion(ctx, v) for v in grid]
-    except NotImplementedError as err:
+    except CriterionNotApplicable as err:
         record.update(status="not_applicable", message=str(err))
         return record
     flags = [ok for ok, _ in scan]
