@@ -425,10 +425,8 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
 
 
 def _build_report(out_dir: Path) -> None:
-    try:
-        from workbench.report.build import build_report
-    except ImportError:  # the report package arrives with the reports issue
-        return
+    from workbench.report.build import build_report
+
     build_report(out_dir)
 
 

@@ -11,7 +11,16 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["BallbotParams", "param_names", "real_number"]
+__all__ = ["BallbotParams", "param_names", "real_number", "replace_known"]
+
+
+def replace_known(record, label: str, changes: dict):
+    """``dataclasses.replace`` that names unknown fields and lists the valid ones."""
+    valid = [f.name for f in dataclasses.fields(record)]
+    unknown = sorted(set(changes) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown {label} {', '.join(unknown)}; valid names: {', '.join(valid)}")
+    return dataclasses.replace(record, **changes)
 
 
 def real_number(owner: str, name: str, value) -> float:
@@ -140,13 +149,7 @@ class BallbotParams:
         ValueError
             If a name is not a field (the message lists the valid names) or a value is invalid.
         """
-        unknown = sorted(set(changes) - set(param_names()))
-        if unknown:
-            raise ValueError(
-                f"unknown BallbotParams field(s) {', '.join(unknown)}; "
-                f"valid names: {', '.join(param_names())}"
-            )
-        return dataclasses.replace(self, **changes)
+        return replace_known(self, "BallbotParams field", changes)
 
     @property
     def total_mass(self) -> float:

@@ -13,7 +13,7 @@ import numpy as np
 
 from workbench.control.lqr import INTEGRAL_STATE
 from workbench.models.base import Model
-from workbench.params import real_number
+from workbench.params import real_number, replace_known
 
 __all__ = ["BrysonMaxima", "bryson_weights", "bryson_field_names"]
 
@@ -88,13 +88,7 @@ class BrysonMaxima:
 
     def replace(self, **changes: float) -> "BrysonMaxima":
         """Copy with some maxima changed; unknown names raise a ValueError listing valid ones."""
-        unknown = sorted(set(changes) - set(bryson_field_names()))
-        if unknown:
-            raise ValueError(
-                f"unknown Bryson maximum {', '.join(unknown)}; valid names: "
-                f"{', '.join(bryson_field_names())}"
-            )
-        return dataclasses.replace(self, **changes)
+        return replace_known(self, "Bryson maximum", changes)
 
     def si_value(self, field: str) -> float:
         """A maximum in SI units (degrees converted to radians)."""

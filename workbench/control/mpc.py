@@ -47,6 +47,7 @@ from workbench.control.feedback import reference_matrix
 from workbench.control.lqr import LqrDesign, design_lqr
 from workbench.control.protocol import StepInfo
 from workbench.models.base import Model, TrimPoint, heading_transform
+from workbench.sim.integrate import rk4
 from workbench.sim.jit import function_options, register_cache
 
 __all__ = ["MpcConfig", "MpcController", "build_mpc", "MPC_BACKENDS"]
@@ -147,11 +148,7 @@ def _stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) 
             return xdot
         return ca.vertcat(xdot, C @ state[:nx] - (r[:half] + r[half:] * tau))
 
-    k1 = ode(x, 0.0)
-    k2 = ode(x + 0.5 * dt * k1, 0.5 * dt)
-    k3 = ode(x + 0.5 * dt * k2, 0.5 * dt)
-    k4 = ode(x + dt * k3, dt)
-    return ca.Function("F", [x, u, p, r], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
+    return ca.Function("F", [x, u, p, r], [rk4(ode, x, dt)],
                        ["x", "u", "p", "r"], ["x_next"])
 
 

@@ -332,7 +332,6 @@ def heading_transform(model: "Model", yaw, n_total: int | None = None, module=np
     pairs = [(model.index(a), model.index(b)) for a, b in model.heading[1]]
     if n_total > model.nx:
         pairs.append((model.nx, model.nx + 1))  # the integrals of the two ball angles
-    T = np.eye(n_total).tolist() if module is np else None
     if module is np:
         T = np.eye(n_total)
         for i, j in pairs:

@@ -23,6 +23,7 @@ import numpy as np
 
 from workbench.control.protocol import CompiledLaw, Controller, StepInfo
 from workbench.models.base import Model
+from workbench.sim.integrate import rk4
 from workbench.sim.jit import COMPILE_MODES, function_options, register_cache
 from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
 
@@ -153,16 +154,11 @@ def _plant_period(model: Model, n_sub: int, dt_s: float) -> ca.Function:
     us = ca.SX.sym("u", model.nu)
     ws = ca.SX.sym("w", model.nw)
     ps = ca.SX.sym("p", len(model.p))
-    f = model.f_w_p
-    h = dt_s
-    k1 = f(xs, us, ws, ps)
-    k2 = f(xs + 0.5 * h * k1, us, ws, ps)
-    k3 = f(xs + 0.5 * h * k2, us, ws, ps)
-    k4 = f(xs + h * k3, us, ws, ps)
-    rk4 = ca.Function("rk4", [xs, us, ws, ps], [xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    step = ca.Function("rk4", [xs, us, ws, ps],
+                       [rk4(lambda state, tau: model.f_w_p(state, us, ws, ps), xs, dt_s)])
     xk = x
     for _ in range(n_sub):
-        xk = rk4(xk, u, w, p)
+        xk = step(xk, u, w, p)
     return ca.Function("plant_period", [x, u, w, p], [xk], ["x", "u", "w", "p"], ["x_next"])
 
 

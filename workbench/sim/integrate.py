@@ -7,7 +7,20 @@ import numpy as np
 
 from workbench.models.base import Model
 
-__all__ = ["rk4_step", "open_loop"]
+__all__ = ["rk4", "rk4_step", "open_loop"]
+
+
+def rk4(ode, x, h: float):
+    """One classical Runge–Kutta step of ``ẋ = ode(x, τ)`` over [0, h] (τ: time into the step).
+
+    The one RK4 of the workbench: plant simulation, open-loop roll-outs and the MPC's
+    prediction all step through it.
+    """
+    k1 = ode(x, 0.0)
+    k2 = ode(x + 0.5 * h * k1, 0.5 * h)
+    k3 = ode(x + 0.5 * h * k2, 0.5 * h)
+    k4 = ode(x + h * k3, h)
+    return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def rk4_step(f_p: ca.Function, dt_s: float) -> ca.Function:
@@ -30,11 +43,7 @@ def rk4_step(f_p: ca.Function, dt_s: float) -> ca.Function:
     x = ca.MX.sym("x", f_p.size1_in(0))
     u = ca.MX.sym("u", f_p.size1_in(1))
     p = ca.MX.sym("p", f_p.size1_in(2))
-    k1 = f_p(x, u, p)
-    k2 = f_p(x + 0.5 * dt_s * k1, u, p)
-    k3 = f_p(x + 0.5 * dt_s * k2, u, p)
-    k4 = f_p(x + dt_s * k3, u, p)
-    x_next = x + dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x_next = rk4(lambda state, tau: f_p(state, u, p), x, dt_s)
     return ca.Function("rk4_step", [x, u, p], [x_next], ["x", "u", "p"], ["x_next"])
 
 
