@@ -5,7 +5,8 @@ step, |u| ≤ 30 N m, soft |ψ| ≤ 20°, the same Q, R (soft Bryson design) and
 terminal cost for all three. Closed loop: 3 s from a 10° tilt on the nonlinear plant (1 kHz RK4,
 controller at 50 Hz). do-mpc gets the identical discrete-time model (the workbench's RK4 step as
 its ``discrete`` dynamics) and the identical cost, bounds and soft constraint, solved by IPOPT.
-Baseline: the workbench's IPOPT back end. Also: RTI solve time against the horizon N.
+Baseline: the workbench's IPOPT back end. Also: solve time of both fast back ends (condensed
+``rti``, sparse ``rti_sparse``) against the horizon N, with the steps that failed their check.
 """
 
 from __future__ import annotations
@@ -101,6 +102,7 @@ def run() -> dict:
     results, costs, times = {}, {}, {}
     controllers = {
         "workbench_rti": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti")),
+        "workbench_rti_sparse": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse")),
         "workbench_ipopt": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt")),
     }
     try:
@@ -115,10 +117,16 @@ def run() -> dict:
     for name in controllers:
         results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])
     scaling = {}
-    for n in (25, 50, 100, 200):
-        mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=n * 0.02))
-        traj = simulate(model, mpc, InitialTilt(pitch_deg=10, duration_s=2))
-        scaling[f"rti_N{n}_median_ms"] = statistics.median(1e3 * i.solve_time_s for i in traj.step_info)
+    for backend in ("rti", "rti_sparse"):
+        for n in (25, 50, 100, 200):
+            mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=n * 0.02, backend=backend))
+            traj = simulate(model, mpc, InitialTilt(pitch_deg=10, duration_s=2))
+            scaling[f"{backend}_N{n}_median_ms"] = statistics.median(
+                1e3 * i.solve_time_s for i in traj.step_info)
+            # A fast step that failed its KKT check and fell back is no result: count them.
+            scaling[f"{backend}_N{n}_failed_steps"] = sum(not i.success for i in traj.step_info)
+        scaling[f"{backend}_N200_over_N25"] = (scaling[f"{backend}_N200_median_ms"]
+                                               / scaling[f"{backend}_N25_median_ms"])
     return {
         "benchmark": "nmpc_planar_N50",
         "baseline": "workbench_ipopt",

@@ -2,7 +2,7 @@
 
 - dynamics: ``f(x, u)`` of the 3-D model mapped over 10 000 random states in one call, CasADi's
   virtual machine against the same map JIT-compiled to C; per evaluation.
-- NMPC: the RTI back end on the 3-D model (10 states + 3 integrals, 3 wheel torques ≤ 30 N m,
+- NMPC: the RTI back ends (condensed and sparse) on the 3-D model (10 states + 3 integrals, 3 wheel torques ≤ 30 N m,
   N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time.
   Baseline for the NMPC row: the planar RTI at N = 50 in the same run.
 """
@@ -55,6 +55,9 @@ def run() -> dict:
     build_s = time.perf_counter() - start
     traj = simulate(model, mpc, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     steps = [1e3 * i.solve_time_s for i in traj.step_info]
+    sparse = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"))
+    traj_sparse = simulate(model, sparse, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
     planar = planar_model()
     Qp, Rp = bryson_weights(planar, SOFT, integral=True)
     base = simulate(planar, build_mpc(planar, Q=Qp, R=Rp), InitialTilt(pitch_deg=10, duration_s=3))
@@ -68,6 +71,10 @@ def run() -> dict:
             "nmpc_3d_rti_N40": {"median_ms": statistics.median(steps), "min_ms": min(steps),
                                 "max_ms": max(steps), "repeats": len(steps),
                                 "ratio_to_baseline": statistics.median(steps) / b},
+            "nmpc_3d_rti_sparse_N40": {"median_ms": statistics.median(sparse_steps),
+                                       "min_ms": min(sparse_steps), "max_ms": max(sparse_steps),
+                                       "repeats": len(sparse_steps),
+                                       "ratio_to_baseline": statistics.median(sparse_steps) / b},
             "nmpc_planar_rti_N50": {"median_ms": b, "min_ms": min(base_steps), "max_ms": max(base_steps),
                                     "repeats": len(base_steps), "ratio_to_baseline": 1.0},
         },
@@ -75,4 +82,7 @@ def run() -> dict:
         "dynamics_eval_jit_us": jit_us,
         "nmpc_3d_build_s": build_s,
         "nmpc_3d_fell": float(traj.fell),
+        "nmpc_3d_failed_steps": float(sum(not i.success for i in traj.step_info)),
+        "nmpc_3d_sparse_failed_steps": float(sum(not i.success for i in traj_sparse.step_info)),
+        "nmpc_3d_max_torque_difference_Nm": float(np.max(np.abs(traj.u - traj_sparse.u))),
     }

@@ -28,7 +28,7 @@ def weights(model):
     return bryson_weights(model, SOFT, integral=True)
 
 
-@pytest.mark.parametrize("backend", ["rti", "ipopt"])
+@pytest.mark.parametrize("backend", ["rti", "rti_sparse", "ipopt"])
 def test_unconstrained_first_move_equals_discrete_lqr(model, weights, backend):
     Q, R = weights
     mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend=backend))
@@ -120,7 +120,7 @@ def test_infeasible_problem_is_reported_and_falls_back(model, weights):
     """A hard 5° tilt bound from an 8° start is infeasible at first: the steps are reported as
     failed, the LQR fallback is applied and clipped, and the run goes on."""
     Q, R = weights
-    for backend in ("rti", "ipopt"):
+    for backend in ("rti", "rti_sparse", "ipopt"):
         mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend=backend, tilt_constraint="hard",
                                                          tilt_limit_deg=5.0))
         traj = simulate(model, mpc, InitialTilt(pitch_deg=8, duration_s=2))
@@ -128,6 +128,35 @@ def test_infeasible_problem_is_reported_and_falls_back(model, weights):
         assert m.failed_steps > 0 and m.fallback_steps == m.failed_steps
         assert {i.fallback for i in traj.step_info if not i.success} == {"lqr"}
         assert np.max(np.abs(traj.u)) <= 30 + 1e-9 and not traj.fell
+
+
+def test_sparse_and_condensed_qps_give_the_same_closed_loop(model, weights):
+    """Two formulations of one QP (states eliminated vs kept, DAQP vs HPIPM) agree in closed
+    loop from an 18° tilt, where the torque bound is active for the first steps."""
+    Q, R = weights
+    scenario = InitialTilt(pitch_deg=18, duration_s=2)
+    dense = simulate(model, build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti")), scenario)
+    sparse = simulate(model, build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse")),
+                      scenario)
+    assert np.max(np.abs(dense.u)) == pytest.approx(30.0)
+    assert metrics(dense).failed_steps == 0 and metrics(sparse).failed_steps == 0
+    # Both QPs are KKT-checked to 1e-6 relative; the torques agree far inside 1e-3 N m.
+    assert np.max(np.abs(dense.u - sparse.u)) < 1e-3
+
+
+def test_long_horizon_condensing_breaks_down_where_the_sparse_qp_does_not(model, weights):
+    """Condensing an open-loop unstable model (pole 4.66 rad/s) over 4 s builds a QP whose
+    matrices span ~e^(4.66·4) ≈ 1e8; DAQP's answers then fail the KKT check and every step
+    falls back. The sparse QP keeps the dynamics as equality rows and solves all steps."""
+    Q, R = weights
+    scenario = InitialTilt(pitch_deg=10, duration_s=1)
+    cfg = {"horizon_s": 4.0, "dt_s": 0.02}
+    sparse = simulate(model, build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse", **cfg)),
+                      scenario)
+    dense = simulate(model, build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", **cfg)),
+                     scenario)
+    assert metrics(sparse).failed_steps == 0 and not sparse.fell
+    assert metrics(dense).failed_steps > 0
 
 
 def test_shifted_plan_fallback_after_a_failed_solve(model, weights, monkeypatch):
@@ -162,6 +191,8 @@ def test_preview_anticipates_a_velocity_step(model, weights):
 def test_config_validation():
     with pytest.raises(ValueError, match="mpc.backend"):
         MpcConfig(backend="acados")
+    with pytest.raises(ValueError, match="mpc.torque_rate_limit_Nm_s.*rti_sparse"):
+        MpcConfig(backend="rti_sparse", torque_rate_limit_Nm_s=100.0)
     with pytest.raises(ValueError, match="mpc.dt_s"):
         MpcConfig(dt_s=0)
     with pytest.raises(ValueError, match="two steps"):

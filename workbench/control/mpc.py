@@ -22,6 +22,11 @@ Back ends (``backend=``):
     by the linear recursion, continuity defects kept) and solved as a dense QP by DAQP (a dual
     active-set solver that ships with CasADi). ``sqp_iterations`` > 1 iterates to convergence.
     Use it in closed loop, sweeps and on the robot.
+``rti_sparse`` (long horizons)
+    The same real-time iteration, but the QP keeps its stage structure (states and inputs as
+    variables, :mod:`workbench.control.ocp_qp`) and is solved by HPIPM's Riccati-based interior
+    point method (ships with CasADi): solve time grows linearly with N where the condensed QP
+    grows about cubically. Slower than ``rti`` at short horizons; no torque-rate limit.
 ``ipopt`` (reference)
     The full NLP solved to convergence by IPOPT each sample, warm-started from the shifted
     solution. Use it to check the fast path and when solve time does not matter.
@@ -45,14 +50,15 @@ import numpy as np
 
 from workbench.control.feedback import reference_matrix
 from workbench.control.lqr import LqrDesign, design_lqr
+from workbench.control.ocp_qp import OcpQpLayout, ocp_qp_layout
 from workbench.control.protocol import StepInfo
 from workbench.models.base import Model, TrimPoint, heading_transform
-from workbench.sim.integrate import rk4
+from workbench.sim.integrate import rk4, rk4_sensitivity
 from workbench.sim.jit import function_options, register_cache
 
 __all__ = ["MpcConfig", "MpcController", "build_mpc", "MPC_BACKENDS"]
 
-MPC_BACKENDS = ("rti", "ipopt")
+MPC_BACKENDS = ("rti", "rti_sparse", "ipopt")
 
 
 @dataclass(frozen=True)
@@ -76,7 +82,7 @@ class MpcConfig:
         inside the bound, and the step falls back (useful to see the failure handling work).
     torque_rate_limit_Nm_s : float or None
         Optional bound on |u_k − u_{k−1}| / dt [N m/s].
-    backend : {"rti", "ipopt"}
+    backend : {"rti", "rti_sparse", "ipopt"}
     sqp_iterations : int
         SQP iterations per sample for ``rti`` (1 = real-time iteration).
     """
@@ -104,6 +110,9 @@ class MpcConfig:
             raise ValueError(f"mpc.backend: {self.backend!r} is not one of {', '.join(MPC_BACKENDS)}")
         if not (isinstance(self.sqp_iterations, int) and self.sqp_iterations >= 1):
             raise ValueError(f"mpc.sqp_iterations: must be an integer >= 1, got {self.sqp_iterations!r}")
+        if self.backend == "rti_sparse" and self.torque_rate_limit_Nm_s is not None:
+            raise ValueError("mpc.torque_rate_limit_Nm_s: not supported by backend rti_sparse "
+                             "(use rti or ipopt)")
         if self.steps < 2:
             raise ValueError("mpc.horizon_s: must cover at least two steps of dt_s")
 
@@ -152,25 +161,58 @@ def _stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) 
                        ["x", "u", "p", "r"], ["x_next"])
 
 
-def _condenser(F: ca.Function, N: int, n: int, nu: int) -> ca.Function:
+def _stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:
+    """(x, u, p, r) -> (x_next, A, B): the step of :func:`_stage_function` and its exact Jacobians.
+
+    The continuous Jacobian is one compiled SX function called at the four RK4 stages from an MX
+    graph (:func:`workbench.sim.integrate.rk4_sensitivity`), so the generated code holds it once.
+    """
+    nx, nu = model.nx, model.nu
+    n_ref = len(model.reference_states)
+    half = n_ref // 2
+    n_int = C_int.shape[0] if integral else 0
+    xs = ca.SX.sym("x", nx)
+    us = ca.SX.sym("u", nu)
+    ps = ca.SX.sym("p", len(model.p))
+    fs = model.f_smooth_p(xs, us, ps)
+    jac = ca.Function("ode_jac", [xs, us, ps], [fs, ca.jacobian(fs, xs), ca.jacobian(fs, us)])
+    x = ca.MX.sym("x", nx + n_int)
+    u = ca.MX.sym("u", nu)
+    p = ca.MX.sym("p", len(model.p))
+    r = ca.MX.sym("r", n_ref)
+    C = ca.DM(C_int)
+
+    def ode_jac(state, tau):
+        f, fx, fu = jac(state[:nx], u, p)
+        if not integral:
+            return f, fx, fu
+        z_dot = C @ state[:nx] - (r[:half] + r[half:] * tau)
+        return (ca.vertcat(f, z_dot),
+                ca.blockcat([[fx, ca.DM.zeros(nx, n_int)], [C, ca.DM.zeros(n_int, n_int)]]),
+                ca.vertcat(fu, ca.DM.zeros(n_int, nu)))
+
+    x_next, A, B = rk4_sensitivity(ode_jac, x, dt)
+    return ca.Function("F_lin", [x, u, p, r], [x_next, A, B], ["x", "u", "p", "r"], ["x_next", "A", "B"])
+
+
+def _condenser(lin: ca.Function, N: int, n: int, nu: int) -> ca.Function:
     """Linearize along (X̄, Ū) and condense: x_k = X̄_k + c_k + Γ_k δu for k = 1..N.
 
     Inputs (x0, X̄ (n×N+1), Ū (nu×N), p, REF (2×N+1)); outputs c (n×N) and Γ (nN × N·nu),
     stage-major. The recursion c_{k+1} = A_k c_k + d_k, Γ_{k+1} = A_k Γ_k + B_k E_k runs as a
     ``mapaccum`` over one compiled stage, so the generated code stays small for any N.
+    ``lin`` is :func:`_stage_linearization`.
     """
     M = N * nu
-    G = ca.SX.sym("G", n, M)
-    c = ca.SX.sym("c", n)
-    xk = ca.SX.sym("xk", n)
-    uk = ca.SX.sym("uk", nu)
-    xk1 = ca.SX.sym("xk1", n)
-    p = ca.SX.sym("p", F.size1_in(2))
-    r = ca.SX.sym("r", F.size1_in(3))
-    sel = ca.SX.sym("sel", nu, M)  # places B_k in the stage's columns
-    x_next = F(xk, uk, p, r)
-    A = ca.jacobian(x_next, xk)
-    B = ca.jacobian(x_next, uk)
+    G = ca.MX.sym("G", n, M)
+    c = ca.MX.sym("c", n)
+    xk = ca.MX.sym("xk", n)
+    uk = ca.MX.sym("uk", nu)
+    xk1 = ca.MX.sym("xk1", n)
+    p = ca.MX.sym("p", lin.size1_in(2))
+    r = ca.MX.sym("r", lin.size1_in(3))
+    sel = ca.MX.sym("sel", nu, M)  # places B_k in the stage's columns
+    x_next, A, B = lin(xk, uk, p, r)
     state = ca.vertcat(ca.vec(G), c)
     stage = ca.Function(
         "stage", [state, xk, uk, xk1, p, r, sel],
@@ -180,8 +222,8 @@ def _condenser(F: ca.Function, N: int, n: int, nu: int) -> ca.Function:
     x0 = ca.MX.sym("x0", n)
     Xb = ca.MX.sym("Xb", n, N + 1)
     Ub = ca.MX.sym("Ub", nu, N)
-    pm = ca.MX.sym("p", F.size1_in(2))
-    REF = ca.MX.sym("REF", F.size1_in(3), N + 1)
+    pm = ca.MX.sym("p", lin.size1_in(2))
+    REF = ca.MX.sym("REF", lin.size1_in(3), N + 1)
     selectors = ca.DM(np.hstack([np.kron(np.eye(N)[k], np.eye(nu)) for k in range(N)]))
     start = ca.vertcat(ca.DM.zeros(n * M, 1), x0 - Xb[:, 0])
     out = acc(start, Xb[:, :N], Ub, Xb[:, 1:], ca.repmat(pm, 1, N), REF[:, :N], selectors)
@@ -191,6 +233,21 @@ def _condenser(F: ca.Function, N: int, n: int, nu: int) -> ca.Function:
     Gamma = ca.vertcat(*[ca.reshape(Gs[:, k], n, M) for k in range(N)])
     return ca.Function("condense", [x0, Xb, Ub, pm, REF], [cs, Gamma],
                        ["x0", "Xb", "Ub", "p", "REF"], ["c", "Gamma"], _jit_options())
+
+
+def _linearizer(lin: ca.Function, N: int) -> ca.Function:
+    """(X̄ (n×N+1), Ū (nu×N), p, REF) -> (A_0..A_{N-1} side by side, B_k likewise, defects d).
+
+    d_k = F(x̄_k, ū_k) − x̄_{k+1}: the stage data of the sparse QP, one mapped compiled call.
+    """
+    n, nu = lin.size1_in(0), lin.size1_in(1)
+    X = ca.MX.sym("X", n, N + 1)
+    U = ca.MX.sym("U", nu, N)
+    p = ca.MX.sym("p", lin.size1_in(2))
+    REF = ca.MX.sym("REF", lin.size1_in(3), N + 1)
+    x_next, A, B = lin.map(N)(X[:, :N], U, ca.repmat(p, 1, N), REF[:, :N])
+    return ca.Function("linearize", [X, U, p, REF], [A, B, x_next - X[:, 1:]],
+                       ["X", "U", "p", "REF"], ["A", "B", "d"], _jit_options())
 
 
 def _ipopt_solver(F: ca.Function, N: int, n: int, nu: int, cfg: MpcConfig,
@@ -335,6 +392,19 @@ class MpcController:
             # Per-controller buffers: controllers in one process may run interleaved.
             self._condense = _BufferedCall(pieces["condense"])
             self._qp = _BufferedCall(pieces["qp"])
+        elif cfg.backend == "rti_sparse":
+            self._linearize = _BufferedCall(pieces["linearize"])
+            self._qp = _BufferedCall(pieces["qp"])
+            layout: OcpQpLayout = pieces["layout"]
+            self._h = np.zeros(layout.h_sparsity.nnz())
+            self._h[layout.h_R] = 2 * design.R
+            self._h[layout.h_slack] = 2 * _SLACK_CURVATURE
+            self._h[layout.h_Q] = 2 * design.Q
+            self._lbx = np.full(layout.n_var, -np.inf)
+            self._ubx = np.full(layout.n_var, np.inf)
+            self._lba = np.zeros(layout.n_con)
+            self._uba = np.zeros(layout.n_con)
+            self._g = np.zeros(layout.n_var)
         self.reset(design.trim.x)
 
     # -- protocol -------------------------------------------------------------------------------
@@ -369,11 +439,12 @@ class MpcController:
         if self._X is None:
             self._X, self._U = self._lqr_guess(xhat, XR, REF)
         try:
-            if self.config.backend == "rti":
+            if self.config.backend in ("rti", "rti_sparse"):
+                solve = self._solve_rti if self.config.backend == "rti" else self._solve_rti_sparse
                 # One BLAS thread: waking OpenBLAS's pool for 250×50 products costs 4–16 ms
                 # spikes, far more than the products themselves.
                 with _blas_controller().limit(limits=1, user_api="blas"):
-                    ok, status, iters, X, U = self._solve_rti(xhat, XR, REF)
+                    ok, status, iters, X, U = solve(xhat, XR, REF)
             else:
                 ok, status, iters, X, U = self._solve_ipopt(xhat, XR, REF)
         except (RuntimeError, np.linalg.LinAlgError, ValueError) as err:
@@ -503,6 +574,51 @@ class MpcController:
                 return False, "non-finite prediction", 0, None, None
         return ok, status, self.config.sqp_iterations, X, U
 
+    def _solve_rti_sparse(self, xhat, XR, REF):
+        L: OcpQpLayout = self._pieces["layout"]
+        N, n, nu = self._N, self._n, self.model.nu
+        X, U = self._X, self._U
+        lim = self.config.torque_limit_Nm
+        tilt_lim = math.radians(self.config.tilt_limit_deg)
+        h = self._h
+        h[L.h_P] = 2 * self._P  # the terminal cost turns with the heading
+        a = L.a_constant.copy()
+        g, lbx, ubx, lba, uba = self._g, self._lbx, self._ubx, self._lba, self._uba
+        g[L.slack_cols[0]] = self.config.tilt_penalty
+        lbx[L.slack_cols[0]] = 0.0
+        ubx[L.slack_cols[0]] = np.inf if self._soft else 0.0
+        for _ in range(self.config.sqp_iterations):
+            A_flat, B_flat, d_flat = self._linearize(X, U, self.model.p, REF)
+            a[L.a_A] = A_flat.reshape(n, n, N, order="F").transpose(2, 0, 1)
+            a[L.a_B] = B_flat.reshape(n, nu, N, order="F").transpose(2, 0, 1)
+            E = X - XR
+            g[L.x_cols[:N]] = (2 * self._q_diag[:, None] * E[:, :N]).T
+            g[L.x_cols[N]] = 2 * self._P @ E[:, N]
+            g[L.u_cols] = (2 * self.design.R @ (U - self.design.trim.u[:, None])).T
+            lbx[L.x_cols[0]] = ubx[L.x_cols[0]] = xhat - X[:, 0]
+            lbx[L.u_cols] = (-lim - U).T
+            ubx[L.u_cols] = (lim - U).T
+            d = -d_flat.reshape(n, N, order="F").T
+            lba[L.dyn_rows] = d
+            uba[L.dyn_rows] = d
+            for j, tilt in enumerate(self._tilts):
+                psi = X[tilt, 1:]
+                lba[L.tilt_rows[:, j, 0]] = -np.inf
+                uba[L.tilt_rows[:, j, 0]] = tilt_lim - psi
+                lba[L.tilt_rows[:, j, 1]] = -tilt_lim - psi
+                uba[L.tilt_rows[:, j, 1]] = np.inf
+            w, _, lam_a, lam_x = (r.copy() for r in self._qp(h, g, a, lba, uba, lbx, ubx))
+            Hm, Am = L.csc(h, L.h_sparsity), L.csc(a, L.a_sparsity)
+            lam_a, lam_x = L.completed_multipliers(a[L.a_A], Hm, g, Am, w, lam_a, lam_x)
+            problem = _kkt_problem(Hm, g, Am, lba, uba, lbx, ubx, w, lam_a, lam_x)
+            if problem:
+                return False, f"qp: {problem}", 0, None, None
+            U = U + w[L.u_cols].T
+            X = X + w[L.x_cols].T
+            if not np.all(np.isfinite(X)):
+                return False, "non-finite prediction", 0, None, None
+        return True, "ok", self.config.sqp_iterations, X, U
+
     def _condensed_cost(self, c, G, X, U, XR):
         """H, g of Σ_{k=1}^{N-1} ‖e_k‖²_Q + ‖e_N‖²_P + Σ ‖u_k − u_trim‖²_R in δu (halved)."""
         N, n = self._N, self._n
@@ -582,13 +698,34 @@ def build_mpc(
         F = _stage_function(model, cfg.dt_s, integral, design.C_int)
         pieces = {"F": F, "rate": rate}
         if cfg.backend == "rti":
-            pieces["condense"] = _condenser(F, N, n, nu)
+            lin = _stage_linearization(model, cfg.dt_s, integral, design.C_int)
+            pieces["condense"] = _condenser(lin, N, n, nu)
             n_con = 2 * N * len(model.tilt_states) + (N * nu if rate else 0)
             pieces["n_con"] = n_con
             pieces["qp"] = ca.conic("mpc_qp", "daqp", {
                 "h": ca.Sparsity.dense(N * nu + 1, N * nu + 1),
                 "a": ca.Sparsity.dense(n_con, N * nu + 1),
             }, {"error_on_fail": False})
+        elif cfg.backend == "rti_sparse":
+            lin = _stage_linearization(model, cfg.dt_s, integral, design.C_int)
+            pieces["linearize"] = _linearizer(lin, N)
+            layout = ocp_qp_layout(N, n, nu, [model.index(t) for t in model.tilt_states])
+            pieces["layout"] = layout
+            hpipm = ca.conic("mpc_ocp_qp", "hpipm", {
+                "h": layout.h_sparsity, "a": layout.a_sparsity,
+            }, {"N": N, "nx": layout.nx, "nu": layout.nu_stage, "ng": layout.ng,
+                # speed_abs: stop on the absolute complementarity gap without computing
+                # residuals each iteration; the answer is KKT-checked afterwards anyway.
+                "hpipm": {"mode": "speed_abs", "iter_max": 50, "warm_start": 0},
+                "error_on_fail": False})
+            # Only the seven data inputs: given (zero) x0 / lam_x0 / lam_a0 buffers, the HPIPM
+            # interface starts from them and returns wrong answers on most problems after the
+            # first; called through a wrapper they are left unset, as in a plain call.
+            names = hpipm.name_in()[:7]
+            ins = [ca.MX.sym(name, hpipm.sparsity_in(i)) for i, name in enumerate(names)]
+            outs = hpipm.call(dict(zip(names, ins)))
+            pieces["qp"] = ca.Function("mpc_ocp_qp_data", ins, [outs[k] for k in hpipm.name_out()],
+                                       names, hpipm.name_out())
         else:
             pieces["ipopt"] = _ipopt_solver(F, N, n, nu, cfg, [model.index(t) for t in model.tilt_states], rate)
         entry = (model.f_smooth_p, pieces)

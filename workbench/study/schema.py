@@ -192,7 +192,7 @@ class NmpcSpec(Strict):
     tilt_penalty: PositiveFloat = 1e4
     tilt_constraint: Literal["soft", "hard"] = "soft"
     torque_rate_limit_Nm_s: PositiveFloat | None = None
-    backend: Literal["rti", "ipopt"] = "rti"
+    backend: Literal["rti", "rti_sparse", "ipopt"] = "rti"
     sqp_iterations: Annotated[int, Field(ge=1, le=20)] = 1
 
     @model_validator(mode="after")
