@@ -419,15 +419,50 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
         raise UsageError(str(err)) from None
     print(f"{config.name}: {summary.cases} cases ({summary.ran} run, {summary.resumed} resumed, "
           f"{summary.failed} with errors), {summary.limits} limits, {summary.wall_s:.1f} s -> {summary.out_dir}")
-    if run_cases and getattr(args, "report", True):
-        _build_report(summary.out_dir)
+    if run_cases and not getattr(args, "no_report", False):
+        md = _build_report(summary.out_dir)
+        print(f"report: {md} and {md.with_suffix('.html')}")
     return 0
 
 
-def _build_report(out_dir: Path) -> None:
+def _build_report(out_dir: Path) -> Path:
     from workbench.report.build import build_report
 
-    build_report(out_dir)
+    return build_report(out_dir)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    folder = Path(args.results_dir)
+    if not folder.is_dir():
+        raise UsageError(f"results_dir: {folder} is not a folder")
+    try:
+        md = _build_report(folder)
+    except FileNotFoundError as err:
+        raise UsageError(str(err)) from None
+    print(f"report: {md} and {md.with_suffix('.html')}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from workbench.report.compare import comparison_pairs, verdict
+    from workbench.report.results_data import load_results
+
+    config = _load(args.study)
+    kinds = {name: spec.kind for name, spec in config.controllers.items()}
+    if "nmpc" not in kinds.values() or not any(k.startswith("lqr") for k in kinds.values()):
+        raise UsageError("compare: the study needs an LQR-family controller (lqr, lqr_tuned, "
+                         f"lqr_per_plane) and an nmpc controller; it has {kinds}")
+    args.dry_run = False
+    args.no_report = False
+    code = _cmd_run(args)  # resumes: finished cases are not run again
+    if code:
+        return code
+    res = load_results(Path(args.out) / config.name)
+    for lqr, mpc in comparison_pairs(res):
+        print(f"\n{lqr} vs {mpc}:")
+        for statement in verdict(res, lqr, mpc):
+            print(f"  - {statement.text.replace('**', '')}")
+    return 0
 
 
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -439,6 +474,7 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fresh", action="store_true", help="discard earlier results of the study")
     parser.add_argument("--dry-run", action="store_true", help="print the case count and an estimate")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -493,6 +529,13 @@ def _parser() -> argparse.ArgumentParser:
     limits = commands.add_parser("limits", help="find a study's stability limits only")
     _add_run_options(limits)
     limits.set_defaults(handler=lambda a: _cmd_run(a, run_cases=False))
+    report = commands.add_parser("report", help="build report.md and report.html from saved results")
+    report.add_argument("results_dir", help="a study's results folder (e.g. results/mass)")
+    report.set_defaults(handler=_cmd_report)
+    compare = commands.add_parser("compare", help="run a study with LQR and MPC controllers and "
+                                  "print the side-by-side verdict (report included)")
+    _add_run_options(compare)
+    compare.set_defaults(handler=_cmd_compare)
     validate = commands.add_parser("validate", help="check a study file")
     validate.add_argument("study")
     validate.set_defaults(handler=_cmd_validate)

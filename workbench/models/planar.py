@@ -49,7 +49,7 @@ __all__ = ["planar_model", "motor_torque", "PLANAR_COORDINATES"]
 
 PLANAR_COORDINATES = ("absolute", "relative")
 
-_STATE_NAMES = {
+PLANAR_STATE_NAMES = {
     "absolute": ("theta", "psi", "theta_dot", "psi_dot"),
     "relative": ("phi", "psi", "phi_dot", "psi_dot"),
 }
@@ -257,10 +257,10 @@ def planar_model(
     direction_value = np.array(ca.DM(ca.evalf(direction))).ravel()
     return Model(
         name="planar",
-        state_names=_STATE_NAMES[coordinates],
+        state_names=PLANAR_STATE_NAMES[coordinates],
         input_names=("torque",),
         disturbance_names=("push_force",),
-        reference_states=(_STATE_NAMES[coordinates][0], _STATE_NAMES[coordinates][2]),
+        reference_states=(PLANAR_STATE_NAMES[coordinates][0], PLANAR_STATE_NAMES[coordinates][2]),
         tilt_states=("psi",),
         integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :],
         integral_names=("theta_int",),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -13,7 +14,7 @@ from workbench.sim.scenarios import scenario_from_dict
 from workbench.study.cases import Case, expand, group_key
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits
-from workbench.study.results import ResultStore
+from workbench.study.results import ResultStore, atomic_write_text
 from workbench.study.schema import StudyConfig
 
 __all__ = ["RunSummary", "run_study", "plan_tasks", "estimate_seconds"]
@@ -123,6 +124,12 @@ def run_study(
     limits = find_limits(config) if run_limits and config.limits else []
     if run_limits:
         store.write_limits(limits)
+    if run_cases and config.analysis.linear:
+        from workbench.study.linear_analysis import linear_analysis
+
+        atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(resolved), indent=2) + "\n")
+    elif run_cases:
+        (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
     wall = time.perf_counter() - start
     store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
                          workers=workers, resumed=len(cases) - len(todo), limits_only=not run_cases)

@@ -353,6 +353,12 @@ class ExecutionSpec(Strict):
     sim: SimSpec = Field(default_factory=SimSpec)
 
 
+class AnalysisSpec(Strict):
+    """Extra analyses written next to ``cases.csv`` (``linear.json``)."""
+
+    linear: bool = False
+
+
 class StudyConfig(Strict):
     """A whole study."""
 
@@ -364,6 +370,7 @@ class StudyConfig(Strict):
     sweep: SweepSpec | None = None
     limits: list[LimitSpec] = Field(default_factory=list)
     execution: ExecutionSpec = Field(default_factory=ExecutionSpec)
+    analysis: AnalysisSpec = Field(default_factory=AnalysisSpec)
 
     @field_validator("name")
     @classmethod

@@ -1,0 +1,159 @@
+"""LQR against MPC on the same cases: side-by-side metrics, overlays, solve times, a verdict.
+
+The verdict is generated from the saved numbers only (``cases.csv`` and ``limits.json``): each
+statement carries the values it quotes, so a test can check them against the tables, and no
+sentence is written unless the numbers behind it exist.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from workbench.report.document import Block, Bullets, Heading, Paragraph, Table
+from workbench.report.figures import label_for, solve_time_plot
+from workbench.report.results_data import StudyResults, truthy
+
+__all__ = ["Statement", "comparison_pairs", "verdict", "comparison_section"]
+
+_LQR_KINDS = ("lqr", "lqr_tuned", "lqr_per_plane")
+_METRICS = ("fell", "max_pitch_deg", "peak_torque_Nm", "saturated_fraction", "settling_time_s",
+            "tracking_rms_rad_s", "control_energy_J", "solve_time_median_ms", "solve_time_max_ms",
+            "failed_steps", "fallback_steps")
+
+
+@dataclass(frozen=True)
+class Statement:
+    """One sentence of the verdict and the numbers it quotes (name -> value)."""
+
+    text: str
+    numbers: dict[str, float] = field(default_factory=dict)
+    source: str = ""
+
+
+def comparison_pairs(res: StudyResults) -> list[tuple[str, str]]:
+    """(LQR-family controller, MPC controller) pairs present in the study."""
+    kinds = {name: spec["kind"] for name, spec in res.config["controllers"].items()}
+    lqrs = [n for n, k in kinds.items() if k in _LQR_KINDS]
+    mpcs = [n for n, k in kinds.items() if k == "nmpc"]
+    return [(a, b) for a in lqrs for b in mpcs]
+
+
+def _scenario_rows(res: StudyResults) -> pd.DataFrame:
+    cases = res.cases
+    return cases[cases["scenario"].notna()] if "scenario" in cases else cases.iloc[0:0]
+
+
+def _side_by_side(res: StudyResults, controllers: list[str]) -> pd.DataFrame:
+    """Metrics per scenario, one column per (metric, controller); sweeps averaged as 'worst'."""
+    cases = _scenario_rows(res)
+    rows = []
+    for scenario, group in cases.groupby("scenario", sort=False):
+        row = {"scenario": scenario}
+        for ctrl in controllers:
+            g = group[group["controller"] == ctrl]
+            if g.empty:
+                continue
+            row[f"fell · {ctrl}"] = f"{int(truthy(g['fell']).sum())}/{len(g)}"
+            for metric in ("max_pitch_deg", "peak_torque_Nm", "saturated_fraction", "settling_time_s"):
+                row[f"{metric} · {ctrl}"] = g[metric].max()
+            if g["solve_time_median_ms"].notna().any():
+                row[f"solve median ms · {ctrl}"] = g["solve_time_median_ms"].median()
+                row[f"failed steps · {ctrl}"] = int(g["failed_steps"].fillna(0).sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def verdict(res: StudyResults, lqr: str, mpc: str) -> list[Statement]:
+    """Measured differences between the two controllers, as numbered statements."""
+    out: list[Statement] = []
+    # Limits: the same parameter and criterion searched for both controllers.
+    by_key: dict[tuple, dict[str, dict]] = {}
+    for lim in res.limits:
+        by_key.setdefault((lim["parameter"], lim["criterion"], lim["gain"]), {})[lim["controller"]] = lim
+    for (parameter, criterion, gain), entries in by_key.items():
+        if lqr in entries and mpc in entries:
+            a, b = entries[lqr], entries[mpc]
+            va, vb = a.get("value"), b.get("value")
+            if va is None or vb is None:
+                continue
+            better = mpc if vb > va else lqr
+            out.append(Statement(
+                f"Largest {label_for(parameter)} with `{criterion}` holding: **{lqr} {va:.4g}**, "
+                f"**{mpc} {vb:.4g}** ({better} {'+' if better == mpc else ''}"
+                f"{abs(vb - va):.3g}; limit search to ±{a['tolerance']:g}).",
+                {f"{lqr}_limit": va, f"{mpc}_limit": vb}, "limits.json"))
+    cases = _scenario_rows(res)
+    falls = []
+    for scenario, group in cases.groupby("scenario", sort=False):
+        a = group[group["controller"] == lqr]
+        b = group[group["controller"] == mpc]
+        if a.empty or b.empty:
+            continue
+        fa, fb = int(truthy(a["fell"]).sum()), int(truthy(b["fell"]).sum())
+        pa, pb = float(a["peak_torque_Nm"].max()), float(b["peak_torque_Nm"].max())
+        ma, mb = float(a["max_pitch_deg"].max()), float(b["max_pitch_deg"].max())
+        if fa != fb:
+            falls.append(Statement(
+                f"{scenario}: {lqr} fell in {fa} of {len(a)} case(s), {mpc} in {fb} of {len(b)}.",
+                {f"{lqr}_fell": fa, f"{mpc}_fell": fb}, "cases.csv"))
+        out.append(Statement(
+            f"{scenario}: peak commanded torque {lqr} {pa:.4g} N·m vs {mpc} {pb:.4g} N·m; "
+            f"max |pitch| {ma:.3g}° vs {mb:.3g}°.",
+            {f"{lqr}_peak_torque_Nm": pa, f"{mpc}_peak_torque_Nm": pb,
+             f"{lqr}_max_pitch_deg": ma, f"{mpc}_max_pitch_deg": mb}, f"cases.csv · {scenario}"))
+    out = falls + out
+    b = cases[cases["controller"] == mpc]
+    if not b.empty and b["solve_time_median_ms"].notna().any():
+        med = float(b["solve_time_median_ms"].median())
+        worst = float(b["solve_time_max_ms"].max())
+        failed = int(b["failed_steps"].fillna(0).sum())
+        fallback = int(b["fallback_steps"].fillna(0).sum())
+        period = 1e3 * float(res.config["controllers"][mpc].get("dt_s", float("nan")))
+        out.append(Statement(
+            f"{mpc} solve time: median over cases {med:.3g} ms, worst step {worst:.3g} ms against a "
+            f"{period:g} ms period; {failed} failed step(s), {fallback} fallback step(s) in total.",
+            {"solve_time_median_ms": med, "solve_time_max_ms": worst, "failed_steps": failed,
+             "fallback_steps": fallback}, "cases.csv"))
+    return out
+
+
+def comparison_section(res: StudyResults) -> list[Block]:
+    """The LQR-vs-MPC section (empty when the study lacks either kind)."""
+    pairs = comparison_pairs(res)
+    if not pairs:
+        return []
+    controllers = sorted({c for pair in pairs for c in pair}, key=list(res.config["controllers"]).index)
+    blocks: list[Block] = [Heading("LQR against MPC"),
+                           Paragraph("Same cases, same plant, same scenarios. Per scenario the worst "
+                                     "value over the design points is shown; overlays of the responses "
+                                     "are in *Time responses*.")]
+    for lqr, mpc in pairs:
+        statements = verdict(res, lqr, mpc)
+        if statements:
+            blocks += [Heading(f"Verdict: {lqr} vs {mpc}", 3), Bullets(tuple(s.text for s in statements))]
+    table = _side_by_side(res, controllers)
+    if not table.empty:
+        blocks.append(Table(table, caption="Metrics per scenario and controller (worst over design points)"))
+    samples = {}
+    for ctrl in controllers:
+        if res.controller_kind(ctrl) != "nmpc":
+            continue
+        steps = []
+        for cid in res.cases.loc[res.cases["controller"] == ctrl, "case_id"]:
+            data = res.trajectory(cid)
+            if data is not None and "solve_time_s" in data:
+                steps.append(1e3 * np.asarray(data["solve_time_s"], float))
+        if steps:
+            samples[f"{ctrl} (every step)"] = np.concatenate(steps)
+        else:
+            samples[f"{ctrl} (per-case medians)"] = res.cases.loc[
+                res.cases["controller"] == ctrl, "solve_time_median_ms"].to_numpy(float)
+    if samples:
+        period = min(1e3 * float(res.config["controllers"][c].get("dt_s") or np.inf) for c in controllers
+                     if res.controller_kind(c) == "nmpc")
+        blocks.append(solve_time_plot(samples, name="mpc_solve_times.png", period_ms=period,
+                                      caption="MPC solve time per step over all cases of the study"))
+    return blocks

@@ -1,0 +1,244 @@
+"""Report figures (the only plotting module): plain data in, a :class:`Figure` block out.
+
+Figures are drawn on ``matplotlib.figure.Figure`` objects with the Agg canvas, never through
+pyplot, so no global state or GUI backend is touched and reports build in worker processes.
+Every axis carries a unit; limit and requirement lines are drawn and named in the legend.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure as MplFigure
+
+from workbench.report.document import Figure
+
+__all__ = ["Response", "label_for", "sweep_plot", "time_response_plot", "pareto_plot",
+           "solve_time_plot", "pole_zero_plot", "stability_map_plot", "pareto_front"]
+
+# Axis labels with units for metrics, swept parameters and scenario fields.
+_LABELS = {
+    "max_pitch_deg": "max |pitch| [deg]",
+    "pitch_overshoot_deg": "pitch overshoot [deg]",
+    "settling_time_s": "settling time [s]",
+    "peak_torque_Nm": "peak torque [N·m]",
+    "saturated_fraction": "time at the torque limit [–]",
+    "tracking_rms_rad_s": "RMS ball-rate error [rad/s]",
+    "control_energy_J": "control effort ∫u² dt [N²·m²·s]",
+    "cl_max_real_pole": "slowest closed-loop pole Re [1/s]",
+    "solve_time_median_ms": "median solve time [ms]",
+    "solve_time_max_ms": "max solve time [ms]",
+    "fall_time_s": "fall time [s]",
+    "body_mass": "body mass [kg]",
+    "ball_mass": "ball mass [kg]",
+    "com_height": "COM height above the ball centre [m]",
+    "slope_deg": "floor slope [deg]",
+    "weight_fraction": "push force / payload weight [–]",
+    "pitch_deg": "initial tilt [deg]",
+    "rate_rad_s": "ball-rate step [rad/s]",
+    "accel_rad_s2": "ball acceleration [rad/s²]",
+    "torque_limit_Nm": "torque limit [N·m]",
+    "yaw_rate_deg_s": "yaw rate [deg/s]",
+    "ball_radius": "ball radius [m]",
+}
+
+
+def label_for(name: str) -> str:
+    """Axis label with unit for a metric column or a dotted parameter path."""
+    leaf = name.rsplit(".", 1)[-1]
+    return _LABELS.get(name, _LABELS.get(leaf, name))
+
+
+def _new(width: float = 7.5, height: float = 4.2) -> MplFigure:
+    fig = MplFigure(figsize=(width, height), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _png(fig: MplFigure) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def sweep_plot(frame: pd.DataFrame, parameter: str, metric: str, *, group: Sequence[str],
+               name: str, limits: Sequence[tuple[str, float]] = (),
+               bound: tuple[str, float] | None = None, caption: str = "") -> Figure:
+    """Metric against a swept parameter, one line per group, limits as vertical lines.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        Rows of ``cases.csv`` (``fell`` cases drawn as crosses).
+    parameter, metric : str
+        Column names.
+    group : sequence of str
+        Columns whose combination makes one line (e.g. controller, scenario).
+    limits : sequence of (label, value)
+        Stability limits on this parameter.
+    bound : (label, value), optional
+        A requirement bound on the metric (horizontal line).
+    """
+    fig = _new()
+    ax = fig.add_subplot()
+    for key, rows in frame.groupby(list(group), sort=False, dropna=False):
+        rows = rows.sort_values(parameter)
+        label = " · ".join(str(k) for k in (key if isinstance(key, tuple) else (key,)))
+        fell = rows["fell"].astype(str).str.lower().eq("true") if "fell" in rows else np.zeros(len(rows), bool)
+        line, = ax.plot(rows[parameter], rows[metric], marker="o", ms=4, label=label)
+        if np.any(fell):
+            ax.plot(rows.loc[fell.values, parameter], rows.loc[fell.values, metric], "x",
+                    color=line.get_color(), ms=9, mew=2)
+    if "fell" in frame and frame["fell"].astype(str).str.lower().eq("true").any():
+        ax.plot([], [], "kx", ms=9, mew=2, label="fell")
+    for i, (text, value) in enumerate(limits):
+        ax.axvline(value, color="C3", ls="--", lw=1.2, alpha=0.85,
+                   label=f"limit: {text} = {value:.4g}" if i < 6 else None)
+    if bound is not None:
+        ax.axhline(bound[1], color="k", ls=":", lw=1.3, label=f"requirement: {bound[0]}")
+    ax.set_xlabel(label_for(parameter))
+    ax.set_ylabel(label_for(metric))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    return Figure(name, _png(fig), caption or f"{label_for(metric)} against {label_for(parameter)}")
+
+
+@dataclass(frozen=True)
+class Response:
+    """One time response to draw: pitch [deg], ball rate and its reference [rad/s], torque [N m]."""
+
+    label: str
+    t_s: np.ndarray
+    pitch_deg: np.ndarray
+    ball_rate_rad_s: np.ndarray
+    ball_rate_ref_rad_s: np.ndarray | None
+    torque_t_s: np.ndarray
+    torque_Nm: np.ndarray
+
+
+def time_response_plot(responses: Sequence[Response], *, name: str, torque_limit_Nm: float | None,
+                       caption: str) -> Figure:
+    """Pitch, ball rate (with reference) and torque (with the limit) on shared time axes."""
+    fig = _new(7.5, 6.4)
+    axes = fig.subplots(3, 1, sharex=True)
+    for i, r in enumerate(responses):
+        color = f"C{i % 10}"
+        axes[0].plot(r.t_s, r.pitch_deg, color=color, label=r.label)
+        axes[1].plot(r.t_s, r.ball_rate_rad_s, color=color, label=r.label)
+        if r.ball_rate_ref_rad_s is not None and np.any(r.ball_rate_ref_rad_s != 0):
+            axes[1].plot(r.t_s, r.ball_rate_ref_rad_s, color=color, ls=":", lw=1,
+                         label=f"{r.label} reference")
+        axes[2].step(r.torque_t_s, r.torque_Nm, where="post", color=color, label=r.label)
+    if torque_limit_Nm is not None and math.isfinite(torque_limit_Nm):
+        for sign in (1, -1):
+            axes[2].axhline(sign * torque_limit_Nm, color="C3", ls="--", lw=1.1,
+                            label=f"torque limit ±{torque_limit_Nm:g} N·m" if sign > 0 else None)
+    axes[0].set_ylabel("pitch ψ [deg]")
+    axes[1].set_ylabel("ball rate θ̇ [rad/s]")
+    axes[2].set_ylabel("torque [N·m]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    return Figure(name, _png(fig), caption)
+
+
+def pareto_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Mask of the points not dominated in (minimize x, minimize y); NaNs are never on it."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    front = np.zeros(len(x), bool)
+    for i in np.flatnonzero(ok):
+        dominated = ok & (x <= x[i]) & (y <= y[i]) & ((x < x[i]) | (y < y[i]))
+        front[i] = not dominated.any()
+    return front
+
+
+def pareto_plot(frame: pd.DataFrame, x: str, y: str, *, group: str, name: str,
+                bounds: dict[str, float] | None = None, caption: str = "") -> Figure:
+    """Two-objective trade (both minimized): all designs, the Pareto front highlighted."""
+    fig = _new()
+    ax = fig.add_subplot()
+    for key, rows in frame.groupby(group, sort=False, dropna=False):
+        ax.scatter(rows[x], rows[y], s=18, alpha=0.6, label=str(key))
+    front = pareto_front(frame[x].to_numpy(), frame[y].to_numpy())
+    if front.any():
+        pts = frame.loc[front, [x, y]].sort_values(x)
+        ax.plot(pts[x], pts[y], "k-", lw=1.2, marker="D", ms=5, mfc="none", label="Pareto front")
+    for column, value in (bounds or {}).items():
+        line = ax.axvline if column == x else ax.axhline
+        line(value, color="C3", ls="--", lw=1.1, label=f"requirement: {label_for(column)} ≤ {value:g}")
+    ax.set_xlabel(label_for(x))
+    ax.set_ylabel(label_for(y))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return Figure(name, _png(fig), caption or f"Trade: {label_for(y)} against {label_for(x)}")
+
+
+def solve_time_plot(samples: dict[str, np.ndarray], *, name: str, period_ms: float | None,
+                    caption: str) -> Figure:
+    """Distribution of per-step solve times [ms] (log axis), with the controller period."""
+    fig = _new(7.5, 3.6)
+    ax = fig.add_subplot()
+    finite = {k: np.asarray(v, float)[np.isfinite(v)] for k, v in samples.items()}
+    finite = {k: v[v > 0] for k, v in finite.items() if np.any(v > 0)}
+    if finite:
+        lo = min(v.min() for v in finite.values())
+        hi = max(v.max() for v in finite.values())
+        bins = np.geomspace(max(lo, 1e-3), max(hi, lo * 1.01), 40)
+        for k, v in finite.items():
+            ax.hist(v, bins=bins, alpha=0.55, label=f"{k} (median {np.median(v):.3g} ms)")
+        ax.set_xscale("log")
+    if period_ms is not None:
+        ax.axvline(period_ms, color="C3", ls="--", label=f"controller period {period_ms:g} ms")
+    ax.set_xlabel("solve time per step [ms]")
+    ax.set_ylabel("steps [–]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return Figure(name, _png(fig), caption)
+
+
+def pole_zero_plot(poles: Sequence[complex], zeros: Sequence[complex], *, name: str,
+                   caption: str, extra: dict[str, Sequence[complex]] | None = None) -> Figure:
+    """Pole–zero map in the s-plane [1/s]."""
+    fig = _new(6.0, 4.4)
+    ax = fig.add_subplot()
+    poles, zeros = np.asarray(poles, complex), np.asarray(zeros, complex)
+    ax.plot(poles.real, poles.imag, "x", ms=10, mew=2, color="C3", label="open-loop poles")
+    if zeros.size:
+        ax.plot(zeros.real, zeros.imag, "o", ms=9, mfc="none", mew=1.6, color="C0", label="zeros")
+    for i, (label, points) in enumerate((extra or {}).items()):
+        points = np.asarray(points, complex)
+        ax.plot(points.real, points.imag, "+", ms=9, mew=1.6, color=f"C{i + 2}", label=label)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xlabel("Re s [1/s]")
+    ax.set_ylabel("Im s [1/s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return Figure(name, _png(fig), caption)
+
+
+def stability_map_plot(frame: pd.DataFrame, x: str, y: str, *, name: str, caption: str,
+                       box: tuple[tuple[float, float], tuple[float, float]] | None = None,
+                       box_label: str = "certified box") -> Figure:
+    """Upright (o) / fell (x) over two swept parameters, with an optional certified box."""
+    fig = _new(6.4, 4.8)
+    ax = fig.add_subplot()
+    fell = frame["fell"].astype(str).str.lower().eq("true").to_numpy()
+    ax.scatter(frame.loc[~fell, x], frame.loc[~fell, y], marker="o", s=30, color="C2", label="upright")
+    ax.scatter(frame.loc[fell, x], frame.loc[fell, y], marker="x", s=40, color="C3", label="fell")
+    if box is not None:
+        (x0, x1), (y0, y1) = box
+        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], "b-", lw=1.6, label=box_label)
+    ax.set_xlabel(label_for(x))
+    ax.set_ylabel(label_for(y))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return Figure(name, _png(fig), caption)

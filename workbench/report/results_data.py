@@ -1,0 +1,95 @@
+"""A study's saved results, read once: the report's only input (it never re-simulates)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from workbench.models.planar import PLANAR_STATE_NAMES
+from workbench.models.spatial import SPATIAL_STATE_NAMES
+
+__all__ = ["StudyResults", "load_results", "truthy"]
+
+# Analyses that write their own JSON next to cases.csv (``analysis:`` in the study YAML).
+_EXTRA_FILES = ("linear.json", "robust.json")
+
+
+def truthy(series: pd.Series) -> pd.Series:
+    """Boolean view of a CSV column of True/False (as written by pandas), NaN as False."""
+    return series.astype(str).str.lower().eq("true")
+
+
+@dataclass(frozen=True)
+class StudyResults:
+    """Config, manifest, case table, limits and extra analyses of one results folder."""
+
+    directory: Path
+    config: dict
+    manifest: dict
+    cases: pd.DataFrame
+    limits: list[dict]
+    extras: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return str(self.config["name"])
+
+    @property
+    def swept(self) -> list[str]:
+        """Swept parameter columns of ``cases.csv`` (dotted config paths)."""
+        return [c for c in self.cases.columns if c.startswith(("model.", "controllers.", "scenarios."))]
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        model = self.config["model"]
+        if model["kind"] == "spatial":
+            return SPATIAL_STATE_NAMES
+        return PLANAR_STATE_NAMES[model.get("coordinates", "absolute")]
+
+    @property
+    def torque_limit_Nm(self) -> float:
+        return float(self.config["model"].get("torque_limit_Nm", float("inf")))
+
+    def controller_kind(self, name: str) -> str:
+        return str(self.config["controllers"][name]["kind"])
+
+    def trajectory(self, case_id: str) -> dict[str, np.ndarray] | None:
+        """The stored trajectory of a case, or None when it was not kept."""
+        index_path = self.directory / "trajectories.csv"
+        if not index_path.exists():
+            return None
+        index = pd.read_csv(index_path, dtype=str)
+        matches = index.loc[index["case_id"] == case_id, "file"]
+        if matches.empty or not (self.directory / matches.iloc[0]).exists():
+            return None
+        with np.load(self.directory / matches.iloc[0]) as data:
+            prefix = case_id + "/"
+            return {key[len(prefix):]: data[key] for key in data.files if key.startswith(prefix)}
+
+
+def load_results(directory: Path) -> StudyResults:
+    """Read a results folder written by ``workbench run``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has no ``config.resolved.yaml`` or ``manifest.json`` (not a results folder).
+    """
+    directory = Path(directory)
+    for required in ("config.resolved.yaml", "manifest.json"):
+        if not (directory / required).exists():
+            raise FileNotFoundError(f"{directory}: no {required} (not a study results folder)")
+    config = yaml.safe_load((directory / "config.resolved.yaml").read_text())
+    manifest = json.loads((directory / "manifest.json").read_text())
+    cases_path = directory / "cases.csv"
+    cases = pd.read_csv(cases_path, dtype={"case_id": str}) if cases_path.exists() else pd.DataFrame()
+    limits_path = directory / "limits.json"
+    limits = json.loads(limits_path.read_text()) if limits_path.exists() else []
+    extras = {name: json.loads((directory / name).read_text())
+              for name in _EXTRA_FILES if (directory / name).exists()}
+    return StudyResults(directory, config, manifest, cases, limits, extras)

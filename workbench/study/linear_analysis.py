@@ -1,0 +1,84 @@
+"""``analysis: {linear: true}``: the linear model and designs of a study's nominal point.
+
+Written to ``linear.json`` next to ``cases.csv`` so reports can show poles, zeros, the
+controllability matrix and every LQR gain without rebuilding anything. The nominal point is
+the study's ``model`` section itself (sweeps are not applied).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+
+from workbench.control.analysis import analyze_linear, ball_angle_output
+from workbench.study.build import build_model, lqr_design, weights
+
+__all__ = ["linear_analysis"]
+
+
+def _complex_list(values) -> list[list[float]]:
+    return [[float(np.real(v)), float(np.imag(v))] for v in values]
+
+
+def linear_analysis(resolved: dict) -> dict:
+    """Linear analysis of a resolved study config as a JSON-ready dict.
+
+    Keys: ``state_names``, ``E``, ``A``, ``B`` (at the static trim), ``open_loop_poles``,
+    ``zeros_torque_to_theta`` and ``zeros_torque_to_psi`` (planar only; as [re, im] pairs
+    [rad/s]), ``controllability_matrix``, its ``controllability_rank`` and singular values,
+    ``trim``, and per LQR-family or MPC controller: ``Q``, ``R``, ``K``, ``closed_loop_poles``
+    (the MPC's entry is its terminal/fallback discrete LQR's continuous twin), or ``error``.
+    """
+    model = build_model(resolved["model"])
+    analysis = analyze_linear(model)
+    A, B = analysis.A, analysis.B
+    ctrb = ct.ctrb(A, B)
+    out = {
+        "model": model.name,
+        "state_names": list(model.state_names),
+        "input_names": list(model.input_names),
+        "E": analysis.E.tolist(),
+        "A": A.tolist(),
+        "B": B.tolist(),
+        "open_loop_poles": _complex_list(analysis.eigenvalues),
+        "controllability_matrix": ctrb.tolist(),
+        "controllability_rank": analysis.controllability_rank,
+        "controllability_singular_values": np.linalg.svd(ctrb, compute_uv=False).tolist(),
+        "trim": {"x": analysis.trim.x.tolist(), "u": analysis.trim.u.tolist(),
+                 "friction_torque_Nm": analysis.trim.friction_torque_Nm},
+        "controllers": {},
+    }
+    if model.nu == 1:
+        for name, C in (("theta", ball_angle_output(model)),
+                        ("psi", np.eye(model.nx)[[model.index("psi")]])):
+            zeros = ct.ss(A, B, C, np.zeros((1, 1))).zeros()
+            out[f"zeros_torque_to_{name}"] = _complex_list(np.sort_complex(zeros))
+    limit = float(resolved["model"]["torque_limit_Nm"])
+    for name, spec in resolved["controllers"].items():
+        if spec["kind"] not in ("lqr", "lqr_tuned", "nmpc"):
+            continue
+        try:
+            if spec["kind"] == "nmpc":
+                from workbench.control.lqr import design_lqr
+
+                Q, R = weights(model, spec)
+                design = design_lqr(model, Q=Q, R=R, integral=spec["integral"])
+            else:
+                design = lqr_design(model, {**spec, "discrete_hz": spec.get("discrete_hz")}, limit)
+        except ValueError as err:
+            out["controllers"][name] = {"error": str(err).splitlines()[0]}
+            continue
+        poles = np.sort_complex(design.poles_s)
+        out["controllers"][name] = {
+            "kind": spec["kind"],
+            "integral": bool(design.integral),
+            "Q": design.Q.tolist(),
+            "R": design.R.tolist(),
+            "K": design.K.tolist(),
+            "closed_loop_poles": _complex_list(poles),
+            "slowest_pole_s": float(np.max(poles.real)),
+            "damping_min": float(min((-p.real / abs(p) for p in poles if abs(p) > 0), default=math.nan)),
+        }
+    return out
