@@ -443,6 +443,32 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import json
+    import shutil
+
+    from workbench.report.thesis import THESIS_STUDIES
+    from workbench.study.runner import run_study
+
+    studies = Path(args.studies)
+    out = Path(args.out)
+    missing = [n for n in THESIS_STUDIES if not (studies / f"{n.removeprefix('thesis_')}.yaml").exists()]
+    if missing or not (studies / "printed.yaml").exists():
+        raise UsageError(f"--studies: {studies} must hold printed.yaml and "
+                         + ", ".join(f"{n.removeprefix('thesis_')}.yaml" for n in THESIS_STUDIES))
+    out.mkdir(parents=True, exist_ok=True)
+    for name in THESIS_STUDIES:
+        config = _load(str(studies / f"{name.removeprefix('thesis_')}.yaml"))
+        summary = run_study(config, out, fresh=args.fresh, progress=not args.quiet)
+        _build_report(summary.out_dir)
+        print(f"{config.name}: {summary.cases} cases, {summary.limits} limits, {summary.wall_s:.1f} s")
+    shutil.copyfile(studies / "printed.yaml", out / "printed.yaml")
+    (out / "reproduction.json").write_text(json.dumps({"studies": list(THESIS_STUDIES)}, indent=2) + "\n")
+    md = _build_report(out)
+    print(f"report: {md} and {md.with_suffix('.html')}")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from workbench.report.compare import comparison_pairs, verdict
     from workbench.report.results_data import load_results
@@ -536,6 +562,13 @@ def _parser() -> argparse.ArgumentParser:
                                   "print the side-by-side verdict (report included)")
     _add_run_options(compare)
     compare.set_defaults(handler=_cmd_compare)
+    reproduce = commands.add_parser("reproduce", help="run the thesis-reproduction studies and build "
+                                    "the discrepancy report")
+    reproduce.add_argument("--studies", default="studies/thesis", help="folder of the thesis studies")
+    reproduce.add_argument("--out", default="results/thesis", help="output folder")
+    reproduce.add_argument("--fresh", action="store_true", help="discard earlier results")
+    reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
+    reproduce.set_defaults(handler=_cmd_reproduce)
     validate = commands.add_parser("validate", help="check a study file")
     validate.add_argument("study")
     validate.set_defaults(handler=_cmd_validate)

@@ -8,6 +8,8 @@ Layout of ``results/<study>/``::
     trajectories.csv       case id -> chunk file holding its sampled trajectory
     limits.json            stability limits
     chunks/                per-chunk rows (CSV) and trajectories (NPZ) as they finish
+    chunks/origin.json     config hash and code fingerprint of the run that wrote the chunks
+    run.lock               present while a run holds the folder (see workbench.study.lock)
 """
 
 from __future__ import annotations
@@ -105,6 +107,8 @@ class ResultStore:
         if self.dir.parent != self.root:
             raise ValueError(f"study name {name!r} would write outside {self.root}")
         self.chunks = self.dir / "chunks"
+        self.origin = self.chunks / "origin.json"
+        self._origin: dict | None = None
 
     def remove_stale_temporaries(self) -> int:
         """Delete temporary files a killed run left behind (never visible as results)."""
@@ -118,6 +122,9 @@ class ResultStore:
 
     def clear(self) -> None:
         """Remove earlier results of this study (``--fresh``)."""
+        # The origin stamp goes first: chunks left by a kill during clearing are then judged by
+        # the manifest that is still there.
+        self.origin.unlink(missing_ok=True)
         if self.chunks.exists():
             for f in self.chunks.iterdir():
                 f.unlink()
@@ -126,21 +133,33 @@ class ResultStore:
             (self.dir / name).unlink(missing_ok=True)
 
     def resumable(self, resolved: dict) -> tuple[bool, str]:
-        """Whether finished chunks here came from this configuration and this code."""
-        path = self.dir / "manifest.json"
-        if not path.exists():
-            return True, ""
-        try:
-            manifest = json.loads(path.read_text())
-        except (OSError, ValueError):
-            return False, "unreadable manifest"
-        if manifest.get("config_hash") != config_hash(resolved):
-            return False, "the study configuration changed"
-        if manifest.get("code_fingerprint") != code_fingerprint():
-            return False, "the workbench code changed"
+        """Whether finished chunks here came from this configuration and this code.
+
+        The chunks' origin stamp decides (a killed run leaves chunks but no manifest), then the
+        manifest of a finished run; chunks with neither are of unknown origin and never resumed.
+        """
+        fingerprint = code_fingerprint()
+        for path, label in ((self.origin, "chunk origin"), (self.dir / "manifest.json", "manifest")):
+            if not path.exists():
+                continue
+            try:
+                record = json.loads(path.read_text())
+            except (OSError, ValueError):
+                return False, f"unreadable {label}"
+            if not isinstance(record, dict):
+                return False, f"unreadable {label}"
+            if record.get("config_hash") != config_hash(resolved):
+                return False, "the study configuration changed"
+            if record.get("code_fingerprint") != fingerprint:
+                return False, "the workbench code changed"
+        if not self.origin.exists() and not (self.dir / "manifest.json").exists():
+            if self.chunks.exists() and any(self.chunks.glob("chunk-*.csv")):
+                return False, "chunks of unknown origin"
         return True, ""
 
     def write_config(self, resolved: dict) -> None:
+        """Write ``config.resolved.yaml``; chunks written from now on are stamped with its hash."""
+        self._origin = {"config_hash": config_hash(resolved), "code_fingerprint": code_fingerprint()}
         atomic_write_text(self.dir / "config.resolved.yaml", yaml.safe_dump(resolved, sort_keys=False))
 
     def finished_case_ids(self) -> set[str]:
@@ -156,6 +175,11 @@ class ResultStore:
         rows = result["rows"]
         if not rows:
             return
+        if not self.origin.exists():
+            # Stamped before the first chunk, so that no chunk exists without its origin.
+            if self._origin is None:
+                raise RuntimeError("write_config must come before write_chunk (origin stamp)")
+            atomic_write_text(self.origin, json.dumps(self._origin, indent=2) + "\n")
         ids = ",".join(sorted(r["case_id"] for r in rows))
         tag = hashlib.sha256(ids.encode()).hexdigest()[:16]
         if result["trajectories"]:

@@ -14,6 +14,7 @@ from workbench.sim.scenarios import scenario_from_dict
 from workbench.study.cases import Case, expand, group_key
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits
+from workbench.study.lock import run_lock
 from workbench.study.results import ResultStore, atomic_write_text
 from workbench.study.schema import StudyConfig
 
@@ -93,44 +94,45 @@ def run_study(
     executor = exe.executor if executor is None else executor
     scheduler = exe.scheduler if scheduler is None else scheduler
     store = ResultStore(out_root, config.name)
-    store.remove_stale_temporaries()
-    resolved = config.model_dump(mode="json")
-    if not fresh and run_cases:
-        ok, why = store.resumable(resolved)
-        if not ok:
-            # Rows from another configuration or other code must not mix into this table.
-            print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
-            fresh = True
-    if fresh:
-        store.clear()
-    store.write_config(resolved)
-    cases = expand(config) if run_cases else []
-    done = store.finished_case_ids() if cases else set()
-    todo = [c for c in cases if c.case_id not in done]
-    tasks = plan_tasks(todo, exe.chunk_size)
-    failed = 0
-    with tqdm(total=len(todo), desc=config.name, unit="case", disable=not progress or not todo) as bar:
-        def on_result(result: dict) -> None:
-            nonlocal failed
-            store.write_chunk(result)
-            failed += sum(1 for r in result["rows"] if r.get("error"))
-            bar.update(len(result["rows"]))
+    with run_lock(store.dir):  # before touching the folder: one run at a time
+        store.remove_stale_temporaries()
+        resolved = config.model_dump(mode="json")
+        if not fresh and run_cases:
+            ok, why = store.resumable(resolved)
+            if not ok:
+                # Rows from another configuration or other code must not mix into this table.
+                print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
+                fresh = True
+        if fresh:
+            store.clear()
+        store.write_config(resolved)
+        cases = expand(config) if run_cases else []
+        done = store.finished_case_ids() if cases else set()
+        todo = [c for c in cases if c.case_id not in done]
+        tasks = plan_tasks(todo, exe.chunk_size)
+        failed = 0
+        with tqdm(total=len(todo), desc=config.name, unit="case", disable=not progress or not todo) as bar:
+            def on_result(result: dict) -> None:
+                nonlocal failed
+                store.write_chunk(result)
+                failed += sum(1 for r in result["rows"] if r.get("error"))
+                bar.update(len(result["rows"]))
 
-        execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
-                keep_trajectories=exe.trajectories == "all",
-                pad_to=exe.chunk_size if len(todo) > exe.chunk_size else None, on_result=on_result)
-    if cases:
-        store.assemble_cases([c.case_id for c in cases])
-    limits = find_limits(config) if run_limits and config.limits else []
-    if run_limits:
-        store.write_limits(limits)
-    if run_cases and config.analysis.linear:
-        from workbench.study.linear_analysis import linear_analysis
+            execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
+                    keep_trajectories=exe.trajectories == "all",
+                    pad_to=exe.chunk_size if len(todo) > exe.chunk_size else None, on_result=on_result)
+        if cases:
+            store.assemble_cases([c.case_id for c in cases])
+        limits = find_limits(config) if run_limits and config.limits else []
+        if run_limits:
+            store.write_limits(limits)
+        if run_cases and config.analysis.linear:
+            from workbench.study.linear_analysis import linear_analysis
 
-        atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(resolved), indent=2) + "\n")
-    elif run_cases:
-        (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
-    wall = time.perf_counter() - start
-    store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
-                         workers=workers, resumed=len(cases) - len(todo), limits_only=not run_cases)
-    return RunSummary(store.dir, len(cases), len(todo), len(cases) - len(todo), failed, len(limits), wall)
+            atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(resolved), indent=2) + "\n")
+        elif run_cases:
+            (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
+        wall = time.perf_counter() - start
+        store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
+                             workers=workers, resumed=len(cases) - len(todo), limits_only=not run_cases)
+        return RunSummary(store.dir, len(cases), len(todo), len(cases) - len(todo), failed, len(limits), wall)
