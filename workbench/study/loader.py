@@ -1,7 +1,15 @@
-"""Loading study files: YAML (safe_load) → validated StudyConfig, errors with file:line key.path."""
+"""Loading study files: YAML (safe_load) → validated StudyConfig, errors with file:line key.path.
+
+Before the schema sees a file, its YAML is checked for what the schema cannot see: duplicated keys
+(YAML would silently keep the last), aliases that expand to more than ``MAX_ALIAS_EXPANSION``
+values or refer to themselves, and text that is not valid Unicode. After the schema, every swept
+path is checked at its values, the sweep size against ``MAX_SWEEP_POINTS`` (before any point is
+built), and, where sweep values combine, every point: a study that loads always expands.
+"""
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -13,9 +21,14 @@ from workbench.study.paths import PathError, set_path
 from workbench.study.schema import StudyConfig
 from workbench.study.sweep import sweep_points
 
-__all__ = ["StudyError", "load_study", "validate_study_dict", "apply_overrides"]
+__all__ = ["StudyError", "load_study", "validate_study_dict", "apply_overrides",
+           "MAX_SWEEP_POINTS", "MAX_ALIAS_EXPANSION"]
 
-_KEYED = re.compile(r"^(limits|controllers|scenarios|sweep|model)(\.[A-Za-z0-9_]+)+: ")
+MAX_SWEEP_POINTS = 1_000_000
+MAX_ALIAS_EXPANSION = 1_000_000  # values added by re-using anchored nodes (*alias)
+
+_KEYED = re.compile(r"^(limits|controllers|scenarios|sweep|model)(\.[A-Za-z0-9_-]+)+: ")
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
 class StudyError(ValueError):
@@ -45,6 +58,80 @@ def _node_line(root: yaml.Node | None, keys: list[Any]) -> int | None:
     if line is None and node is not None:
         line = node.start_mark.line + 1
     return line
+
+
+def _where(path: list[Any]) -> str:
+    """``a.b.0.c`` (``(top level)`` for the empty path), with invalid Unicode escaped."""
+    text = ".".join(str(k) for k in path) or "(top level)"
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def _node_problems(root: yaml.Node | None, source: str) -> list[str]:
+    """What the schema cannot see in the YAML node graph (see the module docstring).
+
+    Iterative, so that it works at any depth the YAML parser accepted.
+    """
+    if root is None:
+        return []
+    problems: list[str] = []
+    size: dict[int, int] = {}  # id(node) -> number of values below it with aliases expanded
+    unique = 0
+    on_path: set[int] = set()
+    # (node, key path, children expanded?)
+    stack: list[tuple[yaml.Node, list[Any], bool]] = [(root, [], False)]
+    while stack:
+        node, path, expanded = stack.pop()
+        nid = id(node)
+        if expanded:
+            on_path.discard(nid)
+            if isinstance(node, yaml.MappingNode):
+                children = [n for pair in node.value for n in pair]
+            else:
+                children = node.value
+            size[nid] = 1 + sum(size.get(id(c), 0) for c in children)
+            continue
+        if nid in size:
+            continue  # an alias of a node already checked
+        if nid in on_path:
+            problems.append(f"{source}:{node.start_mark.line + 1} {_where(path)}: "
+                            "an alias refers to a node that contains it (recursive alias)")
+            continue
+        unique += 1
+        if isinstance(node, yaml.ScalarNode):
+            try:
+                node.value.encode("utf-8")
+            except UnicodeEncodeError:
+                problems.append(f"{source}:{node.start_mark.line + 1} {_where(path)}: "
+                                f"'{_where([node.value[:40]])}' is not valid Unicode (lone surrogate)")
+            size[nid] = 1
+            continue
+        on_path.add(nid)
+        stack.append((node, path, True))
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[tuple, int] = {}
+            for key, value in reversed(node.value):
+                label = key.value if isinstance(key, yaml.ScalarNode) else "?"
+                stack.append((value, path + [label], False))
+                stack.append((key, path + [label], False))
+            for key, _ in node.value:
+                if not isinstance(key, yaml.ScalarNode) or key.tag == _MERGE_TAG:
+                    continue
+                ident = (key.tag, key.value)
+                line = key.start_mark.line + 1
+                if ident in seen:
+                    problems.append(f"{source}:{line} {_where(path + [key.value])}: duplicated key "
+                                    f"'{_where([key.value])}' (first on line {seen[ident]}); YAML "
+                                    "would keep only the last")
+                else:
+                    seen[ident] = line
+        else:
+            for i, item in reversed(list(enumerate(node.value))):
+                stack.append((item, path + [i], False))
+    total = size.get(id(root), 0)
+    if not problems and total - unique > MAX_ALIAS_EXPANSION:
+        problems.append(f"{source}:1 (yaml): aliases expand the study to {total} values, more than "
+                        f"{MAX_ALIAS_EXPANSION} beyond the {unique} written")
+    return problems
 
 
 def _data_path(data: Any, loc: tuple) -> list[Any]:
@@ -101,7 +188,7 @@ def validate_study_dict(data: Any, source: str = "<study>", root: yaml.Node | No
                 # Cross-field checks of the whole study name their key in the message.
                 named, message = message.split(": ", 1)
                 keys = [int(k) if k.isdigit() else k for k in named.split(".")]
-            where = ".".join(str(k) for k in keys) or "(top level)"
+            where = _where(keys)
             line = _node_line(root, keys)
             lines.append(f"{source}:{line or 1} {where}: {message}")
         raise StudyError(lines) from None
@@ -125,8 +212,59 @@ def _values_to_check(spec, path: str) -> list[float]:
     return list(dict.fromkeys(spec[path]))
 
 
+def _sweep_size(sweep) -> int:
+    """Number of sweep points, without building them (components combine as a product)."""
+    if sweep is None:
+        return 1
+    sizes = []
+    if sweep.grid:
+        sizes += [len(values) for values in sweep.grid.values()]
+    if sweep.zip:
+        sizes.append(len(next(iter(sweep.zip.values()))))
+    sizes += [spec.n for spec in (sweep.random, sweep.lhs) if spec is not None]
+    return math.prod(sizes)
+
+
+def _swept_paths(sweep) -> list[str]:
+    if sweep is None:
+        return []
+    paths: list[str] = []
+    for part in (sweep.grid, sweep.zip):
+        paths += list(part or {})
+    for spec in (sweep.random, sweep.lhs):
+        if spec is not None:
+            paths += list(spec.ranges)
+    return paths
+
+
+def _check_points(config: StudyConfig, points: list[dict], source: str, root) -> None:
+    """Every point of a sweep whose values combine (two or more paths, or sampled values)."""
+    sweep = config.sweep
+    if sweep is None or (len(_swept_paths(sweep)) < 2 and sweep.random is None and sweep.lhs is None):
+        return  # one listed path: each of its values was checked on its own
+    data = config.model_dump(mode="json")
+    for i, point in enumerate(points):
+        at_point = data
+        for path, value in point.items():
+            at_point = set_path(at_point, path, value)
+        try:
+            StudyConfig.model_validate(at_point)
+        except ValidationError as err:
+            first = err.errors()[0]
+            where = _where(_data_path(at_point, first["loc"]))
+            values = ", ".join(f"{p}={v!r}" for p, v in point.items())
+            raise StudyError([
+                f"{source}:{_node_line(root, ['sweep']) or 1} sweep: point {i} ({values}) makes the "
+                f"study invalid: {where}: {_message(first)}"
+            ]) from None
+
+
 def _check_paths(config: StudyConfig, source: str, root) -> None:
     lines = []
+    size = _sweep_size(config.sweep)
+    if size > MAX_SWEEP_POINTS:
+        raise StudyError([f"{source}:{_node_line(root, ['sweep']) or 1} sweep: {size} points is more "
+                          f"than the {MAX_SWEEP_POINTS} allowed"])
     try:
         points = sweep_points(config.sweep)
     except ValueError as err:
@@ -154,8 +292,7 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
                 break
     if lines:
         raise StudyError(lines)
-    if len(points) > 1_000_000:
-        raise StudyError([f"{source}:{_node_line(root, ['sweep']) or 1} sweep: {len(points)} points is more than the 1 000 000 allowed"])
+    _check_points(config, points, source, root)
 
 
 def _path_problem(config: StudyConfig, path: str, value: float) -> str | None:
@@ -188,10 +325,16 @@ def load_study(path: str | Path) -> StudyConfig:
         raise StudyError([f"{source}:1 (file): cannot read: {err}"]) from None
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
+        problems = _node_problems(root, source)
+        if problems:
+            raise StudyError(problems)
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         line = mark.line + 1 if mark is not None else 1
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         raise StudyError([f"{source}:{line} (yaml): {problem}"]) from None
+    except RecursionError:
+        # The YAML composer recurses once per nesting level.
+        raise StudyError([f"{source}:1 (yaml): nested too deeply to read"]) from None
     return validate_study_dict(data, source, root)

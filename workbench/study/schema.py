@@ -8,6 +8,7 @@ stability limits to find and how to execute. Units are SI unless the key says ot
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from typing import Annotated, Any, Literal, Union
 
@@ -201,6 +202,9 @@ class NmpcSpec(Strict):
             raise ValueError("q_diag and r_diag go together")
         if self.q_diag is not None and self.bryson is not None:
             raise ValueError("give either bryson or q_diag/r_diag, not both")
+        if not math.isfinite(self.horizon_s / self.dt_s):
+            raise ValueError(f"horizon_s: {self.horizon_s:g} s in steps of dt_s = {self.dt_s:g} s "
+                             "is not a finite number of steps")
         self.mpc_config(30.0)  # horizon covers >= 2 steps, ...
         return self
 
@@ -263,7 +267,7 @@ class RangeSpec(Strict):
     """Sampling ranges: dotted path -> [min, max]."""
 
     n: Annotated[int, Field(ge=1, le=1_000_000)]
-    seed: int = 0
+    seed: Annotated[int, Field(ge=0)] = 0
     ranges: dict[str, tuple[FiniteFloat, FiniteFloat]]
 
     @field_validator("ranges")
