@@ -422,7 +422,19 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     if run_cases and not getattr(args, "no_report", False):
         md = _build_report(summary.out_dir)
         print(f"report: {md} and {md.with_suffix('.html')}")
+        if getattr(args, "open", False):
+            _open_in_browser(md.with_suffix(".html"))
     return 0
+
+
+def _open_in_browser(html: Path) -> None:
+    """Open a report in the desktop's browser; on a machine without a display just say where."""
+    import os
+    import webbrowser
+
+    has_display = sys.platform in ("darwin", "win32") or os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    if not has_display or not webbrowser.open(html.resolve().as_uri()):
+        print(f"(no desktop browser here: open {html} in any browser; it is one self-contained file)")
 
 
 def _build_report(out_dir: Path) -> Path:
@@ -501,6 +513,7 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true", help="print the case count and an estimate")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--no-report", action="store_true", help="do not build report.md / report.html")
+    parser.add_argument("--open", action="store_true", help="open report.html in the browser afterwards")
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:

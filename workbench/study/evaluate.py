@@ -97,6 +97,9 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
                         "u": traj.u.astype(np.float32),
                         "u_cmd": traj.u_cmd.astype(np.float32),
                         "theta_dot_ref": traj.theta_dot_ref.astype(np.float32),
+                        # Per-step solve times of optimizing controllers, for the reports.
+                        **({"solve_time_s": np.array([i.solve_time_s for i in traj.step_info], np.float32)}
+                           if traj.step_info else {}),
                     }
     return {"rows": rows, "trajectories": trajectories, "wall_s": time.perf_counter() - start}
 
