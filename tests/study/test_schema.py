@@ -43,7 +43,7 @@ BAD = [
     ("name: ok\nmodel: {kind: spatial, params: {rolling_resistance_f0: 0.01}}\ncontrollers:\n  l: {kind: lqr}\n", 2, "model", "not modelled in the spatial"),
     ("name: ok\nmodel: {kind: planar, compare_planar: true}\ncontrollers:\n  l: {kind: lqr}\n", 2, "model", "only for kind: spatial"),
     ("name: ok\nmodel: {kind: spatial}\ncontrollers:\n  l: {kind: lqr, q_diag: [1, 1, 1, 1, 1], r_diag: [1]}\n", 4, "controllers.l.q_diag", "needs 13 entries"),
-    ("name: ok\ncontrollers:\n  mpc: {kind: nmpc, backend: acados}\n", 3, "controllers.mpc.backend", "'rti' or 'ipopt'"),
+    ("name: ok\ncontrollers:\n  mpc: {kind: nmpc, backend: acados}\n", 3, "controllers.mpc.backend", "'rti', 'rti_sparse' or 'ipopt'"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr\n", 4, "(yaml)", ""),
     ("- just\n- a list\n", 1, "(top level)", "mapping"),
 ]

@@ -49,7 +49,9 @@ from workbench.robust.polytope import (
 from workbench.robust.records import record_dict
 from workbench.robust.scaling import StateScaling
 
-__all__ = ["BoxSearch", "Certificate", "certify", "certify_box", "largest_certified_box"]
+__all__ = [
+    "BoxSearch", "Certificate", "certify", "certify_box", "largest_certified_box", "verify_lyapunov",
+]
 
 
 @dataclass(frozen=True)
@@ -169,10 +171,19 @@ def certify(
     -------
     Certificate
         ``certified`` only if the solve succeeded and the numerical check passed.
+
+    Raises
+    ------
+    ValueError
+        For a negative α or a gain of the wrong shape.
     """
     alpha = _check_alpha(alpha)
     settings = LmiSettings() if settings is None else settings
     K = np.atleast_2d(np.asarray(K, float))
+    expected = (polytope.B.shape[2], polytope.A.shape[1])
+    if K.shape != expected:
+        raise ValueError(f"K: expected shape {expected} for states {', '.join(polytope.state_names)}, "
+                         f"got {K.shape}")
     abscissa = spectral_abscissa(polytope.closed_loops(K))
     As, Bs = scaling.system(polytope.A, polytope.B)
     A_cl = As - Bs @ scaling.gain_to_scaled(K)
@@ -185,14 +196,16 @@ def certify(
     for a in A_cl:
         lyap = a.T @ P + P @ a + rate * P
         constraints.append(0.5 * (lyap + lyap.T) << 0)
-    info = solve_lmi(cp.Problem(cp.Minimize(kappa), constraints), settings)
+    def check() -> tuple[bool, str]:
+        return verify_lyapunov(A_cl, P.value, alpha, settings)[:2]
+
+    info = solve_lmi(cp.Problem(cp.Minimize(kappa), constraints), settings, check)
     P_scaled = P.value if info.has_solution else None
     condition = decay = None
-    passed, check = False, "no solution to check"
     if P_scaled is not None:
-        passed, check, condition, decay_all = verify_lyapunov(A_cl, P_scaled, alpha, settings)
+        _, _, condition, decay_all = verify_lyapunov(A_cl, P_scaled, alpha, settings)
         decay = float(np.min(decay_all))
-    certified, status, message = outcome(info, passed, check)
+    certified, status, message = outcome(info)
     return Certificate(
         certified=certified, status=status, message=message, alpha_rad_s=alpha,
         box=polytope.box, scale=polytope.scale, bounds=polytope.box.bounds(polytope.scale),
@@ -242,7 +255,8 @@ def certify_box(
     integral : bool
         Whether K acts on the state augmented with the integral of the ball angle.
     coverage_samples : int
-        Random interior points to check (0: none). With a certificate the check uses its P.
+        Random interior points to check (0: none). With a certificate the check uses its P,
+        and a box whose interior check fails is reported ``coverage_failed``, not certified.
     seed : int
         Seed of the interior sampler.
 
@@ -263,10 +277,26 @@ def certify_box(
         try:
             check = coverage(model, polytope, K, scaling=scaling, n_samples=coverage_samples,
                              seed=seed, alpha=alpha, P=result.P if result.certified else None)
-        except ValueError:
-            check = None
+        except ValueError as err:
+            check, failure = None, f"interior check impossible: {err}"
+        else:
+            failure = "" if check.holds else _coverage_failure(check)
         result = dataclasses.replace(result, coverage=check)
+        if result.certified and failure:
+            result = dataclasses.replace(
+                result, certified=False, status="coverage_failed",
+                message=f"{result.message}; but {failure}: the hull of the vertex matrices is "
+                        "certified, the box is not (refine grid_points)",
+            )
     return result
+
+
+def _coverage_failure(check: Coverage) -> str:
+    if check.max_spectral_abscissa_rad_s >= -check.alpha_rad_s:
+        return (f"an interior closed loop has Re(eig) = {check.max_spectral_abscissa_rad_s:.4g} "
+                f"rad/s ≥ −α")
+    return (f"at an interior point P proves only decay {check.min_decay_rad_s:.4g} rad/s "
+            f"< α = {check.alpha_rad_s:.4g} rad/s")
 
 
 @dataclass(frozen=True)
@@ -338,7 +368,8 @@ def largest_certified_box(
     tolerance : float
         Width of the final bracket on the scale (> 0).
     coverage_samples, seed
-        Interior check of the final certificate.
+        Interior check at every scale tried (0: vertices only). A scale counts as certified
+        only if the vertex LMI is verified and, with samples, the interior check holds too.
 
     Returns
     -------
@@ -352,15 +383,12 @@ def largest_certified_box(
 
     def attempt(scale: float) -> Certificate:
         result = certify_box(model, box, K, scaling=scaling, scale=scale, alpha=alpha,
-                             grid_points=grid_points, integral=integral, settings=settings)
+                             grid_points=grid_points, integral=integral, settings=settings,
+                             coverage_samples=coverage_samples, seed=seed)
         evaluations.append((float(scale), result.status))
         return result
 
     def finish(status, scale, bracket, result):
-        if coverage_samples > 0 and result.certified:
-            result = certify_box(model, box, K, scaling=scaling, scale=scale, alpha=alpha,
-                                 grid_points=grid_points, integral=integral, settings=settings,
-                                 coverage_samples=coverage_samples, seed=seed)
         return BoxSearch(status=status, scale=float(scale), bracket=tuple(map(float, bracket)),
                          bounds=box.bounds(scale), tolerance=float(tolerance),
                          certificate=result, evaluations=tuple(evaluations))

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from workbench.models.base import Model
 from workbench.params import real_number
@@ -84,15 +85,28 @@ def rate_name(model: Model, state: str) -> str:
     return name
 
 
-def jacobian_states(model: Model) -> tuple[str, ...]:
-    """States the Jacobians (A, B) of the model's rolling dynamics depend on.
+def jacobian_states(model: Model, samples: int = 5, seed: int = 0) -> tuple[str, ...]:
+    """States the Jacobians (A, B) of the model's rolling dynamics depend on, at its parameters.
 
     A trust region bounds only the tilts and their rates; a model whose Jacobians depend on
-    other states (e.g. rolling resistance through the ball rate) cannot be covered by it.
+    other states (e.g. rolling resistance through the ball rate) cannot be covered by it. The
+    test is numerical — the derivative of the Jacobian entries with respect to each state at a
+    few random states (tilts within ±30°, rates within ±2 rad/s, torques within ±30 N m) — because
+    the symbolic expressions keep terms that vanish at the model's values (ball angle terms
+    multiplied by ∂M/∂θ = 0, say).
     """
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", len(model.p))
-    A, B = model.jacobian_p(x, u, p)
+    A, B = model.jacobian_p(x, u, ca.DM(model.p))
     entries = ca.vertcat(ca.vec(A), ca.vec(B))
-    return tuple(name for i, name in enumerate(model.state_names) if ca.depends_on(entries, x[i]))
+    derivative = ca.Function("d_jacobian", [x, u], [ca.jacobian(entries, x)])
+    rng = np.random.default_rng(seed)
+    scale = np.array([0.5 if name in model.tilt_states else 2.0 for name in model.state_names])
+    largest = np.zeros(model.nx)
+    for _ in range(samples):
+        x0 = scale * rng.uniform(-1, 1, model.nx)
+        u0 = 30.0 * rng.uniform(-1, 1, model.nu)
+        d = np.abs(np.array(derivative(x0, u0)))
+        largest = np.maximum(largest, d.max(axis=0))
+    tol = 1e-9 * max(1.0, float(largest.max()))
+    return tuple(name for i, name in enumerate(model.state_names) if largest[i] > tol)
