@@ -51,6 +51,7 @@ class Case:
 def expand(config: StudyConfig) -> list[Case]:
     """All cases of a study, in a deterministic order (points, then controllers, then scenarios)."""
     cases: list[Case] = []
+    nominal_model = config.model_dump(mode="json")["model"]
     for point in sweep_points(config.sweep):
         at_point = apply_overrides(config, point) if point else config
         data = at_point.model_dump(mode="json")
@@ -63,6 +64,8 @@ def expand(config: StudyConfig) -> list[Case]:
                     "scenario": None if s is None else data["scenarios"][s],
                     "sim": data["execution"]["sim"],
                 }
+                if data["controllers"][name].get("design_at") == "nominal":
+                    resolved["design_model"] = nominal_model  # gain fixed at the study's model
                 cases.append(Case(case_id(resolved), len(cases), dict(point), name, s, resolved))
     return cases
 

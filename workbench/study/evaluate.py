@@ -25,6 +25,16 @@ def _nan_metrics() -> dict:
     return {name: (math.nan if name != "fell" else None) for name in METRIC_NAMES}
 
 
+def _closed_loop_abscissa(A, B, design) -> float:
+    """Largest real part of the fixed gain's closed loop on another plant's linearization."""
+    n = A.shape[0]
+    if design.integral:
+        C = design.C_int
+        A = np.block([[A, np.zeros((n, C.shape[0]))], [C, np.zeros((C.shape[0], C.shape[0]))]])
+        B = np.vstack([B, np.zeros((C.shape[0], B.shape[1]))])
+    return float(np.max(np.linalg.eigvals(A - B @ design.K).real))
+
+
 def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int | None = None,
               threads: int = 2) -> dict:
     """Run cases that share one group key.
@@ -57,8 +67,15 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
                "scenario": "", "scenario_kind": "", "error": ""}
         try:
             model = build_model(resolved["model"])
-            build = design_controller(model, resolved["controller"], resolved["model"]["torque_limit_Nm"])
+            # design_at: nominal designs at the study's own model and runs that gain on this one.
+            design_model = build_model(resolved["design_model"]) if "design_model" in resolved else model
+            build = design_controller(design_model, resolved["controller"], resolved["model"]["torque_limit_Nm"])
             row.update(build.info)
+            if design_model is not model and build.design is not None:
+                trim = model.trim()  # the fixed gain judged at this plant's own equilibrium
+                A, B = model.linearize(trim.x, trim.u) if trim.success else (None, None)
+                row.update(cl_max_real_pole=math.nan if A is None
+                           else _closed_loop_abscissa(A, B, build.design))
             if resolved["scenario"] is not None:
                 runnable.append((case, model, build, row))
             else:

@@ -132,6 +132,13 @@ def run_study(
             atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(resolved), indent=2) + "\n")
         elif run_cases:
             (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
+        if run_cases and config.analysis.robust is not None:
+            from workbench.study.robust_step import robust_record
+
+            atomic_write_text(store.dir / "robust.json",
+                              json.dumps(robust_record(resolved), indent=2, allow_nan=False) + "\n")
+        elif run_cases:
+            (store.dir / "robust.json").unlink(missing_ok=True)
         wall = time.perf_counter() - start
         store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
                              workers=workers, resumed=len(cases) - len(todo), limits_only=not run_cases)

@@ -125,6 +125,10 @@ class LqrSpec(Strict):
     r_diag: list[PositiveFloat] | None = None
     discrete_hz: PositiveFloat | None = None
     sample_hz: PositiveFloat = 100.0
+    # "nominal": the gain is designed once at the study's own model section (before sweep
+    # overrides) and kept at every sweep point — the gain a built robot carries; "case":
+    # redesigned at each point.
+    design_at: Literal["case", "nominal"] = "case"
 
     @model_validator(mode="after")
     def _one_weighting(self) -> "LqrSpec":
@@ -357,10 +361,41 @@ class ExecutionSpec(Strict):
     sim: SimSpec = Field(default_factory=SimSpec)
 
 
+class RobustSpec(Strict):
+    """LMI robust analysis of one LQR design over a parameter box (``robust.json``).
+
+    ``box`` maps BallbotParams fields (or ``slope_deg``) to [low, high] bounds; the design is the
+    named controller's at the study's own model section.
+    """
+
+    box: dict[str, tuple[FiniteFloat, FiniteFloat]]
+    controller: str | None = None
+    alpha_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    synthesis_alpha_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.2
+    grid_points: Annotated[int, Field(ge=2, le=5)] = 2
+    simulate: bool = True
+    trust_tilt_deg: PositiveFloat = 10.0
+    trust_tilt_rate_deg_s: PositiveFloat = 120.0
+
+    @field_validator("box")
+    @classmethod
+    def _axes(cls, value):
+        allowed = (*param_names(), "slope_deg")
+        if not value:
+            raise ValueError("needs at least one axis")
+        for name, (lo, hi) in value.items():
+            if name not in allowed:
+                raise ValueError(f"box.{name}: not one of {', '.join(allowed)}")
+            if not lo < hi:
+                raise ValueError(f"box.{name}: needs low < high, got [{lo}, {hi}]")
+        return value
+
+
 class AnalysisSpec(Strict):
-    """Extra analyses written next to ``cases.csv`` (``linear.json``)."""
+    """Extra analyses written next to ``cases.csv`` (``linear.json``, ``robust.json``)."""
 
     linear: bool = False
+    robust: RobustSpec | None = None
 
 
 class StudyConfig(Strict):
@@ -411,6 +446,16 @@ class StudyConfig(Strict):
                 )
             if len(spec.r_diag) != nu:
                 raise ValueError(f"controllers.{name}.r_diag: needs {nu} entries, got {len(spec.r_diag)}")
+        robust = self.analysis.robust
+        if robust is not None:
+            if self.model.kind != "planar":
+                raise ValueError("analysis.robust: needs model.kind planar (the 3-D LMIs are not built)")
+            lqrs = [n for n, c in self.controllers.items() if c.kind == "lqr" and c.integral]
+            name = robust.controller or (lqrs[0] if lqrs else None)
+            if name not in lqrs:
+                raise ValueError(
+                    f"analysis.robust.controller: {name!r} is not one of the integral `kind: lqr` "
+                    f"controllers ({', '.join(lqrs) or 'none'})")
         for i, limit in enumerate(self.limits):
             if limit.controller is not None and limit.controller not in self.controllers:
                 raise ValueError(
