@@ -211,7 +211,7 @@ def _limit_value(res: StudyResults, criterion: str, gain: str) -> dict | None:
 
 def _com_rows(com: StudyResults, printed: dict) -> list[Row]:
     p = printed["com_limit_m"]
-    lin = _limit_value(com, "linear_stable", "fixed")
+    lin = _limit_value(com, "linear_stable", "fixed")  # controller `first`
     up = _limit_value(com, "upright", "fixed")
     ret = _limit_value(com, "upright", "retuned")
 
@@ -310,25 +310,24 @@ def _qualitative_rows(mass: StudyResults, com: StudyResults, slope: StudyResults
                       printed: dict) -> list[Row]:
     q = printed["qualitative"]
     rows = []
-    level = mass.cases[np.isclose(mass.cases["model.slope_deg"], 0.0)]
+    level = mass.cases[np.isclose(mass.cases["model.slope_deg"], 0.0) & (mass.cases["controller"] == "first")]
     s = _trend(level, "model.params.body_mass", "settling_time_s")
     o = _trend(level, "model.params.body_mass", "pitch_overshoot_deg")
     ok = s > 0 and o > 0
     rows.append(Row("mass_trend", "more mass → longer settling and larger overshoot", q["mass"]["location"],
                     "yes", f"rank correlation with mass: settling {s:+.2f}, overshoot {o:+.2f}",
                     "agrees" if ok else "differs",
-                    "" if ok else "Measured with the gain redesigned at each mass (the thesis does not say "
-                                  "which policy it used; the sweep cannot hold a gain fixed): "
+                    "" if ok else "Measured with the first gain kept fixed, as the thesis's results: "
                                   + ("settling time falls" if s <= 0 else "settling time grows")
                                   + (" and overshoot grows" if o > 0 else " and overshoot falls")
-                                  + " with mass."))
-    steps = com.cases[com.cases["scenario_kind"] == "velocity_pulse"]
+                                  + " with mass (the thesis prints no masses or values to compare)."))
+    steps = com.cases[(com.cases["scenario_kind"] == "velocity_pulse") & (com.cases["controller"] == "first")
+                      & ~truthy(com.cases["fell"])]
     o = _trend(steps, "model.params.com_height", "pitch_overshoot_deg")
     rows.append(Row("com_trend", "higher COM → higher overshoot in velocity tracking", q["com"]["location"],
                     "yes", f"rank correlation with L: overshoot {o:+.2f}", "agrees" if o > 0 else "differs",
-                    "" if o > 0 else "Measured with the gain redesigned at each L (the sweep cannot hold a "
-                                     "gain fixed); with the gain fixed, the robot loses stability above the "
-                                     "limit in the com_limit row."))
+                    "" if o > 0 else "Measured with the first gain kept fixed, over the heights where it "
+                                     "stays upright."))
     tilt = slope.cases[slope.cases["scenario"] == slope.cases["scenario"].iloc[0]].copy()
     tilt["abs_slope"] = tilt["model.slope_deg"].abs()
     o = _trend(tilt, "abs_slope", "max_pitch_deg")

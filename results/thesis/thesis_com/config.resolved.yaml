@@ -1,10 +1,11 @@
 name: thesis_com
 description: "Thesis 6.2, Figs. 6.4\u20136.5 and the printed limit L = 0.9 m: unit\
-  \ velocity step at COM heights 0.3\u20131.2 m with the first controller (redesigned\
-  \ at each height for the sweep), and the height at which the robot stops being stabilizable\
-  \ with the 5.4 gain kept fixed (the thesis's results all use that gain, 7.3) \u2014\
-  \ linear stability and recovery from a 3\xB0 disturbance \u2014 and with the gain\
-  \ redesigned at each height.\n"
+  \ velocity step at COM heights 0.3\u20131.2 m with the first controller, its gain\
+  \ kept from L = 0.6 m (`first`) and redesigned at each height (`first_retuned`),\
+  \ and the height at which the robot stops being stabilizable with the 5.4 gain kept\
+  \ fixed (the thesis's results all use that gain, 7.3) \u2014 linear stability and\
+  \ recovery from a 3\xB0 disturbance \u2014 and with the gain redesigned at each\
+  \ height.\n"
 model:
   kind: planar
   params: {}
@@ -22,6 +23,16 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: nominal
+  first_retuned:
+    kind: lqr
+    integral: true
+    bryson: null
+    q_diag: null
+    r_diag: null
+    discrete_hz: null
+    sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: velocity_pulse
   rate_rad_s: 1.0
@@ -52,7 +63,7 @@ limits:
   - 4.0
   criterion: linear_stable
   gain: fixed
-  controller: null
+  controller: first
   tolerance: null
   scan_points: 41
   scenarios: null
@@ -62,7 +73,7 @@ limits:
   - 4.0
   criterion: upright
   gain: fixed
-  controller: null
+  controller: first
   tolerance: null
   scan_points: 41
   scenarios:
@@ -73,7 +84,7 @@ limits:
   - 4.0
   criterion: upright
   gain: retuned
-  controller: null
+  controller: first_retuned
   tolerance: null
   scan_points: 21
   scenarios:
@@ -90,3 +101,4 @@ execution:
     compile: auto
 analysis:
   linear: false
+  robust: null

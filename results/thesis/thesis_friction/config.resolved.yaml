@@ -22,6 +22,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: velocity_pulse
   rate_rad_s: 3.0
@@ -56,3 +57,4 @@ execution:
     compile: auto
 analysis:
   linear: false
+  robust: null

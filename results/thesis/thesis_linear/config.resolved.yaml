@@ -24,6 +24,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
   improved:
     kind: lqr
     integral: true
@@ -38,6 +39,7 @@ controllers:
     - 0.0011111111
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
   first_R_implied:
     kind: lqr
     integral: true
@@ -55,6 +57,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: initial_tilt
   pitch_deg: 3.0
@@ -73,3 +76,4 @@ execution:
     compile: auto
 analysis:
   linear: true
+  robust: null

@@ -1,8 +1,10 @@
 name: thesis_mass
 description: "Thesis 6.1 and 6.2.1, Figs. 6.1\u20136.3: unit velocity step at body\
-  \ masses 30\u2013120 kg with the first controller, on level floor and on a 3\xB0\
-  \ slope. The thesis prints no masses, only that more mass gives a longer settling\
-  \ time and a larger overshoot; that claim is checked on the sweep.\n"
+  \ masses 30\u2013120 kg with the first controller \u2014 its gain designed once\
+  \ at Table 3.2 and kept (`first`, as the thesis's results, 7.3) and redesigned at\
+  \ each mass (`first_retuned`) \u2014 on level floor and on a 3\xB0 slope. The thesis\
+  \ prints no masses, only that more mass gives a longer settling time and a larger\
+  \ overshoot; that claim is checked on the sweep.\n"
 model:
   kind: planar
   params: {}
@@ -20,6 +22,16 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: nominal
+  first_retuned:
+    kind: lqr
+    integral: true
+    bryson: null
+    q_diag: null
+    r_diag: null
+    discrete_hz: null
+    sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: velocity_pulse
   rate_rad_s: 1.0
@@ -54,3 +66,4 @@ execution:
     compile: auto
 analysis:
   linear: false
+  robust: null

@@ -20,6 +20,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: initial_tilt
   pitch_deg: 3.0
@@ -71,3 +72,4 @@ execution:
     compile: auto
 analysis:
   linear: false
+  robust: null

@@ -21,6 +21,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
   improved:
     kind: lqr
     integral: true
@@ -35,6 +36,7 @@ controllers:
     - 0.0011111111
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
   first_R_implied:
     kind: lqr
     integral: true
@@ -52,6 +54,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: velocity_pulse
   rate_rad_s: 1.0
@@ -103,3 +106,4 @@ execution:
     compile: auto
 analysis:
   linear: false
+  robust: null
