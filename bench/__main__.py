@@ -14,7 +14,7 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop, mpc, spatial, sweep
+from bench import closed_loop, mpc, spatial, studies, sweep
 
 
 def _machine() -> dict:
@@ -62,7 +62,8 @@ def _markdown(report: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--only", choices=["closed_loop", "mpc", "spatial", "sweep"], default=None)
+    parser.add_argument("--only", choices=["closed_loop", "mpc", "spatial", "sweep", "sweep_dask",
+                                           "studies"], default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
     report = {
@@ -71,7 +72,8 @@ def main(argv=None) -> int:
         "benchmarks": [],
     }
     suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "mpc": mpc.run,
-              "spatial": spatial.run, "sweep": sweep.run}
+              "spatial": spatial.run, "sweep": sweep.run, "sweep_dask": sweep.run_dask,
+              "studies": studies.run}
     for name, suite in suites.items():
         if args.only in (None, name):
             report["benchmarks"].append(suite())

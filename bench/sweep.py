@@ -4,6 +4,10 @@ Latin-hypercube over body mass, centre-of-mass height and slope; each case desig
 at its own trim (linearization + Riccati) and simulates a 3° initial tilt for 10 s at 1 kHz.
 Baseline in the same run: the same kind of cases in one process (``workers: 1``, which spreads
 each batch over both cores with threads), on a 2 000-case sample, compared per case.
+
+``run_dask``: the same sweep through the study executor ``dask`` on a LocalCluster of 1 and of 2
+worker processes (one thread each), LocalCluster start-up included — the cost a user pays for
+``execution: {executor: dask}`` without a scheduler address. Baseline: the 1-worker cluster.
 """
 
 from __future__ import annotations
@@ -16,9 +20,9 @@ from workbench.study.loader import validate_study_dict
 from workbench.study.runner import run_study
 
 
-def _study(n: int, workers: int) -> dict:
+def _study(n: int, workers: int, executor: str = "local") -> dict:
     return {
-        "name": f"bench_sweep_{n}_{workers}",
+        "name": f"bench_sweep_{n}_{workers}_{executor}",
         "model": {"kind": "planar"},
         "controllers": {"lqr": {"kind": "lqr", "integral": True, "bryson": {
             "pitch_deg": 30, "theta_rad": 10, "theta_dot_rad_s": 50, "pitch_rate_deg_s": 60,
@@ -27,12 +31,13 @@ def _study(n: int, workers: int) -> dict:
         "sweep": {"lhs": {"n": n, "seed": 1, "ranges": {
             "model.params.body_mass": [30, 120], "model.params.com_height": [0.3, 1.5],
             "model.slope_deg": [-8, 8]}}},
-        "execution": {"workers": workers, "chunk_size": 250, "trajectories": "none"},
+        "execution": {"executor": executor, "workers": workers, "chunk_size": 250,
+                      "trajectories": "none"},
     }
 
 
-def _run(n: int, workers: int) -> tuple[float, int]:
-    config = validate_study_dict(_study(n, workers))
+def _run(n: int, workers: int, executor: str = "local") -> tuple[float, int]:
+    config = validate_study_dict(_study(n, workers, executor))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         summary = run_study(config, Path(tmp), progress=False)
@@ -62,4 +67,31 @@ def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
         "failed_cases": failed,
         "cases_per_s_2_workers": n_cases / wall_2,
         "target_wall_s": 60.0,
+    }
+
+
+def _row(per_case_s: float, baseline_s: float) -> dict:
+    ms = 1e3 * per_case_s
+    return {"median_ms": ms, "min_ms": ms, "max_ms": ms, "repeats": 1,
+            "ratio_to_baseline": per_case_s / baseline_s}
+
+
+def run_dask(n_cases: int = 2_000) -> dict:
+    """Dask LocalCluster scaling: the sweep on 1 and 2 Dask workers (time per case)."""
+    walls, failed = {}, 0
+    for workers in (1, 2):
+        walls[workers], f = _run(n_cases, workers, executor="dask")
+        failed += f
+    per_case = {w: wall / n_cases for w, wall in walls.items()}
+    return {
+        "benchmark": f"sweep_dask_{n_cases}",
+        "baseline": "dask_1 (time per case)",
+        "description": f"{n_cases} cases (LQR re-designed per case + 10-s nonlinear run) through "
+                       "executor dask on a LocalCluster of 1 and 2 workers, cluster start-up "
+                       "included",
+        "results": {"dask_2": _row(per_case[2], per_case[1]), "dask_1": _row(per_case[1], per_case[1])},
+        "cases_per_s_dask_1": n_cases / walls[1],
+        "cases_per_s_dask_2": n_cases / walls[2],
+        "speedup_2_over_1": walls[1] / walls[2],
+        "failed_cases": failed,
     }

@@ -471,7 +471,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for name in THESIS_STUDIES:
         config = _load(str(studies / f"{name.removeprefix('thesis_')}.yaml"))
-        summary = run_study(config, out, fresh=args.fresh, progress=not args.quiet)
+        try:
+            summary = run_study(config, out, fresh=args.fresh, progress=not args.quiet)
+        except ValueError as err:  # a locked folder, a bad override: the user's to fix
+            raise UsageError(str(err)) from None
         _build_report(summary.out_dir)
         print(f"{config.name}: {summary.cases} cases, {summary.limits} limits, {summary.wall_s:.1f} s")
     shutil.copyfile(studies / "printed.yaml", out / "printed.yaml")

@@ -87,8 +87,11 @@ def _names(rest: str, keys: tuple) -> bool:
 
 
 def check(folder: Path, text: str | bytes, *, expect: int | None = None,
-          keys: tuple | None = None) -> tuple[int, str]:
-    """Run validate and run --dry-run on a file; assert the contract; return (code, stderr)."""
+          keys: tuple | None = None) -> tuple[int, list[str]]:
+    """Run validate and run --dry-run on a file; assert the contract.
+
+    Returns the exit status and the ``key.path: message`` lines of ``validate``.
+    """
     path = _write(folder, text)
     out_dir = folder / "out"
     codes = []
@@ -110,7 +113,7 @@ def check(folder: Path, text: str | bytes, *, expect: int | None = None,
     assert not out_dir.exists(), "--dry-run wrote results"
     if expect is not None:
         assert validate_code == expect, f"expected exit {expect}, got {validate_code}: {validate_err}\n{text}"
-    return validate_code, validate_err
+    return validate_code, _error_lines(path, validate_err)
 
 
 @_settings("valid")
@@ -146,8 +149,8 @@ def test_extreme_values_are_accepted_or_refused_cleanly(folder, broken):
 @_settings("huge")
 @given(broken=fz.huge_sweep())
 def test_huge_sweeps_are_refused_before_they_are_built(folder, broken):
-    _, err = check(folder, broken.text, expect=2, keys=("sweep",))
-    assert "more than" in err or "less than or equal to 1000000" in err, err
+    _, lines = check(folder, broken.text, expect=2, keys=("sweep",))
+    assert any("more than" in rest or "less than or equal to 1000000" in rest for rest in lines), lines
 
 
 @_settings("controller_sweep")
@@ -165,20 +168,18 @@ def test_sweeps_of_controller_fields_load_only_if_every_point_is_valid(folder, b
 @_settings("deep")
 @given(broken=fz.deep_nesting())
 def test_deep_nesting_is_refused(folder, broken):
-    code, err = check(folder, broken.text, expect=2)
-    path = _write(folder, broken.text)
-    lines = _error_lines(path, _cli("validate", str(path))[2])
-    assert any(rest.startswith("(yaml): ") or _names(rest, broken.path) for rest in lines), err
+    _, lines = check(folder, broken.text, expect=2)
+    assert any(rest.startswith("(yaml): ") or _names(rest, broken.path) for rest in lines), lines
 
 
 @_settings("unicode")
 @given(broken=fz.unicode_text())
 def test_unicode_values_are_accepted_or_refused_at_their_key_path(folder, broken):
     keys = broken.path if broken.kind == "lone_surrogate" else None
-    code, err = check(folder, broken.text, expect=2 if broken.kind == "lone_surrogate" else None,
-                      keys=keys)
+    code, lines = check(folder, broken.text, expect=2 if broken.kind == "lone_surrogate" else None,
+                        keys=keys)
     if broken.path == ("description",) and broken.kind == "unicode":
-        assert code == 0, err
+        assert code == 0, lines
 
 
 @_settings("yaml")
@@ -190,15 +191,15 @@ def test_corrupted_yaml_is_accepted_or_refused_cleanly(folder, broken):
 @_settings("top")
 @given(broken=fz.non_mapping())
 def test_non_mapping_top_level_is_refused(folder, broken):
-    code, err = check(folder, broken.text, expect=2)
-    assert "(top level)" in err or "(yaml)" in err or "(file)" in err, err
+    _, lines = check(folder, broken.text, expect=2)
+    assert any(rest.startswith(("(top level): ", "(yaml): ", "(file): ")) for rest in lines), lines
 
 
 @_settings("duplicate")
 @given(broken=fz.duplicated_key())
 def test_duplicated_keys_are_refused(folder, broken):
-    code, err = check(folder, broken.text, expect=2)
-    assert f"duplicated key '{broken.path[0]}'" in err, err
+    _, lines = check(folder, broken.text, expect=2)
+    assert any(f"duplicated key '{broken.path[0]}'" in rest for rest in lines), lines
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,8 +250,9 @@ def test_strategies_break_what_they_say(folder):
     check(folder, "name: ok\nname: ok\ncontrollers: {l: {kind: lqr}}\n", expect=2, keys=("name",))
 
 
-# Crashes the fuzzing found (exit 1 or a hang before the fixes), each with the key path the
-# message must now name.
+# What the fuzzing found before the fixes in loader.py and schema.py — crashes (exit 1), hangs,
+# silently accepted input and messages without their key path — each with the key path the
+# message must now name (docs/reliability.md, "Crashes found and fixed").
 FOUND = {
     "sqp_iterations sampled between integers (exit 1 in run --dry-run)": (
         "name: ok\ncontrollers:\n  m: {kind: nmpc}\n"
@@ -270,7 +272,7 @@ FOUND = {
         "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n"
         + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]\n" for i in range(1, 9))
         + "name: ok\ncontrollers: {l: {kind: lqr}}\n", "(yaml)"),
-    "recursive alias": ("name: ok\ncontrollers: &c {l: *c}\n", "controllers.l"),
+    "recursive alias (was refused by pydantic, now named as such)": ("name: ok\ncontrollers: &c {l: *c}\n", "controllers.l"),
     "duplicated key (silently kept the last)": (
         "name: ok\nmodel: {kind: planar}\nmodel: {kind: spatial}\ncontrollers: {l: {kind: lqr}}\n", "model"),
     "negative sampling seed (named only 'sweep')": (
@@ -284,10 +286,8 @@ FOUND = {
 
 @pytest.mark.parametrize("text, key", FOUND.values(), ids=list(FOUND))
 def test_found_crashes_are_clean_errors(folder, text, key):
-    code, err = check(folder, text, expect=2)
-    path = folder / "found.yaml"
-    path.write_text(text)
-    assert any(rest.startswith(key + ": ") for rest in _error_lines(path, _cli("validate", str(path))[2])), err
+    _, lines = check(folder, text, expect=2)
+    assert any(rest.startswith(key + ": ") for rest in lines), lines
 
 
 def test_several_problems_give_one_line_each(folder):

@@ -2,7 +2,8 @@
 
 A study of 324 compiled-LQR cases in 162 chunks runs once undisturbed (the reference), then into a
 second folder three times, each killed with SIGKILL at a random moment after it took the folder's
-lock (seeded: the moments are reproducible, and differ between attempts), then once to the end.
+lock — once while it prepares, twice while it writes chunks, at seeded random offsets into
+each phase — then once to the end.
 Between attempts the work left shrinks, and one attempt runs on a 2-process pool, so the resumed
 table is assembled from chunks of different compositions and executors.
 
@@ -89,8 +90,13 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_table(tmp
         if not _wait_for_lock(killed, proc.pid, proc):
             kill_group(proc)
             pytest.fail(f"attempt {attempt} never took the lock: {out.read_text()}")
+        # One kill while the run prepares (clearing, expanding, compiling), two while chunks
+        # are being written; the moment within each phase is random.
         remaining = (CHUNKS - before) / CHUNKS
-        delay = rng.uniform(0.0, 1.0) * (startup + remaining * sweep)
+        if attempt == 1:
+            delay = rng.uniform(0.0, 1.0) * startup
+        else:
+            delay = startup + rng.uniform(0.05, 0.95) * remaining * sweep
         time.sleep(delay)
         was_running = proc.poll() is None
         kill_group(proc)
@@ -99,6 +105,7 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_table(tmp
                     "chunks_before": before, "chunks_after": after})
         if stale:
             assert "recovered a stale lock" in out.read_text(), out.read_text()
+    print("kills:", log)
     mid_sweep = [e for e in log if e["killed"] and e["chunks_after"] < CHUNKS]
     assert mid_sweep, f"no attempt was killed before the sweep ended: {log}"
 

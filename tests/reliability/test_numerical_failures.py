@@ -9,6 +9,8 @@ masses and inertias, slopes of 90° or more, NaN) are refused at load time, nami
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import textwrap
 
@@ -46,9 +48,6 @@ def absurd(tmp_path_factory):
     folder = tmp_path_factory.mktemp("absurd")
     study = folder / "absurd.yaml"
     study.write_text(ABSURD)
-    import contextlib
-    import io
-
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
         code = main(["run", str(study), "--out", str(folder / "results"), "--quiet"])
