@@ -30,6 +30,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: push
   weight_fraction: 0.05
@@ -96,3 +97,6 @@ execution:
     dt_s: 0.001
     fall_pitch_deg: 45.0
     compile: auto
+analysis:
+  linear: false
+  robust: null

@@ -22,6 +22,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
   mpc:
     kind: nmpc
     integral: true
@@ -110,3 +111,6 @@ execution:
     dt_s: 0.001
     fall_pitch_deg: 45.0
     compile: auto
+analysis:
+  linear: false
+  robust: null

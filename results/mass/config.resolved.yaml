@@ -30,6 +30,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
   thesis:
     kind: lqr
     integral: true
@@ -38,6 +39,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: velocity_pulse
   rate_rad_s: 1.0
@@ -96,3 +98,6 @@ execution:
     dt_s: 0.001
     fall_pitch_deg: 45.0
     compile: auto
+analysis:
+  linear: false
+  robust: null

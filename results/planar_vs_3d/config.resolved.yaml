@@ -63,3 +63,6 @@ execution:
     dt_s: 0.001
     fall_pitch_deg: 45.0
     compile: auto
+analysis:
+  linear: false
+  robust: null

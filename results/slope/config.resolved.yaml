@@ -29,6 +29,7 @@ controllers:
     r_diag: null
     discrete_hz: null
     sample_hz: 100.0
+    design_at: case
 scenarios:
 - kind: initial_tilt
   pitch_deg: 3.0
@@ -88,3 +89,6 @@ execution:
     dt_s: 0.001
     fall_pitch_deg: 45.0
     compile: auto
+analysis:
+  linear: false
+  robust: null
