@@ -138,7 +138,7 @@ def test_cli_report_errors_are_usage_errors(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "is not a folder" in capsys.readouterr().err
     assert main(["report", str(tmp_path)]) == 2  # neither a study nor a reproduction folder
-    assert "printed.yaml" in capsys.readouterr().err
+    assert "no manifest.json" in capsys.readouterr().err
 
 
 def test_compare_needs_both_controller_kinds(tmp_path, capsys):

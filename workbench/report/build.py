@@ -60,12 +60,20 @@ def build_report(results_dir: Path) -> Path:
     """Build the report of one results folder; returns the path of ``report.md``.
 
     A folder of thesis-reproduction studies (``results/thesis``) gets the reproduction report.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder is neither.
     """
     results_dir = Path(results_dir)
-    if (results_dir / "reproduction.json").exists() or not (results_dir / "manifest.json").exists():
+    if (results_dir / "reproduction.json").exists():
         from workbench.report.thesis import build_thesis_report
 
         return build_thesis_report(results_dir)
+    if not (results_dir / "manifest.json").exists():
+        raise FileNotFoundError(f"{results_dir}: neither a study's results folder (no manifest.json) "
+                                "nor a thesis reproduction (no reproduction.json)")
     res = load_results(results_dir)
     md, _ = write_report(results_dir, f"Study {res.name}", study_blocks(res))
     return md
