@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.control.analysis import LinearAnalysis, analyze_linear
+from workbench.control.analysis import LinearAnalysis, analyze_linear, complex_pairs
 from workbench.control.bryson import BrysonMaxima, bryson_field_names, bryson_weights
 from workbench.control.lqr import design_lqr, riccati_residual
 from workbench.control.requirements import Requirements
@@ -44,10 +44,6 @@ def _parse_assignments(items: Sequence[str]) -> dict[str, float]:
         except ValueError:
             raise UsageError(f"--set {name}: {text!r} is not a number") from None
     return values
-
-
-def _pairs(values: np.ndarray) -> list[list[float]]:
-    return [[float(np.real(v)), float(np.imag(v))] for v in np.atleast_1d(values)]
 
 
 def planar_model_summary(
@@ -93,8 +89,8 @@ def planar_model_summary(
         "E": analysis.E.tolist(),
         "A": analysis.A.tolist(),
         "B": analysis.B.tolist(),
-        "eigenvalues": _pairs(analysis.eigenvalues),
-        "transmission_zeros": _pairs(analysis.zeros),
+        "eigenvalues": complex_pairs(analysis.eigenvalues),
+        "transmission_zeros": complex_pairs(analysis.zeros),
         "controllable": analysis.controllable,
         "controllability_rank": analysis.controllability_rank,
         "pbh_margin": analysis.pbh_margin,
@@ -214,7 +210,7 @@ def spatial_model_summary(params: BallbotParams, *, slope_deg: float = 0.0, at: 
         "E": model.mass_matrix(x).tolist(),
         "A": A.tolist(),
         "B": B.tolist(),
-        "eigenvalues": _pairs(np.sort_complex(np.linalg.eigvals(A))),
+        "eigenvalues": complex_pairs(np.sort_complex(np.linalg.eigvals(A))),
         "transmission_zeros": [],  # multi-input: see the planar command for torque -> theta zeros
         "controllable": rank == model.nx,
         "controllability_rank": rank,
@@ -296,7 +292,7 @@ def lqr_summary(model, design, results, steps, *, tuned_message: str | None = No
         "state_names": list(design.state_names),
         "input_names": list(model.input_names),
         "K": design.K.tolist(),
-        "closed_loop_poles": _pairs(design.poles_s),
+        "closed_loop_poles": complex_pairs(design.poles_s),
         "discrete_hz": None if design.dt_s is None else 1.0 / design.dt_s,
         "Q_diag": np.diag(design.Q).tolist(),
         "R_diag": np.diag(design.R).tolist(),
@@ -460,6 +456,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     import shutil
 
     from workbench.report.thesis import THESIS_STUDIES
+    from workbench.study.results import atomic_write_text
     from workbench.study.runner import run_study
 
     studies = Path(args.studies)
@@ -478,7 +475,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         _build_report(summary.out_dir)
         print(f"{config.name}: {summary.cases} cases, {summary.limits} limits, {summary.wall_s:.1f} s")
     shutil.copyfile(studies / "printed.yaml", out / "printed.yaml")
-    (out / "reproduction.json").write_text(json.dumps({"studies": list(THESIS_STUDIES)}, indent=2) + "\n")
+    atomic_write_text(out / "reproduction.json", json.dumps({"studies": list(THESIS_STUDIES)}, indent=2) + "\n")
     md = _build_report(out)
     print(f"report: {md} and {md.with_suffix('.html')}")
     return 0

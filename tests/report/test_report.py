@@ -4,14 +4,12 @@ import re
 import shutil
 import subprocess
 import tempfile
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from workbench.cli import main
-from workbench.report.build import build_report
 from workbench.report.compare import comparison_pairs, verdict
 from workbench.report.figures import label_for, pareto_front
 from workbench.report.results_data import load_results

@@ -56,7 +56,10 @@ def test_region_is_certified_and_its_conditions_hold(tilt_region, design, scalin
 def test_certified_tilt_does_not_exceed_the_simulated_recoverable_tilt(tilt_region, simulated_tilt):
     assert simulated_tilt.status == "found"
     # Measured (docs/robust.md): certified 6.50°, simulated 15.37° (bisection to 0.05°).
-    assert 1.0 < tilt_region.tilt_deg <= simulated_tilt.value_deg
+    assert tilt_region.tilt_deg <= simulated_tilt.value_deg
+    # Golden values, measured here (docs/robust.md, trust region 10°, 120°/s): a certificate that
+    # shrank to nothing or grew past the simulation would both show.
+    assert tilt_region.tilt_deg == pytest.approx(6.50, abs=0.05)
     assert simulated_tilt.value_deg == pytest.approx(15.37, abs=0.2)
 
 

@@ -14,6 +14,7 @@ __all__ = [
     "Observability",
     "analyze_linear",
     "ball_angle_output",
+    "complex_pairs",
     "observability",
     "pbh_margin",
     "sensor_outputs",
@@ -81,6 +82,11 @@ class Observability:
     rank: int
     observable: bool
     pbh_margin: float
+
+
+def complex_pairs(values) -> list[list[float]]:
+    """Complex numbers as JSON-ready [re, im] pairs (poles, zeros) [rad/s]."""
+    return [[float(np.real(v)), float(np.imag(v))] for v in np.atleast_1d(values)]
 
 
 def observability(A: np.ndarray, C: np.ndarray, outputs: tuple[str, ...]) -> Observability:

@@ -11,6 +11,7 @@ they work on any (A, B) and any number of integrated outputs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,7 @@ __all__ = [
     "design_lqr",
     "lqr_gain",
     "riccati_residual",
+    "spectral_margin",
     "INTEGRAL_STATE",
 ]
 
@@ -252,3 +254,23 @@ def _check_weights(Q: np.ndarray, R: np.ndarray, n: int, m: int) -> None:
         raise ValueError("Q: must be symmetric positive semi-definite")
     if not np.allclose(R, R.T) or np.min(np.linalg.eigvalsh(R)) <= 0:
         raise ValueError("R: must be symmetric positive definite")
+
+
+def spectral_margin(model: Model, design: LqrDesign) -> float:
+    """−max Re(eig) of the closed loop of ``design``'s gain on ``model`` linearized at its own
+    static trim [rad/s] (discrete designs: −ln(spectral radius)/dt); −inf without a trim.
+
+    The gain may come from another model (a fixed gain judged on a changed robot).
+    """
+    trim = model.trim()
+    if not trim.success:
+        return -math.inf
+    A, B = model.linearize(trim.x, trim.u)
+    if design.integral:
+        A, B = augment_integral(A, B, ball_angle_output(model))
+    Acl = A - B @ design.K
+    if design.dt_s is not None:
+        Ad, Bd = zoh(A, B, design.dt_s)
+        radius = np.max(np.abs(np.linalg.eigvals(Ad - Bd @ design.K)))
+        return -math.log(radius) / design.dt_s if radius > 0 else math.inf
+    return -float(np.max(np.linalg.eigvals(Acl).real))

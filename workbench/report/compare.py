@@ -47,7 +47,7 @@ def _scenario_rows(res: StudyResults) -> pd.DataFrame:
 
 
 def _side_by_side(res: StudyResults, controllers: list[str]) -> pd.DataFrame:
-    """Metrics per scenario, one column per (metric, controller); sweeps averaged as 'worst'."""
+    """Metrics per scenario, one column per (metric, controller): the worst over design points."""
     cases = _scenario_rows(res)
     rows = []
     for scenario, group in cases.groupby("scenario", sort=False):

@@ -18,11 +18,13 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from workbench.control.lqr import augment_integral
+from workbench.params import BallbotParams
 from workbench.report.document import Block, Bullets, Heading, Paragraph, Table
-from workbench.report.figures import pole_zero_plot, sweep_plot
+from workbench.report.figures import pole_zero_plot, sweep_plot, time_response_plot
 from workbench.report.results_data import StudyResults, load_results, truthy
 from workbench.report.sections import response_of
-from workbench.report.figures import time_response_plot
+from workbench.study.results import atomic_write_text
 
 __all__ = ["Row", "discrepancy_rows", "build_thesis_report", "THESIS_STUDIES", "agrees",
            "implied_state_matrix", "plateau_torque_Nm"]
@@ -82,14 +84,6 @@ def plateau_torque_Nm(traj: dict, start_s: float, hold_s: float) -> float:
     u = traj.get("u_cmd", traj["u"])[:, 0]
     window = (t >= start_s + 0.5 * hold_s) & (t < start_s + hold_s)
     return float(np.mean(u[window]))
-
-
-def _augmented(A: np.ndarray, B: np.ndarray, theta: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    n = A.shape[0]
-    Aa = np.zeros((n + 1, n + 1))
-    Aa[:n, :n] = A
-    Aa[n, theta] = 1.0
-    return Aa, np.vstack([B, [[0.0]]])
 
 
 def _poles_rows(lin: dict, printed: dict) -> list[Row]:
@@ -164,7 +158,7 @@ def _weights_rows(lin: dict, printed: dict) -> list[Row]:
 def _gain_rows(lin: dict, printed: dict) -> list[Row]:
     rows = []
     A, B = np.asarray(lin["A"]), np.asarray(lin["B"])
-    Aa, Ba = _augmented(A, B, lin["state_names"].index("theta"))
+    Aa, Ba = augment_integral(A, B, np.eye(len(A))[[lin["state_names"].index("theta")]])
     names = ["θ", "ψ", "θ̇", "ψ̇", "z = ∫(θ − θ_ref)"]
     # First design.
     first = np.asarray(lin["controllers"]["first"]["K"]).ravel()
@@ -249,8 +243,6 @@ def _friction_rows(fr: StudyResults, printed: dict) -> list[Row]:
     extra = torque - torque[0]
     slope = np.polyfit(f0, extra, 1)[0] if len(f0) > 1 else float("nan")
     needed = p["value"] / slope if slope else float("nan")
-    from workbench.params import BallbotParams
-
     prm = BallbotParams()
     FN_Rs = (prm.body_mass + prm.ball_mass) * prm.gravity * prm.ball_radius
     reason = (f"The thesis prints no friction coefficient, so its 2 N·m cannot be checked, only converted: "
@@ -440,9 +432,7 @@ def build_thesis_report(folder: Path) -> Path:
         Paragraph("Each study's own report (sweeps, limits, requirements, all responses) is in its "
                   "folder: " + ", ".join(f"`{n}/report.html`" for n in THESIS_STUDIES) + "."),
     ]
-    atomic_json = json.dumps([r.__dict__ for r in rows], indent=2, ensure_ascii=False) + "\n"
-    from workbench.study.results import atomic_write_text
-
-    atomic_write_text(folder / "discrepancies.json", atomic_json)
+    atomic_write_text(folder / "discrepancies.json",
+                      json.dumps([r.__dict__ for r in rows], indent=2, ensure_ascii=False) + "\n")
     md, _ = write_report(folder, "Thesis reproduction", blocks)
     return md

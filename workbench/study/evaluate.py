@@ -12,27 +12,18 @@ import traceback
 
 import numpy as np
 
+from workbench.control.lqr import spectral_margin
 from workbench.sim.closed_loop import simulate_batch
 from workbench.sim.metrics import METRIC_NAMES, metrics
 from workbench.models.spatial import torque_map
 from workbench.sim.scenarios import scenario_from_dict
 from workbench.study.build import build_model, design_controller, sim_options
 
-__all__ = ["run_chunk", "ChunkResult"]
+__all__ = ["run_chunk"]
 
 
 def _nan_metrics() -> dict:
     return {name: (math.nan if name != "fell" else None) for name in METRIC_NAMES}
-
-
-def _closed_loop_abscissa(A, B, design) -> float:
-    """Largest real part of the fixed gain's closed loop on another plant's linearization."""
-    n = A.shape[0]
-    if design.integral:
-        C = design.C_int
-        A = np.block([[A, np.zeros((n, C.shape[0]))], [C, np.zeros((C.shape[0], C.shape[0]))]])
-        B = np.vstack([B, np.zeros((C.shape[0], B.shape[1]))])
-    return float(np.max(np.linalg.eigvals(A - B @ design.K).real))
 
 
 def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int | None = None,
@@ -72,10 +63,8 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
             build = design_controller(design_model, resolved["controller"], resolved["model"]["torque_limit_Nm"])
             row.update(build.info)
             if design_model is not model and build.design is not None:
-                trim = model.trim()  # the fixed gain judged at this plant's own equilibrium
-                A, B = model.linearize(trim.x, trim.u) if trim.success else (None, None)
-                row.update(cl_max_real_pole=math.nan if A is None
-                           else _closed_loop_abscissa(A, B, build.design))
+                # The fixed gain judged at this plant's own equilibrium.
+                row.update(cl_max_real_pole=-spectral_margin(model, build.design))
             if resolved["scenario"] is not None:
                 runnable.append((case, model, build, row))
             else:

@@ -33,8 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from workbench.control.analysis import ball_angle_output
-from workbench.control.lqr import augment_integral, zoh
+from workbench.control.lqr import spectral_margin
 from workbench.control.tuner import assess_designs
 from workbench.sim.closed_loop import simulate_batch
 from workbench.sim.metrics import metrics
@@ -74,22 +73,6 @@ def _build(ctx: _Context, model, spec, data):
 
 def _options(data: dict):
     return sim_options({"model": data["model"], "sim": data["execution"]["sim"]})
-
-
-def spectral_margin(model, design) -> float:
-    """−max Re(eig) of the linearized closed loop at this model with the design's gain [rad/s]."""
-    trim = model.trim()
-    if not trim.success:
-        return -math.inf
-    A, B = model.linearize(trim.x, trim.u)
-    if design.integral:
-        A, B = augment_integral(A, B, ball_angle_output(model))
-    Acl = A - B @ design.K
-    if design.dt_s is not None:
-        Ad, Bd = zoh(A, B, design.dt_s)
-        radius = np.max(np.abs(np.linalg.eigvals(Ad - Bd @ design.K)))
-        return -math.log(radius) / design.dt_s if radius > 0 else math.inf
-    return -float(np.max(np.linalg.eigvals(Acl).real))
 
 
 def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]:

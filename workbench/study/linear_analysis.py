@@ -12,14 +12,11 @@ import math
 import control as ct
 import numpy as np
 
-from workbench.control.analysis import analyze_linear, ball_angle_output
+from workbench.control.analysis import analyze_linear, ball_angle_output, complex_pairs
+from workbench.control.lqr import design_lqr
 from workbench.study.build import build_model, lqr_design, weights
 
 __all__ = ["linear_analysis"]
-
-
-def _complex_list(values) -> list[list[float]]:
-    return [[float(np.real(v)), float(np.imag(v))] for v in values]
 
 
 def linear_analysis(resolved: dict) -> dict:
@@ -42,7 +39,7 @@ def linear_analysis(resolved: dict) -> dict:
         "E": analysis.E.tolist(),
         "A": A.tolist(),
         "B": B.tolist(),
-        "open_loop_poles": _complex_list(analysis.eigenvalues),
+        "open_loop_poles": complex_pairs(analysis.eigenvalues),
         "controllability_matrix": ctrb.tolist(),
         "controllability_rank": analysis.controllability_rank,
         "controllability_singular_values": np.linalg.svd(ctrb, compute_uv=False).tolist(),
@@ -54,15 +51,13 @@ def linear_analysis(resolved: dict) -> dict:
         for name, C in (("theta", ball_angle_output(model)),
                         ("psi", np.eye(model.nx)[[model.index("psi")]])):
             zeros = ct.ss(A, B, C, np.zeros((1, 1))).zeros()
-            out[f"zeros_torque_to_{name}"] = _complex_list(np.sort_complex(zeros))
+            out[f"zeros_torque_to_{name}"] = complex_pairs(np.sort_complex(zeros))
     limit = float(resolved["model"]["torque_limit_Nm"])
     for name, spec in resolved["controllers"].items():
         if spec["kind"] not in ("lqr", "lqr_tuned", "nmpc"):
             continue
         try:
             if spec["kind"] == "nmpc":
-                from workbench.control.lqr import design_lqr
-
                 Q, R = weights(model, spec)
                 design = design_lqr(model, Q=Q, R=R, integral=spec["integral"])
             else:
@@ -77,7 +72,7 @@ def linear_analysis(resolved: dict) -> dict:
             "Q": design.Q.tolist(),
             "R": design.R.tolist(),
             "K": design.K.tolist(),
-            "closed_loop_poles": _complex_list(poles),
+            "closed_loop_poles": complex_pairs(poles),
             "slowest_pole_s": float(np.max(poles.real)),
             "damping_min": float(min((-p.real / abs(p) for p in poles if abs(p) > 0), default=math.nan)),
         }
