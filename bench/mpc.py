@@ -20,7 +20,8 @@ import numpy as np
 from workbench import planar_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
-from workbench.control.protocol import StepInfo
+from workbench.control.mpc.problem import stage_function
+from workbench.sim.protocol import Controller, StepInfo
 from workbench.sim.closed_loop import simulate
 from workbench.sim.scenarios import InitialTilt
 
@@ -37,16 +38,17 @@ def _closed_loop_cost(traj, design) -> float:
     return float(np.sum(np.einsum("ki,ij,kj->k", xa, design.Q, xa) + design.R[0, 0] * traj.u[:, 0] ** 2))
 
 
-class _DoMpcController:
+class _DoMpcController(Controller):
     """do-mpc's MPC behind the workbench controller protocol (same integral state as ours)."""
 
     def __init__(self, model, reference_mpc):
         import do_mpc
 
         d = reference_mpc.design
-        F = reference_mpc._pieces["F"]
+        F = stage_function(model, reference_mpc.dt_s, d.integral, d.C_int)
         self.dt_s = reference_mpc.dt_s
         self.design = d
+        self.trim = d.trim
         m = do_mpc.model.Model("discrete")
         x = m.set_variable("_x", "x", (5, 1))
         u = m.set_variable("_u", "u", (1, 1))
@@ -63,8 +65,8 @@ class _DoMpcController:
         lterm = x.T @ d.Q @ x + d.R[0, 0] * u**2
         mpc.set_objective(lterm=lterm, mterm=x.T @ d.S @ x)
         mpc.set_rterm(u=0.0)
-        mpc.bounds["lower", "_u", "u"] = -reference_mpc.config.torque_limit_Nm
-        mpc.bounds["upper", "_u", "u"] = reference_mpc.config.torque_limit_Nm
+        mpc.bounds["lower", "_u", "u"] = -reference_mpc.problem.torque_limit_Nm
+        mpc.bounds["upper", "_u", "u"] = reference_mpc.problem.torque_limit_Nm
         lim = math.radians(reference_mpc.config.tilt_limit_deg)
         mpc.set_nl_cons("tilt_up", psi, ub=lim, soft_constraint=True, penalty_term_cons=1e4)
         mpc.set_nl_cons("tilt_down", -psi, ub=lim, soft_constraint=True, penalty_term_cons=1e4)

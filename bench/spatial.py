@@ -19,7 +19,7 @@ from workbench import planar_model, spatial_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.sim.closed_loop import simulate
-from workbench.sim.jit import function_options
+from workbench.numerics.jit import function_options
 from workbench.sim.scenarios import InitialTilt, TurnAtSpeed
 
 SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from workbench.sim.protocol import Controller
+
 # planar_table32.md, "State x = [θ, ψ, θ̇, ψ̇]" block.
 REF_A_ABSOLUTE = np.array(
     [
@@ -46,7 +48,7 @@ def lqr_controller(model, integral=True, **maxima):
     return LqrController(model, design_lqr(model, Q=Q, R=R, integral=integral))
 
 
-class ZeroTorque:
+class ZeroTorque(Controller):
     """A controller that never acts (protocol test double; the robot must fall)."""
 
     dt_s = 0.01
@@ -57,6 +59,6 @@ class ZeroTorque:
     def step(self, t, x, ref):
         import numpy as np
 
-        from workbench.control.protocol import StepInfo
+        from workbench.sim.protocol import StepInfo
 
         return np.zeros(1), StepInfo()

@@ -9,9 +9,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
+import typing
 from dataclasses import dataclass
+from typing import Annotated
 
-__all__ = ["BallbotParams", "param_names", "real_number", "replace_known"]
+import annotated_types as at
+
+__all__ = ["BallbotParams", "Drive", "PositiveFloat", "check_bounds", "param_names", "real_number",
+           "replace_known"]
+
+# A float that must be finite and > 0. Bounds are declared on dataclass fields with
+# ``annotated_types`` so that the dataclass (``check_bounds``) and the study schema (pydantic reads
+# the same metadata) enforce one declaration.
+PositiveFloat = Annotated[float, at.Gt(0)]
 
 
 def replace_known(record, label: str, changes: dict):
@@ -30,6 +41,64 @@ def real_number(owner: str, name: str, value) -> float:
     if not math.isfinite(value):
         raise ValueError(f"{owner}.{name}: must be finite, got {value!r}")
     return float(value)
+
+_BOUND_TEXT = {at.Gt: ">", at.Ge: ">=", at.Lt: "<", at.Le: "<="}
+_BOUND_TEST = {at.Gt: lambda v, b: v > b, at.Ge: lambda v, b: v >= b,
+               at.Lt: lambda v, b: v < b, at.Le: lambda v, b: v <= b}
+
+
+def _bounds(hint) -> tuple[bool, list]:
+    """(value may be None, annotated_types bounds) of a field's type hint."""
+    optional = False
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        optional = len(args) < len(typing.get_args(hint))
+        hint = args[0] if len(args) == 1 else hint
+    if typing.get_origin(hint) is not Annotated:
+        return optional, []
+    bounds = []
+    for item in hint.__metadata__:
+        if isinstance(item, at.Interval):
+            bounds += [cls(v) for cls, v in ((at.Gt, item.gt), (at.Ge, item.ge), (at.Lt, item.lt),
+                                             (at.Le, item.le)) if v is not None]
+        elif type(item) in _BOUND_TEST:
+            bounds.append(item)
+    return optional, bounds
+
+
+def check_bounds(record, owner: str) -> None:
+    """Check the ``annotated_types`` bounds (Gt, Ge, Lt, Le) declared on a dataclass's fields.
+
+    Bounded fields must hold finite real numbers (or None where the type allows it) inside their
+    bounds. Call it from ``__post_init__``.
+
+    Raises
+    ------
+    ValueError
+        Naming ``owner.field``, the bound and the value, e.g. ``mpc.dt_s: must be > 0, got -1``.
+    """
+    hints = typing.get_type_hints(type(record), include_extras=True)
+    for field in dataclasses.fields(record):
+        optional, bounds = _bounds(hints[field.name])
+        if not bounds:
+            continue
+        value = getattr(record, field.name)
+        if value is None and optional:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            first = bounds[0]
+            raise ValueError(f"{owner}.{field.name}: must be a finite number "
+                             f"{_BOUND_TEXT[type(first)]} {_bound_value(first)}, got {value!r}")
+        for bound in bounds:
+            if not _BOUND_TEST[type(bound)](value, _bound_value(bound)):
+                raise ValueError(f"{owner}.{field.name}: must be {_BOUND_TEXT[type(bound)]} "
+                                 f"{_bound_value(bound):g}, got {value!r}")
+
+
+def _bound_value(bound) -> float:
+    # Gt(gt=0), Ge(ge=0), ...: each bound is a one-field dataclass.
+    return getattr(bound, dataclasses.fields(bound)[0].name)
+
 
 # Fields that must be strictly positive (a zero makes the mass matrix singular or the geometry void).
 _POSITIVE = (
@@ -155,6 +224,32 @@ class BallbotParams:
     def total_mass(self) -> float:
         """Body + ball + wheel mass [kg]."""
         return self.body_mass + self.ball_mass + self.wheel_mass
+
+
+@dataclass(frozen=True)
+class Drive:
+    """The robot's drives as the closed loop and the controllers see them, one per model input.
+
+    Today a flat torque bound per input (the thesis's motor: |τ| ≤ 30 N m); the loop saturates
+    every input on it and the MPC plans within it.
+
+    Parameters
+    ----------
+    torque_limit_Nm : float
+        |u_i| ≤ this for every input i [N m] (planar: the ball-equivalent torque; 3-D: each
+        wheel's motor torque).
+
+    Raises
+    ------
+    ValueError
+        If the limit is not a finite number > 0.
+    """
+
+    torque_limit_Nm: PositiveFloat = 30.0
+
+    def __post_init__(self) -> None:
+        check_bounds(self, "drive")
+        object.__setattr__(self, "torque_limit_Nm", float(self.torque_limit_Nm))
 
 
 def param_names() -> tuple[str, ...]:

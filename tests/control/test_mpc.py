@@ -9,7 +9,7 @@ from workbench import planar_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.feedback import LqrController
 from workbench.control.lqr import design_lqr
-from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.control.mpc import MpcConfig, SolveResult, build_mpc
 from workbench.sim.closed_loop import simulate
 from workbench.sim.metrics import metrics
 from workbench.sim.scenarios import InitialTilt, VelocityPulse
@@ -52,7 +52,7 @@ def test_torque_never_exceeds_the_limit(model, weights):
         if reaches:
             assert np.max(np.abs(traj.u_cmd)) > 19.9  # the limit is really reached
         assert metrics(traj).failed_steps == 0
-        assert np.max(np.abs(mpc._U)) <= 20.0 + 1e-6
+        assert np.max(np.abs(mpc.plan.U)) <= 20.0 + 1e-6
 
 
 def test_torque_rate_limit_is_respected(model, weights):
@@ -162,16 +162,16 @@ def test_long_horizon_condensing_breaks_down_where_the_sparse_qp_does_not(model,
 def test_shifted_plan_fallback_after_a_failed_solve(model, weights, monkeypatch):
     Q, R = weights
     mpc = build_mpc(model, Q=Q, R=R)
-    original = mpc._solve_rti
+    original = mpc._backend.solve
     calls = {"n": 0}
 
     def flaky(*args):
         calls["n"] += 1
         if 20 <= calls["n"] < 23:
-            return False, "injected failure", 0, None, None
+            return SolveResult(False, "injected failure", 0)
         return original(*args)
 
-    monkeypatch.setattr(mpc, "_solve_rti", flaky)
+    monkeypatch.setattr(mpc._backend, "solve", flaky)
     traj = simulate(model, mpc, InitialTilt(pitch_deg=5, duration_s=2))
     fallbacks = [i.fallback for i in traj.step_info]
     assert fallbacks[19:22] == ["shifted_plan"] * 3

@@ -8,6 +8,7 @@ from workbench.control.bryson import BrysonMaxima
 from workbench.control.feedback import LqrController
 from workbench.control.requirements import Requirements
 from workbench.control.tuner import SearchSpace, evaluate_designs, tune_lqr
+from workbench.params import Drive
 from workbench.sim.closed_loop import SimOptions, simulate
 from workbench.sim.metrics import metrics
 from workbench.sim.scenarios import VelocityPulse
@@ -59,8 +60,9 @@ def test_thesis_first_design_fails_where_the_thesis_says(model):
 
 
 def test_impossible_requirements_are_reported_plainly(model):
-    req = Requirements(torque_limit_Nm=0.5, step_rates_rad_s=(5.0,))
-    result = tune_lqr(model, req, SearchSpace(levels=2, refine_rounds=2, torque_Nm=0.5))
+    req = Requirements(step_rates_rad_s=(5.0,))
+    weak = model.with_values(drive=Drive(torque_limit_Nm=0.5))
+    result = tune_lqr(weak, req, SearchSpace(levels=2, refine_rounds=2))
     assert not result.met
     assert result.message.startswith("no weights within the search range")
     assert "peak_torque" in result.message or "stable_nonlinear" in result.message

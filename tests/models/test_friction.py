@@ -40,7 +40,7 @@ def test_resting_ball_sticks_below_and_slips_above_breakaway():
     above = np.array(model.f(x0, 1.05 * u_crit)).ravel()
     assert below[model.index("theta_dot")] == pytest.approx(0.0, abs=1e-12)
     assert above[model.index("theta_dot")] > 1e-3
-    assert float(model.friction_torque_p(x0, 1.05 * u_crit, model.p)) == pytest.approx(-5.0)
+    assert model.friction_torque(x0, [1.05 * u_crit]) == pytest.approx(-5.0)
 
 
 def test_simulated_ball_stays_or_breaks_away():
@@ -97,7 +97,7 @@ def test_friction_torque_at_constant_rolling_speed(omega):
     expected = -math.copysign(1, omega) * normal * p.ball_radius * (0.02 + 5e-4 * omega**2)
     for friction in ("stick_slip", "smooth"):
         model = planar_model(p, friction=friction)
-        got = float(model.friction_torque_p(model.state(theta_dot=omega), 0.0, model.p))
+        got = model.friction_torque(model.state(theta_dot=omega), [0.0])
         tol = 1e-12 if friction == "stick_slip" else 2e-6 * abs(expected)
         assert got == pytest.approx(expected, abs=tol)
 

@@ -115,5 +115,5 @@ def test_per_plane_design_contains_the_planar_closed_loop_twice(model):
     Q, R = bryson_weights(planar, maxima, integral=True)
     planar_poles = design_lqr(planar, Q=Q, R=R, integral=True).poles
     for pole in planar_poles:
-        assert np.sum(np.abs(design.poles - pole) < 1e-6) >= 2
+        assert np.sum(np.abs(design.poles_s - pole) < 1e-6) >= 2
     assert design.stable and design.K.shape == (3, 13)

@@ -120,7 +120,7 @@ def test_failures_are_data(model, design, scaling):
 def test_initial_state_scenario_matches_initial_tilt(model, design):
     # The two scenarios start the same tilt from the same trim: identical runs.
     controller = LqrController(model, design, 100.0)
-    options = SimOptions(torque_limit_Nm=TORQUE)
+    options = SimOptions()  # the model's drive: the thesis's 30 N m
     a = simulate(model, controller, InitialTilt(pitch_deg=5.0, duration_s=2.0), options)
     b = simulate(model, controller, InitialState(tuple(model.state(psi=math.radians(5.0))), 2.0),
                  options)

@@ -7,7 +7,7 @@ import pytest
 
 from tests.problems import ZeroTorque, lqr_controller
 from workbench import BallbotParams, planar_model
-from workbench.control.protocol import StepInfo
+from workbench.sim.protocol import Controller, StepInfo
 from workbench.sim.closed_loop import SimOptions, simulate, simulate_batch
 from workbench.sim.metrics import metrics
 from workbench.sim.scenarios import (
@@ -20,13 +20,13 @@ from workbench.sim.scenarios import (
 )
 
 
-class PythonOnly:
+class PythonOnly(Controller):
     """Wraps a controller hiding its compiled law, to force the Python loop."""
 
     def __init__(self, inner):
         self.inner = inner
         self.dt_s = inner.dt_s
-        self.design = inner.design
+        self.trim = inner.trim
 
     def reset(self, x0):
         self.inner.reset(x0)
@@ -117,7 +117,7 @@ def test_unstable_design_is_reported_as_fell(model, controller):
 
 
 def test_crashing_and_nan_controllers_are_data(model):
-    class Crash:
+    class Crash(Controller):
         dt_s = 0.01
 
         def reset(self, x0):
@@ -141,7 +141,7 @@ def test_crashing_and_nan_controllers_are_data(model):
 
 def test_saturation_is_applied_and_counted(model):
     stiff = lqr_controller(model, theta_dot_rad_s=0.5, pitch_deg=3.0, pitch_rate_deg_s=6.0)
-    traj = simulate(model, stiff, VelocityPulse(rate_rad_s=3.0), SimOptions(torque_limit_Nm=30))
+    traj = simulate(model, stiff, VelocityPulse(rate_rad_s=3.0), SimOptions())
     assert np.max(np.abs(traj.u)) <= 30 + 1e-12
     m = metrics(traj)
     assert m.peak_torque_Nm > 30 and m.saturated_fraction > 0

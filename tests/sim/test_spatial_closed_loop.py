@@ -34,7 +34,7 @@ def lqr(model):
 
 def test_diagonal_pulse_moves_along_the_diagonal(model, lqr):
     traj = simulate(model, lqr, VelocityPulse(rate_rad_s=3, direction_deg=45, hold_s=6, after_s=4),
-                    SimOptions(torque_limit_Nm=30))
+                    SimOptions())
     m = metrics(traj)
     assert not traj.fell and m.failed_steps == 0
     k = np.searchsorted(traj.t, 6.5)

@@ -101,9 +101,7 @@ def sensor_outputs(model: Model) -> dict[str, tuple[tuple[str, ...], np.ndarray]
     Encoders measure the ball angle relative to the body (θ − ψ); the IMU measures the body pitch
     and pitch rate.
     """
-    nq = model.nx // 2
-    enc = np.zeros((1, model.nx))
-    enc[0, :nq] = model.rolling_direction
+    enc = np.array(ball_angle_output(model)[:1], dtype=float)  # the absolute ball angle θ
     enc[0, model.index("psi")] -= 1.0
     imu = np.zeros((2, model.nx))
     imu[0, model.index("psi")] = 1.0

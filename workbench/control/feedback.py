@@ -7,9 +7,10 @@ import time
 import casadi as ca
 import numpy as np
 
-from workbench.control.lqr import LqrDesign
-from workbench.control.protocol import CompiledLaw, StepInfo
-from workbench.models.base import Model, heading_transform
+from workbench.control.lqr import StateFeedback
+from workbench.models.base import Model, TrimPoint, heading_transform
+from workbench.numerics.memo import Memo
+from workbench.sim.protocol import CompiledLaw, Controller, StepInfo
 
 __all__ = ["LqrController", "reference_matrix"]
 
@@ -22,20 +23,21 @@ def reference_matrix(model: Model) -> np.ndarray:
     return E
 
 
-class LqrController:
+class LqrController(Controller):
     """u = u_trim − K_x (x − x_ref) − K_z z, z_{k+1} = z_k + dt C_int (x_k − x_ref,k), sampled (ZOH).
 
     Parameters
     ----------
     model : Model
         The model the design was made on (for the reference map).
-    design : LqrDesign
+    design : StateFeedback
+        Any linear gain (an LQR, a per-plane design, ...).
     sample_hz : float, optional
         Controller rate [Hz]. Default: the design's own rate, or 100 Hz for a continuous design
         (which is then implemented sampled, as on the robot).
     """
 
-    def __init__(self, model: Model, design: LqrDesign, sample_hz: float | None = None):
+    def __init__(self, model: Model, design: StateFeedback, sample_hz: float | None = None):
         if sample_hz is None:
             sample_hz = 100.0 if design.dt_s is None else 1.0 / design.dt_s
         if not sample_hz > 0:
@@ -47,6 +49,11 @@ class LqrController:
         self._model = model
         self._heading = None if model.heading is None else model.index(model.heading[0])
         self._z = np.zeros(self._C.shape[0])
+
+    @property
+    def trim(self) -> TrimPoint:
+        """The design's operating point."""
+        return self.design.trim
 
     def reset(self, x0: np.ndarray) -> None:
         """Zero the integral state."""
@@ -72,22 +79,19 @@ class LqrController:
         values = np.concatenate([
             d.K_state.ravel(order="F"), d.K_integral.ravel(order="F"), d.trim.x, d.trim.u,
         ])
-        # The reference map and integral rows are baked into the function: they are part of its key.
+        # The reference map, integral rows and heading frame are baked into the function: they
+        # are part of its key (by value, so the key also groups cases into one compiled loop).
+        heading = None if self._heading is None else (self._model.layout, self._model.heading)
         key = ("lqr", nx, nu, nz, self.dt_s, self._E.shape, self._E.tobytes(), self._C.tobytes(),
-               id(self._model.f_w_p) if self._heading is not None else None)
-        fn = _law_function(key, nx, nu, nz, self.dt_s, self._E, self._C,
-                           self._model if self._heading is not None else None)
+               heading)
+        heading_model = self._model if self._heading is not None else None
+        # One CasADi function per law structure and process: gains are inputs, not constants.
+        fn = _LAWS.get(key, lambda: _build_law(nx, nu, nz, self.dt_s, self._E, self._C,
+                                               heading_model))
         return CompiledLaw(function=fn, theta=values, c0=np.zeros(nz), structure=key)
 
 
-_LAWS: dict = {}
-
-
-def _law_function(key, nx, nu, nz, dt_s, E, C, heading_model) -> ca.Function:
-    # One CasADi function per law structure and process: gains are inputs, not constants.
-    if key not in _LAWS:
-        _LAWS[key] = _build_law(nx, nu, nz, dt_s, E, C, heading_model)
-    return _LAWS[key]
+_LAWS = Memo("LQR laws")
 
 
 def _build_law(nx, nu, nz, dt_s, E, C, heading_model) -> ca.Function:

@@ -23,6 +23,7 @@ from workbench.models.base import Model, TrimPoint
 
 __all__ = [
     "LqrDesign",
+    "StateFeedback",
     "augment_integral",
     "design_lqr",
     "lqr_gain",
@@ -35,31 +36,26 @@ INTEGRAL_STATE = "theta_int"
 
 
 @dataclass(frozen=True)
-class LqrDesign:
-    """Result of an LQR design.
+class StateFeedback:
+    """A linear state-feedback design: u = u_trim − K (x_aug − x_aug_ref).
+
+    What every linear gain has, however it was found (one Riccati equation, planes designed one
+    by one, a robust synthesis): the law, the design model and its closed loop.
 
     Attributes
     ----------
     K : numpy.ndarray, shape (nu, n)
-        Gain on the (augmented) state; u = u_trim − K (x_aug − x_aug_ref) [N m per state unit].
-    S : numpy.ndarray, shape (n, n)
-        Stabilizing solution of the continuous or discrete algebraic Riccati equation.
-    poles : numpy.ndarray
-        Closed-loop eigenvalues: s-plane [rad/s] for continuous, z-plane for discrete designs.
+        Gain on the (augmented) state [N m per state unit].
     poles_s : numpy.ndarray
         Closed-loop eigenvalues in the s-plane (log(z)/dt for discrete designs) [rad/s].
     A, B : numpy.ndarray
         Continuous-time (augmented) design matrices.
-    Ad, Bd : numpy.ndarray or None
-        Their zero-order-hold discretization (discrete designs only).
-    Q, R : numpy.ndarray
-        Weights.
     state_names : tuple of str
         Augmented state order; the integral states (``theta_int``, ...) are last when present.
     integral : bool
         Whether the design has integral action.
     dt_s : float or None
-        Controller sample time [s]; None for a continuous design.
+        Controller sample time the gain was designed for [s]; None for a continuous design.
     trim : TrimPoint
         Operating point of the linearization (x_trim, u_trim).
     C_int : numpy.ndarray
@@ -67,15 +63,9 @@ class LqrDesign:
     """
 
     K: np.ndarray
-    S: np.ndarray
-    poles: np.ndarray
     poles_s: np.ndarray
     A: np.ndarray
     B: np.ndarray
-    Ad: np.ndarray | None
-    Bd: np.ndarray | None
-    Q: np.ndarray
-    R: np.ndarray
     state_names: tuple[str, ...]
     integral: bool
     dt_s: float | None
@@ -101,6 +91,32 @@ class LqrDesign:
     def stable(self) -> bool:
         """All closed-loop poles strictly stable."""
         return bool(np.all(self.poles_s.real < 0))
+
+
+@dataclass(frozen=True)
+class LqrDesign(StateFeedback):
+    """A state feedback that is the optimum of one LQR problem.
+
+    Attributes
+    ----------
+    S : numpy.ndarray, shape (n, n)
+        Stabilizing solution of the continuous or discrete algebraic Riccati equation.
+    poles : numpy.ndarray
+        Closed-loop eigenvalues: s-plane [rad/s] for continuous, z-plane for discrete designs.
+    Ad, Bd : numpy.ndarray or None
+        The zero-order-hold discretization of A, B (discrete designs only).
+    Q, R : numpy.ndarray
+        Weights.
+
+    See :class:`StateFeedback` for the rest.
+    """
+
+    S: np.ndarray
+    poles: np.ndarray
+    Ad: np.ndarray | None
+    Bd: np.ndarray | None
+    Q: np.ndarray
+    R: np.ndarray
 
 
 def augment_integral(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -256,7 +272,7 @@ def _check_weights(Q: np.ndarray, R: np.ndarray, n: int, m: int) -> None:
         raise ValueError("R: must be symmetric positive definite")
 
 
-def spectral_margin(model: Model, design: LqrDesign) -> float:
+def spectral_margin(model: Model, design: StateFeedback) -> float:
     """−max Re(eig) of the closed loop of ``design``'s gain on ``model`` linearized at its own
     static trim [rad/s] (discrete designs: −ln(spectral radius)/dt); −inf without a trim.
 

@@ -4,15 +4,39 @@ real robot)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from workbench.control.bryson import BrysonMaxima, bryson_weights
-from workbench.control.lqr import LqrDesign, augment_integral, design_lqr, lqr_gain
+from workbench.control.lqr import LqrDesign, StateFeedback, augment_integral, design_lqr, lqr_gain
 from workbench.models.base import Model
 from workbench.models.planar import planar_model
 from workbench.models.spatial import torque_map
 
-__all__ = ["design_per_plane"]
+__all__ = ["PerPlaneDesign", "design_per_plane"]
+
+
+@dataclass(frozen=True)
+class PerPlaneDesign(StateFeedback):
+    """The 3-D gain assembled from planar designs: no single Riccati equation produced it.
+
+    Attributes
+    ----------
+    planar : LqrDesign
+        The planar integral LQR used in both tilt planes.
+    yaw_gain : numpy.ndarray, shape (3,)
+        Gain of the yaw loop on (ψz, ψ̇z, ∫ψz) in the planar-equivalent yaw torque.
+    torque_map : numpy.ndarray, shape (3, 3)
+        The map from wheel torques to planar-equivalent torques the gains were mapped through.
+
+    ``K`` (see :class:`StateFeedback`) is the wheel-torque gain on the 3-D augmented state and
+    ``poles_s`` the 3-D closed loop's at upright.
+    """
+
+    planar: LqrDesign
+    yaw_gain: np.ndarray
+    torque_map: np.ndarray
 
 # Which 3-D states each planar state stands for, per plane (the yz plane mirrors the xz plane:
 # θx and ψx carry the planar θ and ψ with the same signs, see workbench.models.spatial).
@@ -23,13 +47,16 @@ _PLANES = {
 _YAW = ("psi_z", "psi_z_dot", "psi_z_int")
 
 
-def design_per_plane(spatial: Model, maxima: BrysonMaxima | None = None) -> LqrDesign:
+def design_per_plane(spatial: Model, maxima: BrysonMaxima | None = None) -> PerPlaneDesign:
     """Planar integral LQR (Bryson ``maxima``) in both tilt planes, an LQR yaw loop, wheels by M⁻¹.
 
     The planar design is made on the planar model with the same parameters; the yaw loop on the
-    3-D model's yaw block at upright. Returns an :class:`LqrDesign` on the 3-D augmented state
-    (its ``S`` is NaN: no single Riccati equation of the 3-D problem produced it; ``poles`` are
-    the 3-D closed loop's at upright).
+    3-D model's yaw block at upright.
+
+    Returns
+    -------
+    PerPlaneDesign
+        The wheel-torque gain on the 3-D augmented state and its closed loop at upright.
     """
     maxima = BrysonMaxima() if maxima is None else maxima
     if spatial.name != "spatial":
@@ -57,11 +84,8 @@ def design_per_plane(spatial: Model, maxima: BrysonMaxima | None = None) -> LqrD
     K_yaw, _ = lqr_gain(A_aug[np.ix_(yaw, yaw)], B_eq[yaw][:, [2]], Q_yaw, R_yaw)
     K_eq[2, yaw] = K_yaw[0]
     K = np.linalg.solve(M, K_eq)
-    n = len(names)
     poles = np.sort_complex(np.linalg.eigvals(A_aug - B_aug @ K))
-    Q = np.zeros((n, n))
-    return LqrDesign(
-        K=K, S=np.full((n, n), np.nan), poles=poles, poles_s=poles, A=A_aug, B=B_aug, Ad=None,
-        Bd=None, Q=Q, R=np.eye(3) * np.nan, state_names=names, integral=True, dt_s=None,
-        trim=trim, C_int=C_int,
+    return PerPlaneDesign(
+        K=K, poles_s=poles, A=A_aug, B=B_aug, state_names=names, integral=True, dt_s=None,
+        trim=trim, C_int=C_int, planar=planar_design, yaw_gain=K_yaw[0], torque_map=M,
     )

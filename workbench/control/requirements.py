@@ -17,10 +17,11 @@ The requirements and exactly what is checked:
     ``settling_window_s`` (thesis: 5–6 s). Value: the worst distance outside the window, with the
     range of settling times reported.
 ``peak_torque``
-    The commanded torque of every step stays within ``torque_limit_Nm`` (thesis: 30 N m); the
-    saturated fraction is reported and minimized by the tuner.
+    The commanded torque of every step stays within the drive's limit (``model.drive``; thesis:
+    30 N m); the saturated fraction is reported and minimized by the tuner.
 ``noise_attenuation``
-    Measurement noise n on the pitch sensor (IMU) enters the loop as u = −K(x + e_ψ n). The
+    Measurement noise n on the pitch sensor (IMU; the first tilt state, ψy in 3-D) enters the
+    loop as u = −K(x + e_ψ n). The
     closed-loop transfer T(s) = e_ψᵀ (sI − A + BK)⁻¹ (−B K_ψ) from n to the true pitch must satisfy
     1 − |T(j2πf)| ≥ ``noise_attenuation`` (thesis: 70 %) for every f ≥ ``noise_frequency_hz``
     (80 Hz), checked on a log grid up to 100× that frequency (|T| falls monotonically there:
@@ -33,11 +34,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Annotated
 
+import annotated_types as at
 import numpy as np
 
-from workbench.control.lqr import LqrDesign
+from workbench.control.lqr import StateFeedback
 from workbench.models.base import Model
+from workbench.params import PositiveFloat, check_bounds
 
 __all__ = ["Requirements", "RequirementResult", "noise_transfer_peak", "linear_checks"]
 
@@ -51,7 +55,6 @@ class Requirements:
     max_pitch_overshoot_deg : float
     settling_window_s : tuple of float
         (min, max) pitch settling time [s].
-    torque_limit_Nm : float
     noise_frequency_hz : float
     noise_attenuation : float
         Required attenuation fraction above ``noise_frequency_hz`` (0.70 = 70 %).
@@ -63,26 +66,19 @@ class Requirements:
         Required stability margin: every closed-loop pole has Re ≤ −this [rad/s] (default 0).
     """
 
-    max_pitch_overshoot_deg: float = 10.0
+    max_pitch_overshoot_deg: PositiveFloat = 10.0
     settling_window_s: tuple[float, float] = (5.0, 6.0)
-    torque_limit_Nm: float = 30.0
-    noise_frequency_hz: float = 80.0
-    noise_attenuation: float = 0.70
+    noise_frequency_hz: PositiveFloat = 80.0
+    noise_attenuation: Annotated[float, at.Ge(0), at.Lt(1)] = 0.70
     step_rates_rad_s: tuple[float, ...] = (1.0, 3.0, 5.0)
-    step_hold_s: float = 8.0
-    min_decay_rate_rad_s: float = 0.0
+    step_hold_s: PositiveFloat = 8.0
+    min_decay_rate_rad_s: Annotated[float, at.Ge(0)] = 0.0
 
     def __post_init__(self) -> None:
+        check_bounds(self, "requirements")
         lo, hi = self.settling_window_s
         if not 0 <= lo <= hi:
             raise ValueError(f"requirements.settling_window_s: need 0 <= min <= max, got {self.settling_window_s}")
-        for name in ("max_pitch_overshoot_deg", "torque_limit_Nm", "noise_frequency_hz", "step_hold_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"requirements.{name}: must be > 0, got {getattr(self, name)!r}")
-        if not 0 <= self.noise_attenuation < 1:
-            raise ValueError(f"requirements.noise_attenuation: must be in [0, 1), got {self.noise_attenuation!r}")
-        if not self.min_decay_rate_rad_s >= 0:
-            raise ValueError(f"requirements.min_decay_rate_rad_s: must be >= 0, got {self.min_decay_rate_rad_s!r}")
         if not self.step_rates_rad_s:
             raise ValueError("requirements.step_rates_rad_s: need at least one step")
 
@@ -114,10 +110,10 @@ class RequirementResult:
     detail: str = ""
 
 
-def noise_transfer_peak(model: Model, design: LqrDesign, frequency_hz: float) -> float:
+def noise_transfer_peak(model: Model, design: StateFeedback, frequency_hz: float) -> float:
     """max |T(j2πf)| for f in [frequency_hz, 100·frequency_hz] (see module docstring)."""
     A, B, K = design.A, design.B, design.K
-    i = model.index("psi")
+    i = model.index(model.tilt_states[0])
     e = np.zeros(A.shape[0])
     e[i] = 1.0
     Acl = A - B @ K
@@ -130,7 +126,7 @@ def noise_transfer_peak(model: Model, design: LqrDesign, frequency_hz: float) ->
     return peak
 
 
-def linear_checks(model: Model, design: LqrDesign, req: Requirements) -> list[RequirementResult]:
+def linear_checks(model: Model, design: StateFeedback, req: Requirements) -> list[RequirementResult]:
     """The requirements decided by the linear design alone: stability margin and noise."""
     worst = float(np.max(design.poles_s.real))
     margin = req.min_decay_rate_rad_s

@@ -53,8 +53,8 @@ class SearchSpace:
         Log-scaled search ranges, units as in :class:`BrysonMaxima`.
     pitch_rate_ratio : float
         pitch_rate_deg_s = ratio × pitch_deg (thesis: 2).
-    torque_Nm : float
-        Torque maximum, fixing the scale of R.
+    torque_Nm : float or None
+        Torque maximum, fixing the scale of R; None (default): the model's drive limit.
     levels : int
         Grid points per searched maximum.
     refine_rounds : int
@@ -66,7 +66,7 @@ class SearchSpace:
     theta_dot_rad_s: tuple[float, float] = (0.3, 100.0)
     theta_int_rad_times_s: tuple[float, float] = (0.1, 1000.0)
     pitch_rate_ratio: float = 2.0
-    torque_Nm: float = 30.0
+    torque_Nm: float | None = None
     levels: int = 5
     refine_rounds: int = 12
 
@@ -78,12 +78,13 @@ class SearchSpace:
         if self.levels < 1 or self.refine_rounds < 0:
             raise ValueError("search.levels must be >= 1 and search.refine_rounds >= 0")
 
-    def maxima(self, log_point: np.ndarray) -> BrysonMaxima:
-        """Bryson maxima at a point given as log10 of the searched maxima."""
+    def maxima(self, log_point: np.ndarray, torque_limit_Nm: float) -> BrysonMaxima:
+        """Bryson maxima at a point given as log10 of the searched maxima (the torque maximum is
+        ``torque_Nm``, or the drive limit ``torque_limit_Nm`` [N m] when that is None)."""
         values = {name: float(10**v) for name, v in zip(_SEARCHED, log_point)}
         return BrysonMaxima(
             pitch_rate_deg_s=self.pitch_rate_ratio * values["pitch_deg"],
-            torque_Nm=self.torque_Nm,
+            torque_Nm=self.torque_Nm if self.torque_Nm is not None else torque_limit_Nm,
             **values,
         )
 
@@ -146,7 +147,7 @@ def _log_excess(value: float, bound: float) -> float:
     return max(0.0, math.log(value / bound)) if math.isfinite(value) else 5.0
 
 
-def _step_results(req: Requirements, step_metrics) -> list[RequirementResult]:
+def _step_results(req: Requirements, step_metrics, torque_limit_Nm: float) -> list[RequirementResult]:
     fell = any(m.fell for _, m in step_metrics)
     overshoot = max(m.pitch_overshoot_deg for _, m in step_metrics)
     settles = [m.settling_time_s for _, m in step_metrics]
@@ -173,9 +174,9 @@ def _step_results(req: Requirements, step_metrics) -> list[RequirementResult]:
         RequirementResult("settling_time", worst, f"in [{lo:g}, {hi:g}] s", distance <= 0,
                           2.0 if math.isinf(distance) else max(0.0, distance) / width, "s",
                           f"worst step; settling times {settle_range}"),
-        RequirementResult("peak_torque", peak, f"<= {req.torque_limit_Nm:g} N m",
-                          peak <= req.torque_limit_Nm * (1 + 1e-9),
-                          _log_excess(peak, req.torque_limit_Nm), "N m",
+        RequirementResult("peak_torque", peak, f"<= {torque_limit_Nm:g} N m",
+                          peak <= torque_limit_Nm * (1 + 1e-9),
+                          _log_excess(peak, torque_limit_Nm), "N m",
                           f"worst saturated fraction {sat:.3f}"),
     ]
 
@@ -190,11 +191,12 @@ def assess_designs(
 ) -> list[tuple[tuple[RequirementResult, ...], tuple[tuple[float, Metrics], ...]]]:
     """Check given designs against the requirements (linear checks and nonlinear velocity steps).
 
-    All designs are simulated per velocity step in one vectorized call; ``None`` entries (designs
-    that could not be computed) get empty results.
+    All designs are simulated per velocity step in one vectorized call, saturated at the model's
+    drive limit, which is also the peak-torque bound; ``None`` entries (designs that could not be
+    computed) get empty results.
     """
     req = Requirements() if requirements is None else requirements
-    options = SimOptions(torque_limit_Nm=req.torque_limit_Nm) if options is None else options
+    options = SimOptions() if options is None else options
     ok = [i for i, d in enumerate(designs) if d is not None]
     per_step: dict[int, list[tuple[float, Metrics]]] = {i: [] for i in ok}
     controllers = [LqrController(model, designs[i], sample_hz) for i in ok]
@@ -208,7 +210,8 @@ def assess_designs(
         if design is None:
             out.append(((), ()))
             continue
-        results = linear_checks(model, design, req) + _step_results(req, per_step[i])
+        results = (linear_checks(model, design, req)
+                   + _step_results(req, per_step[i], model.drive.torque_limit_Nm))
         out.append((tuple(results), tuple(per_step[i])))
     return out
 
@@ -259,7 +262,7 @@ def tune_lqr(
     sample_hz : float
         Rate at which the controller runs in simulation [Hz].
     options : SimOptions, optional
-        Simulation settings (default: torque limit from the requirements).
+        Simulation settings (the torque limit is the model's drive).
 
     Returns
     -------
@@ -274,8 +277,10 @@ def tune_lqr(
             for lo, hi in bounds]
     points = [np.array(p) for p in itertools.product(*axes)]
 
+    limit = model.drive.torque_limit_Nm
+
     def run(pts):
-        return evaluate_designs(model, [space.maxima(p) for p in pts], req,
+        return evaluate_designs(model, [space.maxima(p, limit) for p in pts], req,
                                 discrete_hz=discrete_hz, sample_hz=sample_hz, options=options)
 
     evaluations = run(points)

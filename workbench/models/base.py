@@ -8,12 +8,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from workbench.models.friction import FrictionModel
-from workbench.params import BallbotParams, param_names
+from workbench.models.friction import FrictionModel, has_friction
+from workbench.models.lagrange import MechanicalSystem
+from workbench.params import BallbotParams, Drive, param_names
 
 _TRIM_CONTINUATION_STEPS = 10
 
-__all__ = ["Model", "TrimPoint", "heading_transform", "model_param_names", "param_vector"]
+__all__ = ["FrictionForms", "Model", "ModelLayout", "TrimPoint", "assemble_model", "bind_params",
+           "heading_transform", "model_param_names", "param_vector"]
 
 
 def model_param_names() -> tuple[str, ...]:
@@ -58,6 +60,66 @@ class TrimPoint:
     message: str = ""
 
 
+@dataclass(frozen=True)
+class ModelLayout:
+    """The names that fix a model's sizes and meaning (known before anything is derived).
+
+    Attributes
+    ----------
+    state_names, input_names : tuple of str
+        State and input order.
+    disturbance_names : tuple of str
+        Order of the disturbance vector w of ``f_w_p`` (external forces) [N].
+    reference_states : tuple of str
+        The states a reference moves, positions then rates (planar: θ, θ̇; 3-D: θx, θy, ψz and
+        their rates), with the other states held at their trim values.
+    tilt_states : tuple of str
+        The body tilt angles (fall detection watches these).
+    integral_names : tuple of str
+        Names of the integral states of integral action (``theta_int``, ...), one per position
+        entry of ``reference_states``.
+    """
+
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    disturbance_names: tuple[str, ...]
+    reference_states: tuple[str, ...]
+    tilt_states: tuple[str, ...]
+    integral_names: tuple[str, ...]
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return len(self.state_names)
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return len(self.input_names)
+
+
+@dataclass(frozen=True, eq=False)
+class FrictionForms:
+    """The rolling-resistance forms of a model that has friction terms.
+
+    Attributes
+    ----------
+    f_smooth_p : casadi.Function
+        ``(x, u, p) -> xdot`` with smooth friction, for gradient-based optimization.
+    f_rolling_p : casadi.Function
+        ``(x, u, p) -> xdot`` with the rolling branch of friction; used for linearization/trim.
+    friction_torque_p : casadi.Function
+        ``(x, u, p) -> torque`` rolling resistance acting on the ball in ``f_p`` [N m].
+    rolling_friction_torque_p : casadi.Function
+        ``(x, u, p) -> torque`` the same in the rolling form of ``f_rolling_p`` [N m].
+    """
+
+    f_smooth_p: ca.Function
+    f_rolling_p: ca.Function
+    friction_torque_p: ca.Function
+    rolling_friction_torque_p: ca.Function
+
+
 @dataclass(frozen=True, eq=False)
 class Model:
     """A ballbot model: named states and inputs plus compiled CasADi Functions.
@@ -70,20 +132,12 @@ class Model:
     ----------
     name : str
         Model family, e.g. ``"planar"``.
-    state_names, input_names : tuple of str
-        State and input order.
-    disturbance_names : tuple of str
-        Order of the disturbance vector w of ``f_w_p`` (external forces) [N].
-    reference_states : tuple of str
-        The states a reference moves, positions then rates (planar: θ, θ̇; 3-D: θx, θy, ψz and
-        their rates), with the other states held at their trim values.
-    tilt_states : tuple of str
-        The body tilt angles (fall detection watches these).
+    layout : ModelLayout
+        State, input, disturbance, reference, tilt and integral names (also available directly:
+        ``model.state_names`` etc.).
     integral_outputs : numpy.ndarray, shape (n_int, nx)
-        Rows of the outputs that integral action integrates (the ball angles, and the yaw in 3-D),
-        in the order of the position entries of ``reference_states``.
-    integral_names : tuple of str
-        Names of the corresponding integral states (``theta_int``, ...).
+        Rows of the outputs that integral action integrates (the absolute ball angles, and the yaw
+        in 3-D), in the order of the position entries of ``reference_states``.
     drive_rate_p : casadi.Function
         ``(x, p) -> rates``: the rate each input does work through (power = u·rate) [rad/s].
     heading : tuple or None
@@ -96,8 +150,13 @@ class Model:
         Physical parameters this record was built or re-valued with.
     slope_rad : float
         Floor slope γ [rad], floor descending in +x.
+    drive : Drive
+        The drives (torque limit per input) the loop saturates on and the MPC plans within.
     friction : FrictionModel
-        Resolved friction form used by ``f``.
+        Resolved friction form used by ``f`` (mode ``none`` for a model without friction terms).
+    friction_forms : FrictionForms or None
+        The smooth and rolling friction forms; None for a model without friction terms, whose
+        dynamics are then those forms themselves (see :attr:`f_smooth_p`, :attr:`f_rolling_p`).
     p : numpy.ndarray
         Numeric parameter vector of ``params`` and ``slope_rad``.
     f : casadi.Function
@@ -106,22 +165,12 @@ class Model:
         ``(x, u, p) -> xdot``, same with parameters as input.
     f_w_p : casadi.Function
         ``(x, u, w, p) -> xdot``, with external disturbance forces w.
-    f_smooth_p : casadi.Function
-        ``(x, u, p) -> xdot`` with smooth friction, for gradient-based optimization.
-    f_rolling_p : casadi.Function
-        ``(x, u, p) -> xdot`` with the rolling branch of friction; used for linearization/trim.
     jacobian_p : casadi.Function
         ``(x, u, p) -> (A, B)`` Jacobians of ``f_rolling_p``.
     energy_p : casadi.Function
         ``(x, p) -> (kinetic, potential)`` [J].
     mass_matrix_p : casadi.Function
         ``(x, p) -> M`` generalized mass matrix (``E`` in the thesis).
-    friction_torque_p : casadi.Function
-        ``(x, u, p) -> torque`` rolling resistance acting on the ball in ``f_p`` [N m].
-    rolling_friction_torque_p : casadi.Function
-        ``(x, u, p) -> torque`` the same in the rolling form of ``f_rolling_p`` [N m].
-    rolling_direction : numpy.ndarray
-        ∂θ/∂q: how the absolute ball rotation θ depends on the coordinates.
     trim_map_p : casadi.Function
         ``(z, omega, p) -> (x, u)``: the state and input of a candidate trim with unknowns z
         (lean angles and torques) at rolling speed omega.
@@ -130,33 +179,76 @@ class Model:
     """
 
     name: str
-    state_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    disturbance_names: tuple[str, ...]
-    reference_states: tuple[str, ...]
-    tilt_states: tuple[str, ...]
+    layout: ModelLayout
     integral_outputs: np.ndarray
-    integral_names: tuple[str, ...]
     drive_rate_p: ca.Function
     heading: tuple | None
     param_names: tuple[str, ...]
     params: BallbotParams
     slope_rad: float
+    drive: Drive
     friction: FrictionModel
+    friction_forms: FrictionForms | None
     p: np.ndarray
     f: ca.Function
     f_p: ca.Function
     f_w_p: ca.Function
-    f_smooth_p: ca.Function
-    f_rolling_p: ca.Function
     jacobian_p: ca.Function
     energy_p: ca.Function
     mass_matrix_p: ca.Function
-    friction_torque_p: ca.Function
-    rolling_friction_torque_p: ca.Function
-    rolling_direction: np.ndarray
     trim_map_p: ca.Function
     trim_solver: ca.Function
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """State order."""
+        return self.layout.state_names
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Input order."""
+        return self.layout.input_names
+
+    @property
+    def disturbance_names(self) -> tuple[str, ...]:
+        """Disturbance order of ``f_w_p``."""
+        return self.layout.disturbance_names
+
+    @property
+    def reference_states(self) -> tuple[str, ...]:
+        """States a reference moves (positions, then rates)."""
+        return self.layout.reference_states
+
+    @property
+    def tilt_states(self) -> tuple[str, ...]:
+        """Body tilt angles."""
+        return self.layout.tilt_states
+
+    @property
+    def integral_names(self) -> tuple[str, ...]:
+        """Integral states of integral action."""
+        return self.layout.integral_names
+
+    @property
+    def f_smooth_p(self) -> ca.Function:
+        """``(x, u, p) -> xdot`` for gradient-based optimization: smooth friction, or ``f_p``
+        itself for a model without friction terms."""
+        return self.f_p if self.friction_forms is None else self.friction_forms.f_smooth_p
+
+    @property
+    def f_rolling_p(self) -> ca.Function:
+        """``(x, u, p) -> xdot`` for linearization and trim: the rolling branch of friction, or
+        ``f_p`` itself for a model without friction terms."""
+        return self.f_p if self.friction_forms is None else self.friction_forms.f_rolling_p
+
+    def friction_torque(self, x: np.ndarray, u: np.ndarray, *, rolling: bool = False) -> float:
+        """Rolling-resistance torque on the ball at (x, u) [N m]: the simulation form, or with
+        ``rolling`` the rolling branch used by linearization and trim; 0 without friction terms."""
+        if self.friction_forms is None:
+            return 0.0
+        forms = self.friction_forms
+        fn = forms.rolling_friction_torque_p if rolling else forms.friction_torque_p
+        return float(fn(np.asarray(x, float), np.asarray(u, float), self.p))
 
     @property
     def nx(self) -> int:
@@ -196,7 +288,8 @@ class Model:
         return len(self.disturbance_names)
 
     def with_values(
-        self, params: BallbotParams | None = None, *, slope: float | None = None
+        self, params: BallbotParams | None = None, *, slope: float | None = None,
+        drive: Drive | None = None,
     ) -> "Model":
         """The same compiled model at other parameter values (nothing is re-derived).
 
@@ -206,6 +299,8 @@ class Model:
             New physical parameters (default: unchanged).
         slope : float, optional
             New floor slope [rad] (default: unchanged).
+        drive : Drive, optional
+            New drives (default: unchanged).
 
         Raises
         ------
@@ -219,9 +314,13 @@ class Model:
                 "take friction coefficients; build it with friction='stick_slip' or 'smooth'"
             )
         new_slope = self.slope_rad if slope is None else float(slope)
+        new_drive = self.drive if drive is None else drive
+        if new_params is self.params and new_slope == self.slope_rad:
+            return dataclasses.replace(self, drive=new_drive)
         p = param_vector(new_params, new_slope)
         return dataclasses.replace(
-            self, params=new_params, slope_rad=new_slope, p=p, f=bind_params(self.f_p, p)
+            self, params=new_params, slope_rad=new_slope, drive=new_drive, p=p,
+            f=bind_params(self.f_p, p),
         )
 
     def mass_matrix(self, x: np.ndarray | None = None) -> np.ndarray:
@@ -249,7 +348,7 @@ class Model:
         if np.all(np.isfinite(z)):
             xdot = np.array(self.f_rolling_p(x_trim, u_trim, self.p)).ravel()
             residual = float(np.max(np.abs(xdot[self.nx // 2 :])))
-            friction = float(self.rolling_friction_torque_p(x_trim, u_trim, self.p))
+            friction = self.friction_torque(x_trim, u_trim, rolling=True)
         else:
             residual, friction = float("inf"), float("nan")
         success = bool(residual < 1e-9)
@@ -343,17 +442,89 @@ def heading_transform(model: "Model", yaw, n_total: int | None = None, module=np
     return T
 
 
-def has_friction(params: BallbotParams) -> bool:
-    """Whether any rolling-resistance or breakaway coefficient is above zero."""
-    return (
-        params.rolling_resistance_f0 > 0
-        or params.rolling_resistance_f2 > 0
-        or params.static_friction_torque > 0
-    )
-
-
 def bind_params(f_p: ca.Function, p: np.ndarray) -> ca.Function:
     """``(x, u) -> xdot`` with the numeric parameter vector p embedded."""
     x = ca.MX.sym("x", f_p.size1_in(0))
     u = ca.MX.sym("u", f_p.size1_in(1))
     return ca.Function("f", [x, u], [f_p(x, u, ca.DM(p))], ["x", "u"], ["xdot"])
+
+
+def assemble_model(
+    *,
+    name: str,
+    layout: ModelLayout,
+    system: MechanicalSystem,
+    x: ca.SX,
+    u: ca.SX,
+    p: ca.SX,
+    f_p: ca.Function,
+    f_w_p: ca.Function,
+    friction: FrictionModel,
+    friction_forms: FrictionForms | None,
+    drive_rates: ca.SX,
+    integral_outputs: np.ndarray,
+    heading: tuple | None,
+    trim_unknowns: ca.SX,
+    trim_speed: ca.SX,
+    trim_state: ca.SX,
+    trim_input: ca.SX,
+    params: BallbotParams,
+    slope_rad: float,
+    drive: Drive | None,
+) -> Model:
+    """The Model record from a derived mechanical system and its dynamics Functions.
+
+    What every model shares is built here: the Jacobians (of the rolling form), energies, mass
+    matrix, drive rates and the trim root finder, whose unknowns ``trim_unknowns`` give the state
+    ``trim_state`` and input ``trim_input`` of a candidate trim rolling at ``trim_speed``.
+
+    Parameters
+    ----------
+    f_p, f_w_p : casadi.Function
+        The simulation dynamics ``(x, u, p)`` and ``(x, u, w, p)``.
+    friction_forms : FrictionForms or None
+        None for a model without friction terms (``f_p`` is then its rolling and smooth form).
+    drive_rates : casadi.SX
+        The rate each input works through, an expression of (x, p) [rad/s].
+    """
+    rolling = f_p if friction_forms is None else friction_forms.f_rolling_p
+    xdot_rolling = rolling(x, u, p)
+    jacobian_p = ca.Function(
+        "jacobian_p", [x, u, p], [ca.jacobian(xdot_rolling, x), ca.jacobian(xdot_rolling, u)],
+        ["x", "u", "p"], ["A", "B"],
+    )
+    energy_p = ca.Function("energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"],
+                           ["T", "U"])
+    mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
+    drive_rate_p = ca.Function("drive_rate_p", [x, p], [drive_rates], ["x", "p"], ["rates"])
+    trim_map_p = ca.Function("trim_map_p", [trim_unknowns, trim_speed, p], [trim_state, trim_input],
+                             ["z", "w", "p"], ["x", "u"])
+    nq = layout.nx // 2
+    residual = rolling(trim_state, trim_input, p)[nq:]
+    trim_equations = ca.Function("trim_equations", [trim_unknowns, ca.vertcat(trim_speed, p)],
+                                 [residual])
+    trim_solver = ca.rootfinder("trim_solver", "newton", trim_equations,
+                                {"error_on_fail": True, "abstol": 1e-12, "max_iter": 50})
+    p_value = param_vector(params, slope_rad)
+    return Model(
+        name=name,
+        layout=layout,
+        integral_outputs=integral_outputs,
+        drive_rate_p=drive_rate_p,
+        heading=heading,
+        param_names=model_param_names(),
+        params=params,
+        slope_rad=float(slope_rad),
+        drive=Drive() if drive is None else drive,
+        friction=friction,
+        friction_forms=friction_forms,
+        p=p_value,
+        f=bind_params(f_p, p_value),
+        f_p=f_p,
+        f_w_p=f_w_p,
+        jacobian_p=jacobian_p,
+        energy_p=energy_p,
+        mass_matrix_p=mass_matrix_p,
+        trim_map_p=trim_map_p,
+        trim_solver=trim_solver,
+    )

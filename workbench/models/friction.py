@@ -32,9 +32,13 @@ from dataclasses import dataclass, replace
 
 import casadi as ca
 
+from workbench.params import BallbotParams
+
 __all__ = [
     "FRICTION_MODES",
     "FrictionModel",
+    "has_friction",
+    "resolve_friction",
     "rolling_resistance_torque",
     "dynamic_friction_torque",
     "smooth_friction_torque",
@@ -85,6 +89,35 @@ class FrictionModel:
         if self.mode != "auto":
             return self
         return replace(self, mode="stick_slip" if has_friction else "none")
+
+
+def has_friction(params: BallbotParams) -> bool:
+    """Whether any rolling-resistance or breakaway coefficient is above zero."""
+    return (
+        params.rolling_resistance_f0 > 0
+        or params.rolling_resistance_f2 > 0
+        or params.static_friction_torque > 0
+    )
+
+
+def resolve_friction(friction: "str | FrictionModel", params: BallbotParams) -> FrictionModel:
+    """The concrete friction form for these parameters: ``auto`` decided, ``none`` checked.
+
+    The one place where ``auto`` is resolved (models, study cases and their grouping all ask
+    here).
+
+    Raises
+    ------
+    ValueError
+        For an unknown mode, or mode ``none`` with non-zero friction coefficients.
+    """
+    model = friction if isinstance(friction, FrictionModel) else FrictionModel(friction)
+    if model.mode == "none" and has_friction(params):
+        raise ValueError(
+            "friction: mode 'none' drops the friction terms, but the parameters have friction "
+            "coefficients; use 'stick_slip', 'smooth' or 'auto', or set them to 0"
+        )
+    return model.resolved(has_friction(params))
 
 
 def rolling_resistance_torque(omega, normal_force, radius, f0, f2):

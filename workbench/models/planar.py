@@ -27,25 +27,20 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from workbench.models.base import (
-    Model,
-    bind_params,
-    has_friction,
-    model_param_names,
-    param_vector,
-)
+from workbench.models.base import FrictionForms, Model, ModelLayout, assemble_model, model_param_names
 from workbench.models.friction import (
     FrictionModel,
     dynamic_friction_torque,
     holding_torque,
+    resolve_friction,
     rolling_resistance_torque,
     smooth_friction_torque,
     stick_slip_torque,
 )
 from workbench.models.lagrange import euler_lagrange, rayleigh_force, virtual_work_force
-from workbench.params import BallbotParams
+from workbench.params import BallbotParams, Drive
 
-__all__ = ["planar_model", "motor_torque", "PLANAR_COORDINATES"]
+__all__ = ["planar_model", "planar_layout", "motor_torque", "PLANAR_COORDINATES"]
 
 PLANAR_COORDINATES = ("absolute", "relative")
 
@@ -53,6 +48,29 @@ PLANAR_STATE_NAMES = {
     "absolute": ("theta", "psi", "theta_dot", "psi_dot"),
     "relative": ("phi", "psi", "phi_dot", "psi_dot"),
 }
+
+
+def planar_layout(coordinates: str = "absolute") -> ModelLayout:
+    """Names (and so sizes) of the planar model in these coordinates.
+
+    Raises
+    ------
+    ValueError
+        For an unknown coordinates choice.
+    """
+    if coordinates not in PLANAR_COORDINATES:
+        raise ValueError(
+            f"coordinates: {coordinates!r} is not one of {', '.join(PLANAR_COORDINATES)}"
+        )
+    names = PLANAR_STATE_NAMES[coordinates]
+    return ModelLayout(
+        state_names=names,
+        input_names=("torque",),
+        disturbance_names=("push_force",),
+        reference_states=(names[0], names[2]),
+        tilt_states=("psi",),
+        integral_names=("theta_int",),
+    )
 
 
 def motor_torque(params: BallbotParams, ball_torque):
@@ -70,6 +88,7 @@ def planar_model(
     slope: float = 0.0,
     friction: str | FrictionModel = "auto",
     coordinates: str = "absolute",
+    drive: Drive | None = None,
 ) -> Model:
     """Build the planar ballbot model.
 
@@ -86,6 +105,8 @@ def planar_model(
         ``absolute``: states (θ, ψ, θ̇, ψ̇), θ the absolute ball rotation (the thesis's choice).
         ``relative``: states (φ, ψ, φ̇, ψ̇) with φ = θ − ψ the ball angle relative to the body, as
         measured by motor encoders (Yamamoto's NXTway-GS, the CMU ballbot).
+    drive : Drive, optional
+        Torque limit of the drive (default: the thesis's 30 N m).
 
     Returns
     -------
@@ -100,19 +121,10 @@ def planar_model(
         For an unknown coordinates or friction mode, or a non-finite slope.
     """
     params = BallbotParams() if params is None else params
-    if coordinates not in PLANAR_COORDINATES:
-        raise ValueError(
-            f"coordinates: {coordinates!r} is not one of {', '.join(PLANAR_COORDINATES)}"
-        )
+    layout = planar_layout(coordinates)
     if not np.isfinite(slope):
         raise ValueError(f"slope: must be finite, got {slope!r}")
-    friction_model = friction if isinstance(friction, FrictionModel) else FrictionModel(friction)
-    if friction_model.mode == "none" and has_friction(params):
-        raise ValueError(
-            "friction: mode 'none' drops the friction terms, but the parameters have friction "
-            "coefficients; use 'stick_slip', 'smooth' or 'auto', or set them to 0"
-        )
-    friction_model = friction_model.resolved(has_friction(params))
+    friction_model = resolve_friction(friction, params)
 
     names = model_param_names()
     p = ca.SX.sym("p", len(names))
@@ -172,11 +184,10 @@ def planar_model(
         0.0, normal_force, Rs, P["rolling_resistance_f0"], P["rolling_resistance_f2"]
     )
 
-    if friction_model.mode == "none":
-        sim_friction = ca.SX(0)
-        smooth_friction = ca.SX(0)
-        rolling_friction = ca.SX(0)
-    else:
+    x = ca.vertcat(q, qd)
+    forms = None
+    sim_friction = ca.SX(0)
+    if friction_model.mode != "none":
         rolling_friction = dynamic_friction_torque(omega, resistance)
         smooth_friction = smooth_friction_torque(
             omega, resistance, friction_model.smoothing_velocity_rad_s
@@ -195,14 +206,19 @@ def planar_model(
             sim_friction = stick_slip_torque(
                 omega, stuck, static_limit, resistance, friction_model.stick_velocity_rad_s
             )
-
-    x = ca.vertcat(q, qd)
-
-    def dynamics(name, friction_torque, push=0.0):
-        qdd = ca.substitute(system.accelerations(direction * friction_torque), w, push)
-        return ca.Function(name, [x, u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"])
-
-    f_p = dynamics("f_p", sim_friction)
+        forms = FrictionForms(
+            f_smooth_p=_dynamics("f_smooth_p", x, u, p, qd, system, direction, smooth_friction, w),
+            f_rolling_p=_dynamics("f_rolling_p", x, u, p, qd, system, direction, rolling_friction, w),
+            friction_torque_p=ca.Function(
+                "friction_torque_p", [x, u, p], [ca.substitute(sim_friction, w, 0.0)],
+                ["x", "u", "p"], ["torque"],
+            ),
+            rolling_friction_torque_p=ca.Function(
+                "rolling_friction_torque_p", [x, u, p], [rolling_friction], ["x", "u", "p"],
+                ["torque"],
+            ),
+        )
+    f_p = _dynamics("f_p", x, u, p, qd, system, direction, sim_friction, w)
     f_w_p = ca.Function(
         "f_w_p",
         [x, u, w, p],
@@ -210,78 +226,40 @@ def planar_model(
         ["x", "u", "w", "p"],
         ["xdot"],
     )
-    f_smooth_p = dynamics("f_smooth_p", smooth_friction)
-    f_rolling_p = dynamics("f_rolling_p", rolling_friction)
-    xdot_rolling = f_rolling_p(x, u, p)
-    jacobian_p = ca.Function(
-        "jacobian_p",
-        [x, u, p],
-        [ca.jacobian(xdot_rolling, x), ca.jacobian(xdot_rolling, u)],
-        ["x", "u", "p"],
-        ["A", "B"],
-    )
-    energy_p = ca.Function(
-        "energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"], ["T", "U"]
-    )
-    mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
-    friction_torque_p = ca.Function(
-        "friction_torque_p",
-        [x, u, p],
-        [ca.substitute(sim_friction, w, 0.0)],
-        ["x", "u", "p"],
-        ["torque"],
-    )
-    rolling_friction_torque_p = ca.Function(
-        "rolling_friction_torque_p", [x, u, p], [rolling_friction], ["x", "u", "p"], ["torque"]
-    )
 
-    # Trim unknowns z = (psi, u) at rolling rate w, with theta = 0 and psi_dot = 0.
+    # Trim unknowns z = (psi, u) at rolling rate omega_trim, with theta = 0 and psi_dot = 0.
     z = ca.SX.sym("z", 2)
-    w = ca.SX.sym("w")
+    omega_trim = ca.SX.sym("w")
     if coordinates == "absolute":
-        x_trim = ca.vertcat(0, z[0], w, 0)
+        x_trim = ca.vertcat(0, z[0], omega_trim, 0)
     else:
-        x_trim = ca.vertcat(-z[0], z[0], w, 0)
-    trim_map_p = ca.Function("trim_map_p", [z, w, p], [x_trim, z[1]], ["z", "w", "p"], ["x", "u"])
-    drive_rate_p = ca.Function("drive_rate_p", [x, p], [relative_rate], ["x", "p"], ["rates"])
-    residual = f_rolling_p(x_trim, z[1], p)[2:]
-    trim_equations = ca.Function("trim_equations", [z, ca.vertcat(w, p)], [residual])
-    trim_solver = ca.rootfinder(
-        "trim_solver",
-        "newton",
-        trim_equations,
-        {"error_on_fail": True, "abstol": 1e-12, "max_iter": 50},
-    )
-
-    p_value = param_vector(params, slope)
+        x_trim = ca.vertcat(-z[0], z[0], omega_trim, 0)
     direction_value = np.array(ca.DM(ca.evalf(direction))).ravel()
-    return Model(
+    return assemble_model(
         name="planar",
-        state_names=PLANAR_STATE_NAMES[coordinates],
-        input_names=("torque",),
-        disturbance_names=("push_force",),
-        reference_states=(PLANAR_STATE_NAMES[coordinates][0], PLANAR_STATE_NAMES[coordinates][2]),
-        tilt_states=("psi",),
-        integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :],
-        integral_names=("theta_int",),
-        drive_rate_p=drive_rate_p,
-        heading=None,
-        param_names=names,
-        params=params,
-        slope_rad=float(slope),
-        friction=friction_model,
-        p=p_value,
-        f=bind_params(f_p, p_value),
+        layout=layout,
+        system=system,
+        x=x,
+        u=u,
+        p=p,
         f_p=f_p,
         f_w_p=f_w_p,
-        f_smooth_p=f_smooth_p,
-        f_rolling_p=f_rolling_p,
-        jacobian_p=jacobian_p,
-        energy_p=energy_p,
-        mass_matrix_p=mass_matrix_p,
-        friction_torque_p=friction_torque_p,
-        rolling_friction_torque_p=rolling_friction_torque_p,
-        rolling_direction=direction_value,
-        trim_map_p=trim_map_p,
-        trim_solver=trim_solver,
+        friction=friction_model,
+        friction_forms=forms,
+        drive_rates=relative_rate,
+        integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :],
+        heading=None,
+        trim_unknowns=z,
+        trim_speed=omega_trim,
+        trim_state=x_trim,
+        trim_input=z[1],
+        params=params,
+        slope_rad=float(slope),
+        drive=drive,
     )
+
+
+def _dynamics(name, x, u, p, qd, system, direction, friction_torque, w):
+    """``(x, u, p) -> xdot`` with this friction torque on the ball and no push."""
+    qdd = ca.substitute(system.accelerations(direction * friction_torque), w, 0.0)
+    return ca.Function(name, [x, u, p], [ca.vertcat(qd, qdd)], ["x", "u", "p"], ["xdot"])

@@ -27,16 +27,24 @@ import math
 import casadi as ca
 import numpy as np
 
-from workbench.models.base import Model, bind_params, model_param_names, param_vector
+from workbench.models.base import Model, ModelLayout, assemble_model, model_param_names
 from workbench.models.friction import FrictionModel
 from workbench.models.lagrange import euler_lagrange, power_force
-from workbench.params import BallbotParams
+from workbench.params import BallbotParams, Drive
 
 __all__ = ["spatial_model", "wheel_geometry", "torque_map", "wheel_torques", "equivalent_torques",
-           "SPATIAL_STATE_NAMES"]
+           "SPATIAL_LAYOUT", "SPATIAL_STATE_NAMES"]
 
 _Q = ("theta_x", "theta_y", "psi_x", "psi_y", "psi_z")
 SPATIAL_STATE_NAMES = _Q + tuple(f"{name}_dot" for name in _Q)
+SPATIAL_LAYOUT = ModelLayout(
+    state_names=SPATIAL_STATE_NAMES,
+    input_names=("torque_1", "torque_2", "torque_3"),
+    disturbance_names=("push_force", "push_force_y"),
+    reference_states=("theta_x", "theta_y", "psi_z", "theta_x_dot", "theta_y_dot", "psi_z_dot"),
+    tilt_states=("psi_y", "psi_x"),
+    integral_names=("theta_x_int", "theta_y_int", "psi_z_int"),
+)
 
 
 def _rx(a):
@@ -95,7 +103,8 @@ def wheel_torques(params: BallbotParams, equivalent: np.ndarray) -> np.ndarray:
     return np.linalg.solve(torque_map(params), np.asarray(equivalent, float))
 
 
-def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) -> Model:
+def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
+                  drive: Drive | None = None) -> Model:
     """Build the 3-D ballbot model (10 states, three wheel torques).
 
     Parameters
@@ -103,6 +112,8 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) ->
     params : BallbotParams, optional
     slope : float
         Floor slope γ [rad], floor descending in +x.
+    drive : Drive, optional
+        Torque limit of each wheel's motor (default: 30 N m).
 
     Returns
     -------
@@ -181,49 +192,28 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0) ->
     xdot0 = ca.substitute(xdot, w, ca.DM.zeros(2))
     f_p = ca.Function("f_p", [x, u, p], [xdot0], ["x", "u", "p"], ["xdot"])
     f_w_p = ca.Function("f_w_p", [x, u, w, p], [xdot], ["x", "u", "w", "p"], ["xdot"])
-    jacobian_p = ca.Function("jacobian_p", [x, u, p], [ca.jacobian(xdot0, x), ca.jacobian(xdot0, u)],
-                             ["x", "u", "p"], ["A", "B"])
-    energy_p = ca.Function("energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"], ["T", "U"])
-    mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
-    drive_rate_p = ca.Function("drive_rate_p", [x, p], [ca.vertcat(*spins)], ["x", "p"], ["rates"])
-    zero = ca.Function("friction_torque_p", [x, u, p], [ca.SX(0)], ["x", "u", "p"], ["torque"])
     # Trim unknowns z = (psi_x, psi_y, tau_1, tau_2, tau_3) rolling along x at rate w_roll.
     z = ca.SX.sym("z", 5)
     w_roll = ca.SX.sym("w_roll")
-    x_trim = ca.vertcat(0, 0, z[0], z[1], 0, 0, w_roll, 0, 0, 0)
-    trim_map_p = ca.Function("trim_map_p", [z, w_roll, p], [x_trim, z[2:]], ["z", "w", "p"], ["x", "u"])
-    residual = f_p(x_trim, z[2:], p)[5:]
-    trim_solver = ca.rootfinder("trim_solver", "newton",
-                                ca.Function("trim_equations", [z, ca.vertcat(w_roll, p)], [residual]),
-                                {"error_on_fail": True, "abstol": 1e-12, "max_iter": 50})
-    p_value = param_vector(params, slope)
-    return Model(
+    return assemble_model(
         name="spatial",
-        state_names=SPATIAL_STATE_NAMES,
-        input_names=("torque_1", "torque_2", "torque_3"),
-        disturbance_names=("push_force", "push_force_y"),
-        reference_states=("theta_x", "theta_y", "psi_z", "theta_x_dot", "theta_y_dot", "psi_z_dot"),
-        tilt_states=("psi_y", "psi_x"),
-        integral_outputs=np.eye(10)[[0, 1, 4]],
-        integral_names=("theta_x_int", "theta_y_int", "psi_z_int"),
-        drive_rate_p=drive_rate_p,
-        heading=("psi_z", (("theta_x", "theta_y"), ("theta_x_dot", "theta_y_dot"))),
-        param_names=names,
-        params=params,
-        slope_rad=float(slope),
-        friction=FrictionModel("none"),
-        p=p_value,
-        f=bind_params(f_p, p_value),
+        layout=SPATIAL_LAYOUT,
+        system=system,
+        x=x,
+        u=u,
+        p=p,
         f_p=f_p,
         f_w_p=f_w_p,
-        f_smooth_p=f_p,
-        f_rolling_p=f_p,
-        jacobian_p=jacobian_p,
-        energy_p=energy_p,
-        mass_matrix_p=mass_matrix_p,
-        friction_torque_p=zero,
-        rolling_friction_torque_p=zero,
-        rolling_direction=np.array([0.0, 1.0, 0.0, 0.0, 0.0]),
-        trim_map_p=trim_map_p,
-        trim_solver=trim_solver,
+        friction=FrictionModel("none"),
+        friction_forms=None,
+        drive_rates=ca.vertcat(*spins),
+        integral_outputs=np.eye(10)[[0, 1, 4]],
+        heading=("psi_z", (("theta_x", "theta_y"), ("theta_x_dot", "theta_y_dot"))),
+        trim_unknowns=z,
+        trim_speed=w_roll,
+        trim_state=ca.vertcat(0, 0, z[0], z[1], 0, 0, w_roll, 0, 0, 0),
+        trim_input=z[2:],
+        params=params,
+        slope_rad=float(slope),
+        drive=drive,
     )

@@ -7,25 +7,23 @@ written as PNG files under ``figures/`` for the Markdown and embedded in the HTM
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
+from workbench.report.analysis_sections import analysis_sections
 from workbench.report.compare import comparison_section
-from workbench.report.document import Block, render_html, render_markdown
-from workbench.report.document import Figure as FigureBlock
+from workbench.report.document import Block
 from workbench.report.results_data import StudyResults, load_results
 from workbench.report.sections import (cases_section, limits_section, pareto_section,
                                        requirements_section, responses_section, summary_section,
                                        sweep_section)
-from workbench.study.results import atomic_write_bytes, atomic_write_text
+from workbench.report.thesis import build_thesis_report
+from workbench.report.writer import write_report
 
-__all__ = ["build_report", "study_blocks", "write_report"]
+__all__ = ["build_report", "study_blocks"]
 
 
 def study_blocks(res: StudyResults) -> list[Block]:
     """All sections of a study report, in reading order."""
-    from workbench.report.analysis_sections import analysis_sections
-
     return [
         *summary_section(res),
         *limits_section(res),
@@ -37,23 +35,6 @@ def study_blocks(res: StudyResults) -> list[Block]:
         *responses_section(res),
         *cases_section(res),
     ]
-
-
-def write_report(directory: Path, title: str, blocks: list[Block]) -> tuple[Path, Path]:
-    """Write ``report.md``, ``report.html`` and ``figures/*.png`` into ``directory``."""
-    directory = Path(directory)
-    figures = directory / "figures"
-    if figures.exists():
-        shutil.rmtree(figures)  # figures of an earlier report that this one may not draw
-    for block in blocks:
-        if isinstance(block, FigureBlock):
-            figures.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(figures / block.name, block.png)
-    md = directory / "report.md"
-    html = directory / "report.html"
-    atomic_write_text(md, render_markdown(blocks))
-    atomic_write_text(html, render_html(title, blocks))
-    return md, html
 
 
 def build_report(results_dir: Path) -> Path:
@@ -68,8 +49,6 @@ def build_report(results_dir: Path) -> Path:
     """
     results_dir = Path(results_dir)
     if (results_dir / "reproduction.json").exists():
-        from workbench.report.thesis import build_thesis_report
-
         return build_thesis_report(results_dir)
     if not (results_dir / "manifest.json").exists():
         raise FileNotFoundError(f"{results_dir}: neither a study's results folder (no manifest.json) "

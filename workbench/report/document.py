@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-__all__ = ["Heading", "Paragraph", "Bullets", "Table", "Figure", "Block",
-           "render_markdown", "render_html", "format_value"]
+__all__ = ["Heading", "Paragraph", "Bullets", "Table", "Figure", "Preformatted", "Block",
+           "render_markdown", "render_html", "render_text", "format_value"]
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,14 @@ class Figure:
     caption: str
 
 
-Block = Heading | Paragraph | Bullets | Table | Figure
+@dataclass(frozen=True)
+class Preformatted:
+    """Text shown as it is, in a fixed-width font (matrices, aligned listings)."""
+
+    text: str
+
+
+Block = Heading | Paragraph | Bullets | Table | Figure | Preformatted
 
 
 def format_value(value) -> str:
@@ -101,6 +108,43 @@ def render_markdown(blocks: list[Block], figure_folder: str = "figures") -> str:
             out += [_md_table(block.frame), ""]
         elif isinstance(block, Figure):
             out += [f"![{block.caption}]({figure_folder}/{block.name})", "", f"*{block.caption}*", ""]
+        elif isinstance(block, Preformatted):
+            out += ["```", block.text, "```", ""]
+        else:
+            raise TypeError(f"unknown report block {type(block).__name__}")
+    return "\n".join(out)
+
+
+def _plain(text: str) -> str:
+    return _BOLD.sub(lambda m: m.group(1), _CODE.sub(lambda m: m.group(1), text))
+
+
+def _text_table(frame: pd.DataFrame) -> str:
+    cells = [[str(c) for c in frame.columns]] + [[format_value(v) for v in row]
+                                                 for row in frame.itertuples(index=False)]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(frame.columns))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in cells]
+    return "\n".join([lines[0], "  ".join("-" * w for w in widths)] + lines[1:])
+
+
+def render_text(blocks: list[Block]) -> str:
+    """Plain text for a terminal: no markup, tables as aligned columns, figures by name."""
+    out: list[str] = []
+    for block in blocks:
+        if isinstance(block, Heading):
+            out.append(_plain(block.text))
+        elif isinstance(block, Paragraph):
+            out.append(_plain(block.text))
+        elif isinstance(block, Bullets):
+            out += [f"- {_plain(item)}" for item in block.items]
+        elif isinstance(block, Table):
+            if block.caption:
+                out.append(_plain(block.caption))
+            out.append(_text_table(block.frame))
+        elif isinstance(block, Figure):
+            out.append(f"(figure {block.name}: {_plain(block.caption)})")
+        elif isinstance(block, Preformatted):
+            out.append(block.text)
         else:
             raise TypeError(f"unknown report block {type(block).__name__}")
     return "\n".join(out)
@@ -149,6 +193,8 @@ def render_html(title: str, blocks: list[Block]) -> str:
             if block.caption:
                 body.append(f'<p class="caption">{_inline(block.caption)}</p>')
             body.append(_html_table(block.frame))
+        elif isinstance(block, Preformatted):
+            body.append(f"<pre>{html.escape(block.text)}</pre>")
         elif isinstance(block, Figure):
             data = base64.b64encode(block.png).decode("ascii")
             alt = html.escape(block.caption)

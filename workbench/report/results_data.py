@@ -10,8 +10,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from workbench.models.planar import PLANAR_STATE_NAMES
-from workbench.models.spatial import SPATIAL_STATE_NAMES
+from workbench.models import model_layout
 
 __all__ = ["StudyResults", "load_results", "truthy"]
 
@@ -47,9 +46,7 @@ class StudyResults:
     @property
     def state_names(self) -> tuple[str, ...]:
         model = self.config["model"]
-        if model["kind"] == "spatial":
-            return SPATIAL_STATE_NAMES
-        return PLANAR_STATE_NAMES[model.get("coordinates", "absolute")]
+        return model_layout(model["kind"], model.get("coordinates", "absolute")).state_names
 
     @property
     def torque_limit_Nm(self) -> float:

@@ -77,8 +77,9 @@ def limits_section(res: StudyResults) -> list[Block]:
             Table(pd.DataFrame(rows))]
 
 
-def _requirements(res: StudyResults) -> Requirements:
-    return Requirements(torque_limit_Nm=res.torque_limit_Nm if math.isfinite(res.torque_limit_Nm) else 1e9)
+def _torque_bound(res: StudyResults) -> float:
+    """The study's drive limit [N m] (no bound for old folders without one)."""
+    return res.torque_limit_Nm if math.isfinite(res.torque_limit_Nm) else 1e9
 
 
 def requirements_matrix(res: StudyResults) -> pd.DataFrame:
@@ -88,7 +89,7 @@ def requirements_matrix(res: StudyResults) -> pd.DataFrame:
     linear closed loop stable, peak commanded torque within the limit; for velocity pulses also
     pitch overshoot ≤ 10° and pitch settling time inside 5–6 s. Cells read "passed/judged".
     """
-    req = _requirements(res)
+    req = Requirements()
     cases = res.cases
     if cases.empty or "scenario" not in cases:
         return pd.DataFrame()
@@ -102,8 +103,9 @@ def requirements_matrix(res: StudyResults) -> pd.DataFrame:
         row = {"controller": controller, "scenario": scenario}
         row["upright"] = f"{int((~truthy(group['fell']) & ok).sum())}/{len(group)}"
         row["linear stable"] = f"{int((group['cl_max_real_pole'] < 0).sum())}/{len(group)}"
-        row[f"torque ≤ {req.torque_limit_Nm:g} N·m"] = (
-            f"{int((group['peak_torque_Nm'] <= req.torque_limit_Nm + 1e-9).sum())}/{len(group)}")
+        limit = _torque_bound(res)
+        row[f"torque ≤ {limit:g} N·m"] = (
+            f"{int((group['peak_torque_Nm'] <= limit + 1e-9).sum())}/{len(group)}")
         if kind == "velocity_pulse":
             row[f"overshoot ≤ {req.max_pitch_overshoot_deg:g}°"] = (
                 f"{int((group['pitch_overshoot_deg'] <= req.max_pitch_overshoot_deg).sum())}/{len(group)}")
@@ -145,7 +147,7 @@ def sweep_section(res: StudyResults) -> list[Block]:
     """Metric-vs-parameter plots with limit markers and requirement bounds."""
     if not res.swept or res.cases.empty or "scenario" not in res.cases:
         return []
-    req = _requirements(res)
+    req = Requirements()
     blocks: list[Block] = [Heading("Sweeps")]
     cases = res.cases[res.cases["scenario"].notna()]
     for parameter in res.swept:
@@ -156,7 +158,8 @@ def sweep_section(res: StudyResults) -> list[Block]:
         for metric in _SWEEP_METRICS:
             if metric not in sliced or sliced[metric].isna().all():
                 continue
-            bound = {"peak_torque_Nm": (f"torque limit {req.torque_limit_Nm:g} N·m", req.torque_limit_Nm)}.get(metric)
+            limit = _torque_bound(res)
+            bound = {"peak_torque_Nm": (f"torque limit {limit:g} N·m", limit)}.get(metric)
             if metric == "settling_time_s":
                 bound = (f"settling ≤ {req.settling_window_s[1]:g} s (velocity steps)", req.settling_window_s[1])
             blocks.append(sweep_plot(

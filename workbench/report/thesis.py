@@ -24,6 +24,7 @@ from workbench.report.document import Block, Bullets, Heading, Paragraph, Table
 from workbench.report.figures import pole_zero_plot, sweep_plot, time_response_plot
 from workbench.report.results_data import StudyResults, load_results, truthy
 from workbench.report.sections import response_of
+from workbench.report.writer import write_report
 from workbench.study.results import atomic_write_text
 
 __all__ = ["Row", "discrepancy_rows", "build_thesis_report", "THESIS_STUDIES", "agrees",
@@ -394,8 +395,6 @@ def build_thesis_report(folder: Path) -> Path:
     FileNotFoundError
         If a study folder or ``printed.yaml`` is missing (run ``workbench reproduce`` first).
     """
-    from workbench.report.build import write_report
-
     folder = Path(folder)
     printed_path = folder / "printed.yaml"
     if not printed_path.exists():

@@ -149,7 +149,7 @@ def robust_analysis(
     box: ParameterBox | dict,
     design: LqrDesign | None = None,
     *,
-    torque_limit_Nm: float = 30.0,
+    torque_limit_Nm: float | None = None,
     alpha: float = 0.0,
     synthesis_alpha: float = 0.2,
     grid_points: int = 2,
@@ -174,8 +174,9 @@ def robust_analysis(
         Parameter box, or half widths per axis about the model's values (scale 1).
     design : LqrDesign, optional
         Design to analyse (default :func:`thesis_design`). Must have integral action.
-    torque_limit_Nm : float
-        Torque limit [N m] for the synthesis bound, the saturation analysis and the simulations.
+    torque_limit_Nm : float, optional
+        Torque limit [N m] for the synthesis bound, the saturation analysis and the simulations
+        (default: the model's drive).
     alpha : float
         Decay rate certified for the design's gain [rad/s].
     synthesis_alpha : float
@@ -214,6 +215,7 @@ def robust_analysis(
     """
     start = time.perf_counter()
     model = planar_model(model) if isinstance(model, BallbotParams) else model
+    torque_limit_Nm = model.drive.torque_limit_Nm if torque_limit_Nm is None else torque_limit_Nm
     box = box if isinstance(box, ParameterBox) else ParameterBox.about(model, box)
     design = thesis_design(model) if design is None else design
     if not design.integral:

@@ -25,6 +25,7 @@ from workbench.control.feedback import LqrController
 from workbench.control.lqr import LqrDesign
 from workbench.models.base import Model
 from workbench.robust.records import record_dict
+from workbench.params import Drive
 from workbench.sim.closed_loop import SimOptions, simulate
 from workbench.sim.scenarios import InitialTilt, ScenarioSignals, reference_samples
 
@@ -94,6 +95,11 @@ def with_gain(design: LqrDesign, K: np.ndarray) -> LqrDesign:
     return dataclasses.replace(design, K=K, poles=poles[order], poles_s=poles_s[order])
 
 
+def _with_limit(model: Model, torque_limit_Nm: float | None) -> Model:
+    """The model with its drive limited to ``torque_limit_Nm`` [N m] (None: unchanged)."""
+    return model if torque_limit_Nm is None else model.with_values(drive=Drive(torque_limit_Nm))
+
+
 def recovers(model: Model, controller, scenario, options: SimOptions, settle_deg: float) -> bool:
     """Whether a nonlinear run does not fall and ends with |tilt| ≤ ``settle_deg``."""
     traj = simulate(model, controller, scenario, options)
@@ -156,7 +162,7 @@ def largest_recoverable(
     state: str = "psi",
     upper: float = math.radians(45.0),
     tolerance: float = math.radians(0.05),
-    torque_limit_Nm: float = 30.0,
+    torque_limit_Nm: float | None = None,
     sample_hz: float = 100.0,
     duration_s: float = 8.0,
     settle_deg: float = 1.0,
@@ -179,16 +185,17 @@ def largest_recoverable(
     tolerance : float
         Final bracket width (SI).
     torque_limit_Nm, sample_hz, duration_s, settle_deg
-        Simulation settings (see the module docstring).
+        Simulation settings (see the module docstring); the torque limit defaults to the model's
+        drive.
     options : SimOptions, optional
-        Other simulation settings; its torque limit is replaced by ``torque_limit_Nm``.
+        Other simulation settings.
 
     Returns
     -------
     RecoveryLimit
     """
     options = SimOptions() if options is None else options
-    options = dataclasses.replace(options, torque_limit_Nm=torque_limit_Nm)
+    model = _with_limit(model, torque_limit_Nm)
     controller = LqrController(model, design, sample_hz)
     index = model.index(state)
     evaluations = 0
@@ -208,7 +215,7 @@ def largest_recoverable(
         return RecoveryLimit(
             state=state, status=status, value=float(value), value_deg=math.degrees(value),
             bracket=tuple(map(float, bracket)), tolerance=float(tolerance),
-            evaluations=evaluations, torque_limit_Nm=float(torque_limit_Nm),
+            evaluations=evaluations, torque_limit_Nm=model.drive.torque_limit_Nm,
             sample_hz=float(sample_hz), duration_s=float(duration_s),
             settle_deg=float(settle_deg), fall_pitch_deg=float(options.fall_pitch_deg),
         )
@@ -279,7 +286,7 @@ def sampled_recovery(
     n_samples: int = 8,
     seed: int = 0,
     radius: float = 0.99,
-    torque_limit_Nm: float = 30.0,
+    torque_limit_Nm: float | None = None,
     sample_hz: float = 100.0,
     duration_s: float = 8.0,
     settle_deg: float = 1.0,
@@ -290,7 +297,7 @@ def sampled_recovery(
     Parameters as :func:`largest_recoverable`; ``P`` is the ellipsoid in SI (augmented state).
     """
     options = SimOptions() if options is None else options
-    options = dataclasses.replace(options, torque_limit_Nm=torque_limit_Nm)
+    model = _with_limit(model, torque_limit_Nm)
     controller = LqrController(model, design, sample_hz)
     offsets = ellipsoid_samples(P, model.nx, n_samples, seed=seed, radius=radius)
     flags = tuple(

@@ -1,5 +1,5 @@
-"""Time integration and (later) closed-loop simulation."""
+"""Closed-loop simulation: the controller protocol, scenarios, the loop, metrics, roll-outs."""
 
-from workbench.sim.integrate import open_loop, rk4_step
+from workbench.sim.integrate import open_loop
 
-__all__ = ["open_loop", "rk4_step"]
+__all__ = ["open_loop"]

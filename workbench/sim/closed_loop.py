@@ -2,10 +2,10 @@
 
 The plant is the nonlinear model (simulation friction form, stick–slip where it has friction),
 integrated with fixed-step RK4 (default 1 kHz) while the controller's input is held between its
-samples (ZOH) and saturated at the torque limit. A run ends early — recorded, not raised — when a
+samples (ZOH) and saturated at the model's drive limit (``model.drive``). A run ends early — recorded, not raised — when a
 tilt state leaves ±``fall_pitch_deg`` or the state stops being finite: ``fell`` and ``fall_time_s``.
 
-Controllers that offer a :class:`~workbench.control.protocol.CompiledLaw` (LQR) run in one
+Controllers that offer a :class:`~workbench.sim.protocol.CompiledLaw` (LQR) run in one
 compiled CasADi loop (``mapaccum`` over controller periods, optionally JIT-compiled to C), and many
 cases run in one vectorized call (:func:`simulate_batch`). Any other controller (MPC) runs in a
 Python loop over controller periods with the plant periods still compiled.
@@ -17,30 +17,31 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Annotated
 
+import annotated_types as at
 import casadi as ca
 import numpy as np
 
-from workbench.control.protocol import CompiledLaw, Controller, StepInfo
 from workbench.models.base import Model
-from workbench.sim.integrate import rk4
-from workbench.sim.jit import COMPILE_MODES, function_options, register_cache
+from workbench.numerics.jit import COMPILE_MODES, CompileMode, function_options
+from workbench.numerics.memo import Memo
+from workbench.numerics.rk4 import rk4
+from workbench.params import PositiveFloat, check_bounds
+from workbench.sim.protocol import CompiledLaw, Controller, StepInfo
 from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
 
 __all__ = ["SimOptions", "Trajectory", "simulate", "simulate_batch", "COMPILE_MODES"]
 
 
-
 @dataclass(frozen=True)
 class SimOptions:
-    """Numerical settings of a closed-loop run.
+    """Numerical settings of a closed-loop run (the torque limit is the model's drive).
 
     Parameters
     ----------
     dt_s : float
         RK4 step of the plant [s] (default 1 ms). The controller period must be a whole multiple.
-    torque_limit_Nm : float
-        Actuator saturation |u| ≤ limit [N m] (thesis: 30 N m).
     fall_pitch_deg : float
         The run ends as "fell" when a tilt leaves ±this [deg].
     compile : {"auto", "jit", "none"}
@@ -51,20 +52,14 @@ class SimOptions:
         processes already share the cores).
     """
 
-    dt_s: float = 1e-3
-    torque_limit_Nm: float = 30.0
-    fall_pitch_deg: float = 45.0
-    compile: str = "auto"
-    batch_threads: int = 2
+    dt_s: PositiveFloat = 1e-3
+    fall_pitch_deg: Annotated[float, at.Gt(0), at.Lt(180)] = 45.0
+    compile: CompileMode = "auto"
+    batch_threads: Annotated[int, at.Ge(1)] = 2
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt_s) and self.dt_s > 0):
-            raise ValueError(f"sim.dt_s: must be > 0, got {self.dt_s!r}")
-        if not self.torque_limit_Nm > 0:
-            raise ValueError(f"sim.torque_limit_Nm: must be > 0, got {self.torque_limit_Nm!r}")
-        if not 0 < self.fall_pitch_deg < 180:
-            raise ValueError(f"sim.fall_pitch_deg: must be in (0, 180), got {self.fall_pitch_deg!r}")
-        if not (isinstance(self.batch_threads, int) and self.batch_threads >= 1):
+        check_bounds(self, "sim")
+        if not isinstance(self.batch_threads, int):
             raise ValueError(f"sim.batch_threads: must be an integer >= 1, got {self.batch_threads!r}")
         if self.compile not in COMPILE_MODES:
             raise ValueError(f"sim.compile: {self.compile!r} is not one of {', '.join(COMPILE_MODES)}")
@@ -100,6 +95,7 @@ class Trajectory(ReferenceColumns):
     state_names : tuple of str
     dt_control_s : float
     torque_limit_Nm : float
+        The drive limit the inputs were saturated at [N m].
     window : tuple of float
         Evaluation window of the scenario [s].
     scenario : str
@@ -204,13 +200,8 @@ def _loop_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float) -> ca.
     )
 
 
-def _law_of(controller: Controller) -> CompiledLaw | None:
-    compiled = getattr(controller, "compiled_law", None)
-    return compiled() if callable(compiled) else None
-
-
 def _signals_for(model: Model, controller: Controller, scenario: Scenario) -> ScenarioSignals:
-    trim = getattr(getattr(controller, "design", None), "trim", None)
+    trim = controller.trim
     x_trim = trim.x if trim is not None else model.trim().x
     return scenario.signals(model, controller.dt_s, x_trim)
 
@@ -241,8 +232,8 @@ def simulate(
     model : Model
         Plant (its ``f_w_p`` and parameter values; a scenario may override the slope).
     controller : Controller
-        Anything with ``dt_s``, ``reset`` and ``step``; if it also has ``compiled_law()`` the
-        whole loop is compiled.
+        See :class:`workbench.sim.protocol.Controller`; when its ``compiled_law()`` is not None
+        the whole loop is compiled.
     scenario : Scenario
     options : SimOptions, optional
 
@@ -286,7 +277,7 @@ def simulate_batch(
     groups: dict[tuple, list[int]] = {}
     laws: dict[int, CompiledLaw] = {}
     for i, controller in enumerate(controllers):
-        law = _law_of(controller)
+        law = controller.compiled_law()
         if law is None:
             results[i] = _simulate_python(models[i], controller, scenario, options)
         else:
@@ -314,8 +305,8 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
     refs = np.hstack([sig.reference[:-1].T for sig in signals])
     pushes = np.hstack([sig.push.T for sig in signals])
     thetas = np.column_stack([law.theta for law in laws])
-    limits = np.array([options.torque_limit_Nm, math.radians(options.fall_pitch_deg)])
-    limits_all = np.tile(limits[:, None], (1, n_cases))
+    fall_bound = math.radians(options.fall_pitch_deg)
+    limits_all = np.array([[m.drive.torque_limit_Nm for m in models], [fall_bound] * n_cases])
     S, U_cmd, U, RATES = loop(s0, refs, pushes, p_all, thetas, limits_all)
     S, U_cmd, U, RATES = np.array(S), np.array(U_cmd), np.array(U), np.array(RATES)
     model = models[0]
@@ -333,15 +324,16 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
             drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(models[k], x[-1:], p_all[:, k])]),
             tilt_names=model.tilt_states,
             fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
-            torque_limit_Nm=options.torque_limit_Nm, window=sig.window, scenario=sig.name,
+            torque_limit_Nm=models[k].drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
         ))
     return out
 
 
-# Compiled loops are expensive to build (C compilation) and pure functions of their key, so they
-# are memoized per process. Entries hold the model's dynamics Function so that an id() reused by a
-# new object can never hit a stale entry.
-_LOOPS: dict = register_cache({})
+# Compiled loops are expensive to build (C compilation) and pure functions of their key and of
+# the model's compiled dynamics, so they are memoized per process.
+_LOOPS = Memo("closed loops")
+_DRIVE = Memo("drive-rate maps")
+_PLANTS = Memo("plant periods")
 
 
 def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
@@ -355,46 +347,39 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
     """
     # Keyed on the model's compiled dynamics (identity) and the law's structure: a new gain or
     # parameter value re-uses the loop, a new model structure or horizon builds a new one.
-    key = (id(model.f_w_p), law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases,
+    key = (law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases,
            options.batch_threads)
-    entry = _LOOPS.get(key)
-    if entry is None or entry[0] is not model.f_w_p:
-        period = _loop_period(model, law, n_sub, options.dt_s)
-        accumulate = period.mapaccum("loop", n_periods, [0], [0])
-        s0 = ca.MX.sym("s0", period.size1_in(0))
-        refs = ca.MX.sym("r", len(model.reference_states), n_periods)
-        push = ca.MX.sym("w", model.nw, n_periods)
-        p = ca.MX.sym("p", len(model.p))
-        theta = ca.MX.sym("theta", law.theta.size)
-        limits = ca.MX.sym("limits", 2)
-        # Per-case constants enter once and are repeated inside, so a batch passes one column
-        # per case (not one per period).
-        outs = accumulate(s0, refs, push, ca.repmat(p, 1, n_periods),
-                          ca.repmat(theta, 1, n_periods), ca.repmat(limits, 1, n_periods))
-        loop = ca.Function("closed_loop_case", [s0, refs, push, p, theta, limits], outs)
-        if n_cases > 1:
-            loop = loop.map(n_cases, "thread", options.batch_threads) if options.batch_threads > 1 \
-                else loop.map(n_cases, "serial")
-        args = [ca.MX.sym(loop.name_in(i), loop.sparsity_in(i)) for i in range(loop.n_in())]
-        fn = ca.Function("closed_loop", args, loop(*args), function_options(options.compile))
-        if len(_LOOPS) > 64:
-            _LOOPS.clear()
-        entry = (model.f_w_p, fn)
-        _LOOPS[key] = entry
-    return entry[1]
+    return _LOOPS.get(key, lambda: _build_loop(model, law, n_periods, n_sub, options, n_cases),
+                      anchors=(model.f_w_p,))
 
 
-_DRIVE: dict = register_cache({})
+def _build_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
+                n_cases: int) -> ca.Function:
+    period = _loop_period(model, law, n_sub, options.dt_s)
+    accumulate = period.mapaccum("loop", n_periods, [0], [0])
+    s0 = ca.MX.sym("s0", period.size1_in(0))
+    refs = ca.MX.sym("r", len(model.reference_states), n_periods)
+    push = ca.MX.sym("w", model.nw, n_periods)
+    p = ca.MX.sym("p", len(model.p))
+    theta = ca.MX.sym("theta", law.theta.size)
+    limits = ca.MX.sym("limits", 2)
+    # Per-case constants enter once and are repeated inside, so a batch passes one column
+    # per case (not one per period).
+    outs = accumulate(s0, refs, push, ca.repmat(p, 1, n_periods),
+                      ca.repmat(theta, 1, n_periods), ca.repmat(limits, 1, n_periods))
+    loop = ca.Function("closed_loop_case", [s0, refs, push, p, theta, limits], outs)
+    if n_cases > 1:
+        loop = loop.map(n_cases, "thread", options.batch_threads) if options.batch_threads > 1 \
+            else loop.map(n_cases, "serial")
+    args = [ca.MX.sym(loop.name_in(i), loop.sparsity_in(i)) for i in range(loop.n_in())]
+    return ca.Function("closed_loop", args, loop(*args), function_options(options.compile))
 
 
 def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     # Building a mapped Function costs more than the run it serves: keep one per length.
-    key = (id(model.drive_rate_p), x.shape[0])
-    entry = _DRIVE.get(key)
-    if entry is None or entry[0] is not model.drive_rate_p:
-        entry = (model.drive_rate_p, model.drive_rate_p.map(x.shape[0]))
-        _DRIVE[key] = entry
-    return np.array(entry[1](x.T, p)).T.reshape(x.shape[0], model.nu)
+    mapped = _DRIVE.get(x.shape[0], lambda: model.drive_rate_p.map(x.shape[0]),
+                        anchors=(model.drive_rate_p,))
+    return np.array(mapped(x.T, p)).T.reshape(x.shape[0], model.nu)
 
 
 def _simulate_python(model, controller, scenario, options):
@@ -409,12 +394,10 @@ def _simulate_python(model, controller, scenario, options):
     u_cmd = np.zeros((n, model.nu))
     u = np.zeros((n, model.nu))
     infos: list[StepInfo] = []
-    limit, bound = options.torque_limit_Nm, math.radians(options.fall_pitch_deg)
+    limit, bound = model.drive.torque_limit_Nm, math.radians(options.fall_pitch_deg)
     tilt = _tilt_indices(model)
     controller.reset(sig.x0)
-    preview = getattr(controller, "set_reference", None)
-    if callable(preview):  # controllers that plan ahead (MPC) see the whole reference
-        preview(sig.t, sig.reference)
+    controller.set_reference(sig.t, sig.reference)  # controllers that plan ahead see it all
     fell, fall_time = False, float("nan")
     for k in range(n):
         if fell:
@@ -445,13 +428,6 @@ def _simulate_python(model, controller, scenario, options):
     )
 
 
-_PLANTS: dict = register_cache({})
-
-
 def _cached_plant(model: Model, n_sub: int, dt_s: float) -> ca.Function:
-    key = (id(model.f_w_p), n_sub, dt_s)
-    entry = _PLANTS.get(key)
-    if entry is None or entry[0] is not model.f_w_p:
-        entry = (model.f_w_p, _plant_period(model, n_sub, dt_s))
-        _PLANTS[key] = entry
-    return entry[1]
+    return _PLANTS.get((n_sub, dt_s), lambda: _plant_period(model, n_sub, dt_s),
+                       anchors=(model.f_w_p,))

@@ -1,91 +1,134 @@
-"""Expanding a study into cases: sweep point × controller × scenario, each with a stable id."""
+"""Expanding a study into cases: sweep point × controller × scenario, each one typed record.
+
+A :class:`Case` carries everything that determines its result as the validated, frozen spec
+records of the study (model, controller, scenario, simulation settings, and for a gain fixed at
+the nominal design the model it was designed at). It flows unchanged through the runner, the
+executors and the evaluation; JSON exists only on the wire to other processes (:meth:`Case.to_wire`,
+validated once where a worker receives it with :meth:`Case.from_wire`) and for the case id.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
 
-from workbench.models.base import has_friction
-from workbench.params import BallbotParams
 from workbench.study.loader import apply_overrides
-from workbench.study.schema import StudyConfig
+from workbench.study.schema import (ControllerSpec, LqrSpec, ModelSpec, ScenarioSpec, SimSpec,
+                                    Strict, StudyConfig)
 from workbench.study.sweep import sweep_points
 
 __all__ = ["Case", "expand", "case_id", "group_key"]
 
 
-def case_id(resolved: dict) -> str:
-    """Stable id: the first 16 hex digits of the SHA-256 of the canonical JSON of the case."""
-    text = json.dumps(resolved, sort_keys=True, separators=(",", ":"))
+def case_id(payload: dict) -> str:
+    """Stable id: the first 16 hex digits of the SHA-256 of the canonical JSON of a case."""
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-@dataclass(frozen=True)
-class Case:
+class Case(Strict):
     """One closed-loop run (or, in a study without scenarios, one linear design check).
 
     Attributes
     ----------
     case_id : str
+        :func:`case_id` of :meth:`hash_payload`.
     index : int
         Position in the expansion order (the order of ``cases.csv``).
-    point : dict
+    point : dict of str to float
         Swept values by dotted path.
-    controller : str
+    controller_name : str
         Controller name in the study.
     scenario_index : int or None
         Index into the study's scenarios (None: linear check only).
-    resolved : dict
-        Everything that determines the result: model, controller spec, scenario, simulation.
+    model : ModelSpec
+        The robot at this sweep point.
+    controller : ControllerSpec
+        The controller's spec at this point.
+    scenario : ScenarioSpec or None
+    sim : SimSpec
+        Closed-loop simulation settings.
+    design_model : ModelSpec or None
+        For a gain fixed at the nominal design (``design_at: nominal``): the study's own model,
+        at which the gain is designed; None: designed at ``model``.
     """
 
     case_id: str
     index: int
-    point: dict
-    controller: str
+    point: dict[str, float]
+    controller_name: str
     scenario_index: int | None
-    resolved: dict = field(repr=False)
+    model: ModelSpec
+    controller: ControllerSpec  # type: ignore[valid-type]
+    scenario: ScenarioSpec | None  # type: ignore[valid-type]
+    sim: SimSpec  # type: ignore[valid-type]
+    design_model: ModelSpec | None = None
+
+    @staticmethod
+    def hash_payload_of(model: ModelSpec, name: str, controller, scenario, sim,
+                        design_model: ModelSpec | None) -> dict:
+        """What the case id is the hash of: every spec that determines the result, as JSON."""
+        payload = {
+            "model": model.model_dump(mode="json"),
+            "controller": {"name": name, **controller.model_dump(mode="json")},
+            "scenario": None if scenario is None else scenario.model_dump(mode="json"),
+            "sim": sim.model_dump(mode="json"),
+        }
+        if design_model is not None:
+            payload["design_model"] = design_model.model_dump(mode="json")
+        return payload
+
+    def hash_payload(self) -> dict:
+        """This case's :meth:`hash_payload_of`."""
+        return self.hash_payload_of(self.model, self.controller_name, self.controller,
+                                    self.scenario, self.sim, self.design_model)
+
+    def to_wire(self) -> str:
+        """The case as JSON, for another process (the process pool, Dask)."""
+        return self.model_dump_json()
+
+    @classmethod
+    def from_wire(cls, text: str) -> "Case":
+        """Validate a case received from another process (raises ``pydantic.ValidationError``)."""
+        return cls.model_validate_json(text)
 
 
 def expand(config: StudyConfig) -> list[Case]:
     """All cases of a study, in a deterministic order (points, then controllers, then scenarios)."""
     cases: list[Case] = []
-    nominal_model = config.model_dump(mode="json")["model"]
     for point in sweep_points(config.sweep):
         at_point = apply_overrides(config, point) if point else config
-        data = at_point.model_dump(mode="json")
-        scenario_indices = list(range(len(at_point.scenarios))) or [None]
-        for name in at_point.controllers:
+        scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
+        for name, spec in at_point.controllers.items():
+            nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
+            design_model = config.model if nominal else None  # gain fixed at the study's model
             for s in scenario_indices:
-                resolved = {
-                    "model": data["model"],
-                    "controller": {"name": name, **data["controllers"][name]},
-                    "scenario": None if s is None else data["scenarios"][s],
-                    "sim": data["execution"]["sim"],
-                }
-                if data["controllers"][name].get("design_at") == "nominal":
-                    resolved["design_model"] = nominal_model  # gain fixed at the study's model
-                cases.append(Case(case_id(resolved), len(cases), dict(point), name, s, resolved))
+                scenario = None if s is None else at_point.scenarios[s]
+                payload = Case.hash_payload_of(at_point.model, name, spec, scenario,
+                                               at_point.execution.sim, design_model)
+                cases.append(Case(
+                    case_id=case_id(payload), index=len(cases), point=dict(point),
+                    controller_name=name, scenario_index=s, model=at_point.model,
+                    controller=spec, scenario=scenario, sim=at_point.execution.sim,
+                    design_model=design_model,
+                ))
     return cases
 
 
-_WEIGHT_KEYS = ("name", "bryson", "q_diag", "r_diag", "requirements", "search")
+# Fields of a controller spec that only change its weights: cases differing in these alone
+# share one compiled loop.
+_WEIGHT_FIELDS = ("bryson", "q_diag", "r_diag", "requirements", "search")
 
 
 def group_key(case: Case) -> str:
     """Cases with equal keys can share one compiled, vectorized loop."""
-    model = case.resolved["model"]
-    params = model["params"]
-    friction = model["friction"]
-    if friction == "auto":
-        friction = "stick_slip" if has_friction(BallbotParams(**params)) else "none"
-    ctrl = case.resolved["controller"]
+    model = case.model
     key = {
-        "model": [model["kind"], friction, model["coordinates"], model["torque_limit_Nm"]],
+        "model": [model.kind, model.friction_model().mode, model.coordinates, model.torque_limit_Nm],
         # Everything but the weights fixes a controller's compiled structure.
-        "controller": {k: v for k, v in ctrl.items() if k not in _WEIGHT_KEYS},
-        "scenario": case.resolved["scenario"],
-        "sim": case.resolved["sim"],
+        "controller": case.controller.model_dump(mode="json", exclude=set(_WEIGHT_FIELDS)),
+        "scenario": None if case.scenario is None else case.scenario.model_dump(mode="json"),
+        "sim": case.sim.model_dump(mode="json"),
     }
     return json.dumps(key, sort_keys=True)
+

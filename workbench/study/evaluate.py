@@ -1,6 +1,7 @@
-"""Running a chunk of cases (one vectorized closed-loop call). Pure: no I/O, picklable inputs.
+"""Running a chunk of cases (one vectorized closed-loop call). Pure: no I/O.
 
-This is the unit of work the executors ship to processes or Dask workers.
+This is the unit of work the executors ship to processes or Dask workers: :func:`run_chunk` on
+typed cases in this process, :func:`run_wire_chunk` on cases received as JSON.
 """
 
 from __future__ import annotations
@@ -9,33 +10,153 @@ import dataclasses
 import math
 import time
 import traceback
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from workbench.control.lqr import spectral_margin
-from workbench.sim.closed_loop import simulate_batch
-from workbench.sim.metrics import METRIC_NAMES, metrics
 from workbench.models.spatial import torque_map
-from workbench.sim.scenarios import scenario_from_dict
+from workbench.sim.closed_loop import Trajectory, simulate_batch
+from workbench.sim.metrics import METRIC_NAMES, Metrics, metrics
 from workbench.study.build import build_model, design_controller, sim_options
+from workbench.study.cases import Case
 
-__all__ = ["run_chunk"]
-
-
-def _nan_metrics() -> dict:
-    return {name: (math.nan if name != "fell" else None) for name in METRIC_NAMES}
+__all__ = ["CaseRow", "ChunkResult", "PlanarComparison", "StoredTrajectory", "run_chunk",
+           "run_wire_chunk"]
 
 
-def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int | None = None,
-              threads: int = 2) -> dict:
-    """Run cases that share one group key.
+@dataclass(frozen=True)
+class PlanarComparison:
+    """How far a 3-D case's planar twin (same parameters, controller spec, scenario) is from it.
+
+    Attributes
+    ----------
+    tilt_error_deg : float
+        max over time of √((ψy − ψ_planar)² + ψx²) [deg]: the planar model predicts the pitch in
+        the direction of travel and no roll.
+    torque_error_Nm : float
+        max over time of |u_xz − u_planar| [N m], u_xz the 3-D wheel torques' planar-equivalent
+        torque about the body's pitch axis (``torque_map``).
+    fell : bool or None
+        Whether the planar twin fell (None when it could not be run).
+    """
+
+    tilt_error_deg: float = math.nan
+    torque_error_Nm: float = math.nan
+    fell: bool | None = None
+
+
+@dataclass(frozen=True)
+class CaseRow:
+    """One row of ``cases.csv``: what a case was and how it went. Failures are rows too.
+
+    Attributes
+    ----------
+    case_id, index, point, controller, controller_kind
+        From the case.
+    scenario, scenario_kind : str
+        The scenario's label and kind ("" without a scenario or when the run failed).
+    error : str
+        Why the design or the run failed ("" when it did not).
+    cl_max_real_pole : float
+        See :class:`workbench.study.build.DesignedController` [rad/s].
+    gain : str
+        The gain as text ("" for the MPC).
+    planar : PlanarComparison or None
+        Only for 3-D studies with ``compare_planar``.
+    metrics : Metrics or None
+        None without a run (no scenario, or a failure).
+    """
+
+    case_id: str
+    index: int
+    point: dict[str, float]
+    controller: str
+    controller_kind: str
+    scenario: str = ""
+    scenario_kind: str = ""
+    error: str = ""
+    cl_max_real_pole: float = math.nan
+    gain: str = ""
+    planar: PlanarComparison | None = None
+    metrics: Metrics | None = None
+
+    def table_row(self) -> dict:
+        """The row as ``cases.csv`` columns, in their fixed order."""
+        row = {"case_id": self.case_id, "index": self.index, **self.point,
+               "controller": self.controller, "controller_kind": self.controller_kind,
+               "scenario": self.scenario, "scenario_kind": self.scenario_kind,
+               "error": self.error, "cl_max_real_pole": self.cl_max_real_pole, "gain": self.gain}
+        if self.planar is not None:
+            row.update(planar_tilt_error_deg=self.planar.tilt_error_deg,
+                       planar_torque_error_Nm=self.planar.torque_error_Nm,
+                       planar_fell=self.planar.fell)
+        if self.metrics is None:
+            row.update({name: (math.nan if name != "fell" else None) for name in METRIC_NAMES})
+        else:
+            row.update(self.metrics.as_dict())
+        return row
+
+
+@dataclass(frozen=True)
+class StoredTrajectory:
+    """The sampled trajectory kept for a case (float32, for the reports).
+
+    ``solve_time_s`` holds per-step solve times of optimizing controllers (None for compiled
+    loops, which time no step on its own).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    theta_dot_ref: np.ndarray
+    solve_time_s: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, traj: Trajectory) -> "StoredTrajectory":
+        """Down-cast a simulated trajectory."""
+        times = (np.array([i.solve_time_s for i in traj.step_info], np.float32)
+                 if traj.step_info else None)
+        return cls(traj.t.astype(np.float32), traj.x.astype(np.float32),
+                   traj.u.astype(np.float32), traj.u_cmd.astype(np.float32),
+                   traj.theta_dot_ref.astype(np.float32), times)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Name -> array, as stored in the chunk files."""
+        out = {"t": self.t, "x": self.x, "u": self.u, "u_cmd": self.u_cmd,
+               "theta_dot_ref": self.theta_dot_ref}
+        if self.solve_time_s is not None:
+            out["solve_time_s"] = self.solve_time_s
+        return out
+
+
+@dataclass(frozen=True)
+class ChunkResult:
+    """What one chunk produced: its rows (in case order), the kept trajectories, its wall time."""
+
+    rows: list[CaseRow]
+    trajectories: dict[str, StoredTrajectory] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+@dataclass
+class _Runnable:
+    case: Case
+    model: object
+    controller: object
+    row: CaseRow
+
+
+def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int | None = None,
+              threads: int = 2) -> ChunkResult:
+    """Run cases that share one group key (:func:`workbench.study.cases.group_key`).
 
     Parameters
     ----------
-    cases : list of dict
-        ``{"case_id", "index", "point", "controller", "resolved"}`` entries.
+    cases : list of Case
     keep_trajectories : bool
-        Return sampled trajectories (float32) as well as the metric rows.
+        Return sampled trajectories (float32) as well as the rows.
     pad_to : int, optional
         Pad the batch to this many cases by repeating the first, so that every chunk of a study
         re-uses one compiled loop size.
@@ -44,44 +165,41 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
 
     Returns
     -------
-    dict
-        ``{"rows": [...], "trajectories": {case_id: {name: array}}, "wall_s": float}``; a case
-        whose design or run fails gets a row with its ``error`` text, never an exception.
+    ChunkResult
+        A case whose design or run fails gets a row with its ``error`` text, never an exception.
     """
     start = time.perf_counter()
-    rows, trajectories = [], {}
-    runnable = []  # (case, model, build)
+    rows: list[CaseRow] = []
+    runnable: list[_Runnable] = []
     for case in cases:
-        resolved = case["resolved"]
-        row = {"case_id": case["case_id"], "index": case["index"], **case["point"],
-               "controller": case["controller"], "controller_kind": resolved["controller"]["kind"],
-               "scenario": "", "scenario_kind": "", "error": ""}
+        base = CaseRow(case.case_id, case.index, dict(case.point), case.controller_name,
+                       case.controller.kind,
+                       planar=PlanarComparison() if case.model.compare_planar else None)
         try:
-            model = build_model(resolved["model"])
+            model = build_model(case.model)
             # design_at: nominal designs at the study's own model and runs that gain on this one.
-            design_model = build_model(resolved["design_model"]) if "design_model" in resolved else model
-            build = design_controller(design_model, resolved["controller"], resolved["model"]["torque_limit_Nm"])
-            row.update(build.info)
-            if design_model is not model and build.design is not None:
-                # The fixed gain judged at this plant's own equilibrium.
-                row.update(cl_max_real_pole=-spectral_margin(model, build.design))
-            if resolved["scenario"] is not None:
-                runnable.append((case, model, build, row))
-            else:
-                row.update(_nan_metrics())
+            design_model = model if case.design_model is None else build_model(case.design_model)
+            built = design_controller(case.controller, design_model)
+            pole = built.cl_max_real_pole
+            if design_model is not model and built.design is not None:
+                pole = -spectral_margin(model, built.design)  # the fixed gain at this plant
+            row = dataclasses.replace(base, cl_max_real_pole=pole, gain=built.gain)
+            if case.scenario is not None:
+                runnable.append(_Runnable(case, model, built.controller, row))
+                continue
         except Exception as err:  # noqa: BLE001 - failures are data
-            row.update(_nan_metrics())
-            row.update(cl_max_real_pole=math.nan, gain="", error=_short(err))
+            row = dataclasses.replace(base, error=_short(err))
         rows.append(row)
+    trajectories: dict[str, StoredTrajectory] = {}
     if runnable:
-        first = runnable[0][0]["resolved"]
-        scenario = scenario_from_dict(first["scenario"])
-        options = dataclasses.replace(sim_options(first), batch_threads=threads)
-        models = [m for _, m, _, _ in runnable]
-        controllers = [b.controller for _, _, b, _ in runnable]
-        compiled = all(callable(getattr(c, "compiled_law", None)) for c in controllers)
+        first = runnable[0].case
+        scenario = first.scenario.build()
+        options = dataclasses.replace(sim_options(first.sim), batch_threads=threads)
+        models = [r.model for r in runnable]
+        controllers = [r.controller for r in runnable]
         # Padding only pays for compiled loops (one loop size per study); Python-loop
         # controllers (MPC) would simply run the copies.
+        compiled = all(c.compiled_law() is not None for c in controllers)
         if compiled and pad_to is not None and len(models) < pad_to:
             extra = pad_to - len(models)
             models += [models[0]] * extra
@@ -89,62 +207,59 @@ def run_chunk(cases: list[dict], *, keep_trajectories: bool = True, pad_to: int 
         try:
             trajs = simulate_batch(models, controllers, scenario, options)
         except Exception as err:  # noqa: BLE001 - a failed batch is recorded per case
-            for _, _, _, row in runnable:
-                row.update(_nan_metrics(), error=_short(err))
+            rows += [dataclasses.replace(r.row, error=_short(err)) for r in runnable]
         else:
-            if first["model"]["kind"] == "spatial" and first["model"]["compare_planar"]:
-                _compare_with_planar(runnable, trajs, scenario, options)
-            for (case, _, _, row), traj in zip(runnable, trajs):
-                row.update(metrics(traj).as_dict(), scenario=traj.scenario, scenario_kind=scenario.kind)
+            planar = (_compare_with_planar(runnable, trajs, scenario, options)
+                      if first.model.kind == "spatial" and first.model.compare_planar
+                      else [(r.row.planar, "") for r in runnable])
+            for r, traj, (comparison, problem) in zip(runnable, trajs, planar):
+                rows.append(dataclasses.replace(
+                    r.row, metrics=metrics(traj), scenario=traj.scenario,
+                    scenario_kind=scenario.kind, planar=comparison,
+                    error=r.row.error or problem))
                 if keep_trajectories:
-                    trajectories[case["case_id"]] = {
-                        "t": traj.t.astype(np.float32),
-                        "x": traj.x.astype(np.float32),
-                        "u": traj.u.astype(np.float32),
-                        "u_cmd": traj.u_cmd.astype(np.float32),
-                        "theta_dot_ref": traj.theta_dot_ref.astype(np.float32),
-                        # Per-step solve times of optimizing controllers, for the reports.
-                        **({"solve_time_s": np.array([i.solve_time_s for i in traj.step_info], np.float32)}
-                           if traj.step_info else {}),
-                    }
-    return {"rows": rows, "trajectories": trajectories, "wall_s": time.perf_counter() - start}
+                    trajectories[r.case.case_id] = StoredTrajectory.of(traj)
+    rows.sort(key=lambda row: row.index)
+    return ChunkResult(rows, trajectories, time.perf_counter() - start)
 
 
-def _compare_with_planar(runnable, trajs, scenario, options) -> None:
-    """Run each 3-D case's planar twin (same parameters, slope, controller spec, scenario) and
-    record how far the planar prediction is from the 3-D robot.
+def run_wire_chunk(cases: list[str], **options) -> ChunkResult:
+    """:func:`run_chunk` on cases received as JSON (:meth:`Case.to_wire`), validated here once."""
+    return run_chunk([Case.from_wire(text) for text in cases], **options)
 
-    ``planar_tilt_error_deg``: max over time of √((ψy − ψ_planar)² + ψx²) — the planar model
-    predicts the pitch in the direction of travel and no roll. ``planar_torque_error_Nm``: max
-    over time of |u_xz − u_planar|, u_xz the 3-D wheel torques' planar-equivalent torque about the
-    body's pitch axis (``torque_map``).
+
+def _compare_with_planar(runnable: list[_Runnable], trajs, scenario, options):
+    """Run each 3-D case's planar twin and compare (see :class:`PlanarComparison`).
+
+    Returns one ``(comparison, error text)`` per case.
     """
+    out: list[tuple[PlanarComparison, str]] = [(PlanarComparison(), "")] * len(runnable)
     twins, controllers, keep = [], [], []
-    for i, (case, _, _, row) in enumerate(runnable):
-        spec = dict(case["resolved"]["model"], kind="planar", compare_planar=False)
+    for i, r in enumerate(runnable):
+        spec = r.case.model.model_copy(update={"kind": "planar", "compare_planar": False})
         try:
             twin = build_model(spec)
-            build = design_controller(twin, case["resolved"]["controller"], spec["torque_limit_Nm"])
+            built = design_controller(r.case.controller, twin)
         except Exception as err:  # noqa: BLE001 - the comparison is data too
-            row.update(planar_tilt_error_deg=math.nan, planar_torque_error_Nm=math.nan,
-                       error=f"planar twin: {_short(err)}")
+            out[i] = (PlanarComparison(), f"planar twin: {_short(err)}")
             continue
         twins.append(twin)
-        controllers.append(build.controller)
+        controllers.append(built.controller)
         keep.append(i)
     if not twins:
-        return
+        return out
     planar_runs = simulate_batch(twins, controllers, scenario, options)
     for i, planar in zip(keep, planar_runs):
-        (case, model, _, row), traj = runnable[i], trajs[i]
+        traj, model = trajs[i], runnable[i].model
         pitch_error = traj.state("psi_y") - planar.state("psi")
         tilt_error = np.sqrt(pitch_error**2 + traj.state("psi_x") ** 2)
         u_xz = traj.u_cmd @ torque_map(model.params)[1]
-        row.update(
-            planar_tilt_error_deg=float(np.degrees(np.max(tilt_error))),
-            planar_torque_error_Nm=float(np.max(np.abs(u_xz - planar.u_cmd[:, 0]))),
-            planar_fell=planar.fell,
-        )
+        out[i] = (PlanarComparison(
+            tilt_error_deg=float(np.degrees(np.max(tilt_error))),
+            torque_error_Nm=float(np.max(np.abs(u_xz - planar.u_cmd[:, 0]))),
+            fell=planar.fell,
+        ), "")
+    return out
 
 
 def _short(err: Exception) -> str:

@@ -1,7 +1,9 @@
 """Executors: run chunks of cases in this process, a local process pool, or on Dask.
 
 All three call the same pure :func:`workbench.study.evaluate.run_chunk`, so they give identical
-rows; they differ only in where the work happens.
+rows; they differ only in where the work happens. Cases cross to other processes as JSON
+(:meth:`~workbench.study.cases.Case.to_wire`) and are validated once where they arrive; results
+come back as typed :class:`~workbench.study.evaluate.ChunkResult` records.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from workbench.study.evaluate import run_chunk
+from workbench.study.cases import Case
+from workbench.study.evaluate import ChunkResult, run_chunk, run_wire_chunk
 
 __all__ = ["execute", "EXECUTORS"]
 
@@ -40,16 +43,16 @@ def _one_blas_thread_per_worker() -> Iterator[None]:
 
 
 def execute(
-    tasks: list[list[dict]],
+    tasks: list[list[Case]],
     *,
     executor: str = "local",
     workers: int = 1,
     scheduler: str | None = None,
     keep_trajectories: bool = True,
     pad_to: int | None = None,
-    on_result: Callable[[dict], None],
+    on_result: Callable[[ChunkResult], None],
 ) -> None:
-    """Run every task (a chunk of case dicts) and hand each result to ``on_result`` as it finishes.
+    """Run every task (a chunk of cases) and hand each result to ``on_result`` as it finishes.
 
     Parameters
     ----------
@@ -69,18 +72,19 @@ def execute(
         for task in tasks:
             on_result(run_chunk(task, **kwargs))
         return
+    wire = [[case.to_wire() for case in task] for task in tasks]
     if executor == "local":
         context = multiprocessing.get_context("spawn")
         with _one_blas_thread_per_worker(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = [pool.submit(run_chunk, task, **kwargs) for task in tasks]
+            futures = [pool.submit(run_wire_chunk, task, **kwargs) for task in wire]
             for future in as_completed(futures):
                 on_result(future.result())
         return
-    _execute_dask(tasks, workers, scheduler, kwargs, on_result)
+    _execute_dask(wire, workers, scheduler, kwargs, on_result)
 
 
-def _execute_dask(tasks: Iterable[list[dict]], workers: int, scheduler: str | None, kwargs: dict,
-                  on_result: Callable[[dict], None]) -> None:
+def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | None, kwargs: dict,
+                  on_result: Callable[[ChunkResult], None]) -> None:
     from distributed import Client, LocalCluster, as_completed as dask_completed
 
     cluster = None
@@ -92,7 +96,7 @@ def _execute_dask(tasks: Iterable[list[dict]], workers: int, scheduler: str | No
     else:
         client = Client(scheduler)
     try:
-        futures = [client.submit(run_chunk, task, pure=False, **kwargs) for task in tasks]
+        futures = [client.submit(run_wire_chunk, task, pure=False, **kwargs) for task in tasks]
         for future in dask_completed(futures):
             on_result(future.result())
     finally:

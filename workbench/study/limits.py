@@ -37,7 +37,8 @@ from workbench.control.lqr import spectral_margin
 from workbench.control.tuner import assess_designs
 from workbench.sim.closed_loop import simulate_batch
 from workbench.sim.metrics import metrics
-from workbench.study.build import build_model, design_controller, requirements_for, sim_options
+from workbench.study.build import (DesignedController, build_model, design_controller,
+                                   requirements_for, sim_options)
 from workbench.study.loader import apply_overrides
 from workbench.study.schema import LimitSpec, StudyConfig
 
@@ -53,53 +54,42 @@ class _Context:
     config: StudyConfig
     limit: LimitSpec
     controller: str
-    nominal: object  # ControllerBuild at the nominal point (fixed gain)
+    nominal: DesignedController | None  # the fixed gain's design at the nominal point
     evaluations: int = 0
 
 
-def _point(ctx: _Context, value: float):
-    config = apply_overrides(ctx.config, {ctx.limit.parameter: float(value)})
-    data = config.model_dump(mode="json")
-    model = build_model(data["model"])
-    spec = {"name": ctx.controller, **data["controllers"][ctx.controller]}
-    return config, data, model, spec
-
-
-def _build(ctx: _Context, model, spec, data):
+def _build(ctx: _Context, config: StudyConfig, model) -> DesignedController:
     if ctx.limit.gain == "fixed":
         return ctx.nominal
-    return design_controller(model, spec, data["model"]["torque_limit_Nm"])
-
-
-def _options(data: dict):
-    return sim_options({"model": data["model"], "sim": data["execution"]["sim"]})
+    return design_controller(config.controllers[ctx.controller], model)
 
 
 def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]:
     """(criterion holds, continuous margin or None) at a parameter value."""
     ctx.evaluations += 1
-    config, data, model, spec = _point(ctx, value)
+    config = apply_overrides(ctx.config, {ctx.limit.parameter: float(value)})
+    model = build_model(config.model)
+    spec = config.controllers[ctx.controller]
     criterion = ctx.limit.criterion
     try:
-        build = _build(ctx, model, spec, data)
+        built = _build(ctx, config, model)
     except ValueError:
         return False, (-math.inf if criterion == "linear_stable" else None)
     if criterion == "linear_stable":
-        if build.design is None:
+        if built.design is None:
             raise CriterionNotApplicable("linear_stable needs a controller with a linear gain")
-        margin = spectral_margin(model, build.design)
+        margin = spectral_margin(model, built.design)
         return margin > 0, margin
+    options = sim_options(config.execution.sim)
     if criterion == "meets_requirements":
-        if build.design is None:
+        if built.design is None:
             raise CriterionNotApplicable("meets_requirements judges LQR designs (the tuner's table)")
-        req = requirements_for(spec, data["model"]["torque_limit_Nm"])
-        ((results, _),) = assess_designs(model, [build.design], req, sample_hz=spec["sample_hz"],
-                                         options=_options(data))
+        ((results, _),) = assess_designs(model, [built.design], requirements_for(spec),
+                                         sample_hz=spec.sample_hz, options=options)
         return bool(results) and all(r.passed for r in results), None
-    options = _options(data)
     chosen = ctx.limit.scenarios if ctx.limit.scenarios is not None else range(len(config.scenarios))
     for scenario_spec in (config.scenarios[i] for i in chosen):
-        (traj,) = simulate_batch([model], [build.controller], scenario_spec.build(), options)
+        (traj,) = simulate_batch([model], [built.controller], scenario_spec.build(), options)
         m = metrics(traj)
         if m.fell or (criterion == "settles" and not math.isfinite(m.settling_time_s)):
             return False, None
@@ -109,16 +99,14 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
 def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
     """Boundary search for one limit and one controller (see module docstring)."""
     start = time.perf_counter()
-    data = config.model_dump(mode="json")
     record = {
         "parameter": limit.parameter, "controller": controller, "criterion": limit.criterion,
         "gain": limit.gain, "range": list(limit.range), "tolerance": limit.abs_tolerance,
         "crossings": [], "value": None, "status": "", "evaluations": 0, "scan": [], "message": "",
     }
     try:
-        nominal_model = build_model(data["model"])
-        spec = {"name": controller, **data["controllers"][controller]}
-        nominal = design_controller(nominal_model, spec, data["model"]["torque_limit_Nm"]) if limit.gain == "fixed" else None
+        nominal = (design_controller(config.controllers[controller], build_model(config.model))
+                   if limit.gain == "fixed" else None)
     except ValueError as err:
         record.update(status="error", message=f"nominal design failed: {err}")
         return record

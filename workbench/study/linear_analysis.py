@@ -15,12 +15,13 @@ import numpy as np
 from workbench.control.analysis import analyze_linear, ball_angle_output, complex_pairs
 from workbench.control.lqr import design_lqr
 from workbench.study.build import build_model, lqr_design, weights
+from workbench.study.schema import LqrSpec, NmpcSpec, StudyConfig, TunedLqrSpec
 
 __all__ = ["linear_analysis"]
 
 
-def linear_analysis(resolved: dict) -> dict:
-    """Linear analysis of a resolved study config as a JSON-ready dict.
+def linear_analysis(config: StudyConfig) -> dict:
+    """Linear analysis of a study's nominal point as a JSON-ready dict (``linear.json``).
 
     Keys: ``state_names``, ``E``, ``A``, ``B`` (at the static trim), ``open_loop_poles``,
     ``zeros_torque_to_theta`` and ``zeros_torque_to_psi`` (planar only; as [re, im] pairs
@@ -28,7 +29,7 @@ def linear_analysis(resolved: dict) -> dict:
     ``trim``, and per LQR-family or MPC controller: ``Q``, ``R``, ``K``, ``closed_loop_poles``
     (the MPC's entry is its terminal/fallback discrete LQR's continuous twin), or ``error``.
     """
-    model = build_model(resolved["model"])
+    model = build_model(config.model)
     analysis = analyze_linear(model)
     A, B = analysis.A, analysis.B
     ctrb = ct.ctrb(A, B)
@@ -52,22 +53,21 @@ def linear_analysis(resolved: dict) -> dict:
                         ("psi", np.eye(model.nx)[[model.index("psi")]])):
             zeros = ct.ss(A, B, C, np.zeros((1, 1))).zeros()
             out[f"zeros_torque_to_{name}"] = complex_pairs(np.sort_complex(zeros))
-    limit = float(resolved["model"]["torque_limit_Nm"])
-    for name, spec in resolved["controllers"].items():
-        if spec["kind"] not in ("lqr", "lqr_tuned", "nmpc"):
+    for name, spec in config.controllers.items():
+        if not isinstance(spec, (LqrSpec, TunedLqrSpec, NmpcSpec)):
             continue
         try:
-            if spec["kind"] == "nmpc":
-                Q, R = weights(model, spec)
-                design = design_lqr(model, Q=Q, R=R, integral=spec["integral"])
+            if isinstance(spec, NmpcSpec):
+                Q, R = weights(spec, model)
+                design = design_lqr(model, Q=Q, R=R, integral=spec.integral)
             else:
-                design = lqr_design(model, {**spec, "discrete_hz": spec.get("discrete_hz")}, limit)
+                design = lqr_design(spec, model)
         except ValueError as err:
             out["controllers"][name] = {"error": str(err).splitlines()[0]}
             continue
         poles = np.sort_complex(design.poles_s)
         out["controllers"][name] = {
-            "kind": spec["kind"],
+            "kind": spec.kind,
             "integral": bool(design.integral),
             "Q": design.Q.tolist(),
             "R": design.R.tolist(),

@@ -177,6 +177,10 @@ def validate_study_dict(data: Any, source: str = "<study>", root: yaml.Node | No
     """
     if not isinstance(data, dict):
         raise StudyError([f"{source}:1 (top level): a study must be a mapping of keys"])
+    odd = [key for key in data if not isinstance(key, str)]
+    if odd:
+        raise StudyError([f"{source}:1 (top level): a study must be a mapping of keys (names); "
+                          f"{odd[0]!r} is not a name"])
     try:
         config = StudyConfig.model_validate(data)
     except ValidationError as err:

@@ -22,10 +22,14 @@ import subprocess
 import tempfile
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 import yaml
+
+if TYPE_CHECKING:
+    from workbench.study.evaluate import ChunkResult
 
 __all__ = ["ResultStore", "atomic_write_text", "atomic_write_bytes", "config_hash"]
 
@@ -170,9 +174,9 @@ class ResultStore:
                 done.update(pd.read_csv(f, usecols=["case_id"], dtype=str)["case_id"])
         return done
 
-    def write_chunk(self, result: dict) -> None:
+    def write_chunk(self, result: "ChunkResult") -> None:
         """Persist one finished chunk: trajectories first, then the rows that mark it done."""
-        rows = result["rows"]
+        rows = [row.table_row() for row in result.rows]
         if not rows:
             return
         if not self.origin.exists():
@@ -182,9 +186,9 @@ class ResultStore:
             atomic_write_text(self.origin, json.dumps(self._origin, indent=2) + "\n")
         ids = ",".join(sorted(r["case_id"] for r in rows))
         tag = hashlib.sha256(ids.encode()).hexdigest()[:16]
-        if result["trajectories"]:
-            arrays = {f"{cid}/{key}": value for cid, data in result["trajectories"].items()
-                      for key, value in data.items()}
+        if result.trajectories:
+            arrays = {f"{cid}/{key}": value for cid, stored in result.trajectories.items()
+                      for key, value in stored.arrays().items()}
             path = self.chunks / f"chunk-{tag}.npz"
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".traj.", suffix=".npz")

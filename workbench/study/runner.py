@@ -10,13 +10,15 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from workbench.sim.scenarios import scenario_from_dict
 from workbench.study.cases import Case, expand, group_key
+from workbench.study.evaluate import ChunkResult
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits
+from workbench.study.linear_analysis import linear_analysis
 from workbench.study.lock import run_lock
 from workbench.study.results import ResultStore, atomic_write_text
-from workbench.study.schema import StudyConfig
+from workbench.study.robust_step import robust_record
+from workbench.study.schema import StudyConfig, TunedLqrSpec
 
 __all__ = ["RunSummary", "run_study", "plan_tasks", "estimate_seconds"]
 
@@ -34,7 +36,7 @@ class RunSummary:
     wall_s: float
 
 
-def plan_tasks(cases: list[Case], chunk_size: int) -> list[list[dict]]:
+def plan_tasks(cases: list[Case], chunk_size: int) -> list[list[Case]]:
     """Chunks of cases that share a compiled loop, in expansion order within each group."""
     groups: dict[str, list[Case]] = defaultdict(list)
     for case in cases:
@@ -42,11 +44,7 @@ def plan_tasks(cases: list[Case], chunk_size: int) -> list[list[dict]]:
     tasks = []
     for members in groups.values():
         for i in range(0, len(members), chunk_size):
-            tasks.append([
-                {"case_id": c.case_id, "index": c.index, "point": c.point,
-                 "controller": c.controller, "resolved": c.resolved}
-                for c in members[i : i + chunk_size]
-            ])
+            tasks.append(members[i : i + chunk_size])
     return tasks
 
 
@@ -55,16 +53,10 @@ def estimate_seconds(cases: list[Case], workers: int) -> float:
     design, ~2 s per tuned design (measured on a 2-core CI machine)."""
     total = 0.0
     for case in cases:
-        ctrl = case.resolved["controller"]["kind"]
-        total += 2.0 if ctrl == "lqr_tuned" else 1e-3
-        scenario = case.resolved["scenario"]
-        if scenario is not None:
-            total += 3e-4 * _duration(scenario)
+        total += 2.0 if isinstance(case.controller, TunedLqrSpec) else 1e-3
+        if case.scenario is not None:
+            total += 3e-4 * float(case.scenario.build().duration_s)
     return total / max(workers, 1)
-
-
-def _duration(scenario: dict) -> float:
-    return float(scenario_from_dict(scenario).duration_s)
 
 
 def run_study(
@@ -112,11 +104,11 @@ def run_study(
         tasks = plan_tasks(todo, exe.chunk_size)
         failed = 0
         with tqdm(total=len(todo), desc=config.name, unit="case", disable=not progress or not todo) as bar:
-            def on_result(result: dict) -> None:
+            def on_result(result: ChunkResult) -> None:
                 nonlocal failed
                 store.write_chunk(result)
-                failed += sum(1 for r in result["rows"] if r.get("error"))
-                bar.update(len(result["rows"]))
+                failed += sum(1 for r in result.rows if r.error)
+                bar.update(len(result.rows))
 
             execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
                     keep_trajectories=exe.trajectories == "all",
@@ -127,16 +119,12 @@ def run_study(
         if run_limits:
             store.write_limits(limits)
         if run_cases and config.analysis.linear:
-            from workbench.study.linear_analysis import linear_analysis
-
-            atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(resolved), indent=2) + "\n")
+            atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(config), indent=2) + "\n")
         elif run_cases:
             (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
         if run_cases and config.analysis.robust is not None:
-            from workbench.study.robust_step import robust_record
-
             atomic_write_text(store.dir / "robust.json",
-                              json.dumps(robust_record(resolved), indent=2, allow_nan=False) + "\n")
+                              json.dumps(robust_record(config), indent=2, allow_nan=False) + "\n")
         elif run_cases:
             (store.dir / "robust.json").unlink(missing_ok=True)
         wall = time.perf_counter() - start

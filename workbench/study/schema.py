@@ -8,23 +8,27 @@ stability limits to find and how to execute. Units are SI unless the key says ot
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
+import types
+import typing
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
 from workbench.control.bryson import BrysonMaxima, bryson_field_names
+from workbench.control.mpc.config import MpcConfig
 from workbench.control.requirements import Requirements
 from workbench.control.tuner import SearchSpace
-from workbench.models.friction import FRICTION_MODES
-from workbench.params import BallbotParams, param_names
-from workbench.sim.closed_loop import COMPILE_MODES
+from workbench.models import MODEL_KINDS, ModelLayout, model_layout
+from workbench.models.friction import FRICTION_MODES, FrictionModel, resolve_friction
+from workbench.params import BallbotParams, Drive, param_names
+from workbench.sim.closed_loop import SimOptions
 from workbench.sim.scenarios import SCENARIO_KINDS
 
 __all__ = [
     "StudyConfig",
     "ModelSpec",
+    "WeightsSpec",
     "LqrSpec",
     "TunedLqrSpec",
     "NmpcSpec",
@@ -39,8 +43,6 @@ __all__ = [
 ]
 
 CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements")
-# Sizes of each model kind, for checking explicit weights.
-_DIMENSIONS = {"planar": (4, 1, 1), "spatial": (10, 3, 3)}  # (states, inputs, integral states)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
 
 
@@ -54,15 +56,72 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 
 
+def _finite(hint):
+    """The pydantic annotation of a dataclass field's type hint: every float finite, inside
+    Optional, Annotated (whose bounds pydantic reads) and tuples alike."""
+    if hint is float:
+        return FiniteFloat
+    origin = typing.get_origin(hint)
+    if origin is Annotated:
+        return Annotated[(_finite(hint.__origin__), *hint.__metadata__)]
+    if origin in (Union, types.UnionType):
+        return Union[tuple(_finite(a) for a in typing.get_args(hint))]
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple[_finite(args[0]), ...]
+        return tuple[tuple(_finite(a) for a in args)]
+    return hint
+
+
+def dataclass_fields(cls: type, *, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    """pydantic field definitions mirroring a dataclass: same names, types, bounds and defaults.
+
+    The dataclass is the one place where a setting, its bounds (``annotated_types`` metadata) and
+    its default are declared; the schema reads them from there.
+    """
+    hints = typing.get_type_hints(cls, include_extras=True)
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name in exclude or not f.init:
+            continue
+        fields[f.name] = (_finite(hints[f.name]), f.default)
+    return fields
+
+
+def _dataclass_spec(cls: type, name: str, *, base: type[BaseModel] = None,
+                    kind: str | None = None, exclude: tuple[str, ...] = ()) -> type[BaseModel]:
+    """A Strict pydantic model of a dataclass's fields whose ``build()`` returns the dataclass.
+
+    Its validator builds the dataclass, so checks that span fields (and their messages, which
+    name the field) are the dataclass's own.
+    """
+    fields = dataclass_fields(cls, exclude=exclude)
+    own = [k for k in fields]
+    if kind is not None:
+        fields = {"kind": (Literal[kind], ...), **fields}  # type: ignore[valid-type]
+
+    def build(self, **extra):
+        return cls(**{k: getattr(self, k) for k in own}, **extra)
+
+    def check(self):
+        self.build()
+        return self
+
+    parent = type(f"_{name}Base", (base or Strict,), {"build": build, "__doc__": cls.__doc__})
+    return create_model(name, __base__=parent,
+                        __validators__={"check": model_validator(mode="after")(check)}, **fields)
+
+
 class ModelSpec(Strict):
     """The robot: model family, parameter overrides (BallbotParams field names), floor, motor."""
 
-    kind: Literal["planar", "spatial"] = "planar"
+    kind: Literal[MODEL_KINDS] = "planar"  # type: ignore[valid-type]
     params: dict[str, FiniteFloat] = Field(default_factory=dict)
     slope_deg: Annotated[float, Field(gt=-90, lt=90, allow_inf_nan=False)] = 0.0
     friction: Literal[FRICTION_MODES] = "auto"  # type: ignore[valid-type]
     coordinates: Literal["absolute", "relative"] = "absolute"
-    torque_limit_Nm: PositiveFloat = 30.0
+    torque_limit_Nm: PositiveFloat = Drive.torque_limit_Nm
     compare_planar: bool = False
 
     @model_validator(mode="after")
@@ -93,36 +152,78 @@ class ModelSpec(Strict):
         """The BallbotParams these overrides describe."""
         return BallbotParams(**self.params)
 
+    def drive(self) -> Drive:
+        """The robot's drives."""
+        return Drive(torque_limit_Nm=self.torque_limit_Nm)
 
-class BrysonSpec(Strict):
-    """Bryson maxima; missing entries take the thesis defaults (see BrysonMaxima)."""
+    def friction_model(self) -> FrictionModel:
+        """The concrete friction form (``auto`` resolved; the 3-D model has none)."""
+        if self.kind == "spatial":
+            return FrictionModel("none")
+        return resolve_friction(self.friction, self.ballbot_params())
 
-    theta_rad: PositiveFloat | None = None
-    pitch_deg: PositiveFloat | None = None
-    theta_dot_rad_s: PositiveFloat | None = None
-    pitch_rate_deg_s: PositiveFloat | None = None
-    theta_int_rad_times_s: PositiveFloat | None = None
-    torque_Nm: PositiveFloat | None = None
-    yaw_deg: PositiveFloat | None = None
-    yaw_rate_deg_s: PositiveFloat | None = None
-    yaw_int_deg_times_s: PositiveFloat | None = None
-
-    def maxima(self) -> BrysonMaxima:
-        """The BrysonMaxima with defaults filled in."""
-        return BrysonMaxima().replace(**{k: v for k, v in self.model_dump().items() if v is not None})
+    def layout(self) -> ModelLayout:
+        """State, input and integral names of this model (its sizes)."""
+        return model_layout(self.kind, self.coordinates)
 
 
-assert set(BrysonSpec.model_fields) == set(bryson_field_names())
+BrysonSpec = create_model(
+    "BrysonSpec", __base__=Strict, __doc__="Bryson maxima; missing entries take the thesis "
+    "defaults (see BrysonMaxima).",
+    **{name: (PositiveFloat | None, None) for name in bryson_field_names()},
+)
 
 
-class LqrSpec(Strict):
+def _bryson_maxima(self) -> BrysonMaxima:
+    """The BrysonMaxima with defaults filled in."""
+    return BrysonMaxima().replace(**{k: v for k, v in self.model_dump().items() if v is not None})
+
+
+BrysonSpec.maxima = _bryson_maxima
+
+
+class WeightsSpec(Strict):
+    """LQR-type weights: Bryson maxima (``bryson``) or explicit diagonals (``q_diag`` +
+    ``r_diag``), with or without integral action. Shared by ``lqr`` and ``nmpc``."""
+
+    kind: str  # each controller kind narrows it to its own literal (and keeps it first)
+    integral: bool = True
+    bryson: BrysonSpec | None = None  # type: ignore[valid-type]
+    q_diag: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
+    r_diag: list[PositiveFloat] | None = None
+
+    @model_validator(mode="after")
+    def _one_weighting(self) -> "WeightsSpec":
+        if (self.q_diag is None) != (self.r_diag is None):
+            raise ValueError("q_diag and r_diag go together")
+        if self.q_diag is not None and self.bryson is not None:
+            raise ValueError("give either bryson or q_diag/r_diag, not both")
+        return self
+
+    def check_sizes(self, layout: ModelLayout) -> None:
+        """Explicit diagonals against the model's sizes.
+
+        Raises
+        ------
+        ValueError
+            ``q_diag: needs N entries ...`` or ``r_diag: ...``.
+        """
+        if self.q_diag is None:
+            return
+        n = layout.nx + (len(layout.integral_names) if self.integral else 0)
+        if len(self.q_diag) != n:
+            raise ValueError(
+                f"q_diag: needs {n} entries for this model ({'with' if self.integral else 'without'} "
+                f"integral action: {', '.join(layout.state_names + (layout.integral_names if self.integral else ()))}), "
+                f"got {len(self.q_diag)}")
+        if len(self.r_diag) != layout.nu:
+            raise ValueError(f"r_diag: needs {layout.nu} entries, got {len(self.r_diag)}")
+
+
+class LqrSpec(WeightsSpec):
     """LQR from Bryson maxima (``bryson``) or explicit diagonal weights (``q_diag`` + ``r_diag``)."""
 
     kind: Literal["lqr"]
-    integral: bool = True
-    bryson: BrysonSpec | None = None
-    q_diag: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
-    r_diag: list[PositiveFloat] | None = None
     discrete_hz: PositiveFloat | None = None
     sample_hz: PositiveFloat = 100.0
     # "nominal": the gain is designed once at the study's own model section (before sweep
@@ -130,34 +231,9 @@ class LqrSpec(Strict):
     # redesigned at each point.
     design_at: Literal["case", "nominal"] = "case"
 
-    @model_validator(mode="after")
-    def _one_weighting(self) -> "LqrSpec":
-        if (self.q_diag is None) != (self.r_diag is None):
-            raise ValueError("q_diag and r_diag go together")
-        if self.q_diag is not None and self.bryson is not None:
-            raise ValueError("give either bryson or q_diag/r_diag, not both")
-        return self
 
-
-class RequirementsSpec(Strict):
-    """Requirement bounds (defaults: thesis 3.1.2, Table 7.1)."""
-
-    max_pitch_overshoot_deg: PositiveFloat = Requirements.max_pitch_overshoot_deg
-    settling_window_s: tuple[FiniteFloat, FiniteFloat] = Requirements.settling_window_s
-    noise_frequency_hz: PositiveFloat = Requirements.noise_frequency_hz
-    noise_attenuation: Annotated[float, Field(ge=0, lt=1)] = Requirements.noise_attenuation
-    step_rates_rad_s: tuple[FiniteFloat, ...] = Requirements.step_rates_rad_s
-    step_hold_s: PositiveFloat = Requirements.step_hold_s
-    min_decay_rate_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
-
-    @model_validator(mode="after")
-    def _check(self) -> "RequirementsSpec":
-        Requirements(**self.model_dump())
-        return self
-
-    def requirements(self, torque_limit_Nm: float) -> Requirements:
-        """Requirements with the motor limit of the model."""
-        return Requirements(torque_limit_Nm=torque_limit_Nm, **self.model_dump())
+RequirementsSpec = _dataclass_spec(Requirements, "RequirementsSpec")
+RequirementsSpec.__doc__ = "Requirement bounds (defaults: thesis 3.1.2, Table 7.1)."
 
 
 class SearchSpec(Strict):
@@ -171,58 +247,28 @@ class TunedLqrSpec(Strict):
     """Integral LQR whose weights the requirement-driven tuner picks at each design point."""
 
     kind: Literal["lqr_tuned"]
-    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
+    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)  # type: ignore[valid-type]
     search: SearchSpec = Field(default_factory=SearchSpec)
     discrete_hz: PositiveFloat | None = None
     sample_hz: PositiveFloat = 100.0
 
-    def search_space(self, torque_limit_Nm: float) -> SearchSpace:
-        """The tuner's search space."""
-        return SearchSpace(levels=self.search.levels, refine_rounds=self.search.refine_rounds,
-                           torque_Nm=torque_limit_Nm)
+    def search_space(self) -> SearchSpace:
+        """The tuner's search space (its torque maximum is the model's drive limit)."""
+        return SearchSpace(levels=self.search.levels, refine_rounds=self.search.refine_rounds)
 
 
-class NmpcSpec(Strict):
-    """Nonlinear MPC (see workbench.control.mpc); weights as for ``lqr`` (Bryson or explicit)."""
+NmpcSpec = _dataclass_spec(MpcConfig, "NmpcSpec", base=WeightsSpec, kind="nmpc")
+NmpcSpec.__doc__ = ("Nonlinear MPC (see workbench.control.mpc); weights as for ``lqr`` (Bryson "
+                    "or explicit); the MPC settings, their bounds and defaults are MpcConfig's "
+                    "(a missing ``torque_limit_Nm`` is the model's).")
 
-    kind: Literal["nmpc"]
-    integral: bool = True
-    bryson: BrysonSpec | None = None
-    q_diag: list[Annotated[float, Field(ge=0, allow_inf_nan=False)]] | None = None
-    r_diag: list[PositiveFloat] | None = None
-    horizon_s: PositiveFloat = 1.0
-    dt_s: PositiveFloat = 0.02
-    torque_limit_Nm: PositiveFloat | None = None
-    tilt_limit_deg: Annotated[float, Field(gt=0, lt=90)] = 20.0
-    tilt_penalty: PositiveFloat = 1e4
-    tilt_constraint: Literal["soft", "hard"] = "soft"
-    torque_rate_limit_Nm_s: PositiveFloat | None = None
-    backend: Literal["rti", "rti_sparse", "ipopt"] = "rti"
-    sqp_iterations: Annotated[int, Field(ge=1, le=20)] = 1
 
-    @model_validator(mode="after")
-    def _check(self) -> "NmpcSpec":
-        if (self.q_diag is None) != (self.r_diag is None):
-            raise ValueError("q_diag and r_diag go together")
-        if self.q_diag is not None and self.bryson is not None:
-            raise ValueError("give either bryson or q_diag/r_diag, not both")
-        if not math.isfinite(self.horizon_s / self.dt_s):
-            raise ValueError(f"horizon_s: {self.horizon_s:g} s in steps of dt_s = {self.dt_s:g} s "
-                             "is not a finite number of steps")
-        self.mpc_config(30.0)  # horizon covers >= 2 steps, ...
-        return self
+def _mpc_config(self) -> MpcConfig:
+    """The MpcConfig of this spec."""
+    return self.build()
 
-    def mpc_config(self, model_torque_limit_Nm: float):
-        """The MpcConfig (torque limit defaults to the model's motor)."""
-        from workbench.control.mpc import MpcConfig
 
-        limit = self.torque_limit_Nm if self.torque_limit_Nm is not None else model_torque_limit_Nm
-        return MpcConfig(
-            horizon_s=self.horizon_s, dt_s=self.dt_s, torque_limit_Nm=limit,
-            tilt_limit_deg=self.tilt_limit_deg, tilt_penalty=self.tilt_penalty,
-            tilt_constraint=self.tilt_constraint, torque_rate_limit_Nm_s=self.torque_rate_limit_Nm_s,
-            backend=self.backend, sqp_iterations=self.sqp_iterations,
-        )
+NmpcSpec.mpc_config = _mpc_config
 
 
 class PerPlaneLqrSpec(Strict):
@@ -230,40 +276,16 @@ class PerPlaneLqrSpec(Strict):
     wheels (3-D); on a planar model, the planar LQR itself."""
 
     kind: Literal["lqr_per_plane"]
-    bryson: BrysonSpec | None = None
+    bryson: BrysonSpec | None = None  # type: ignore[valid-type]
     sample_hz: PositiveFloat = 100.0
 
 
 # New controller kinds join this union (discriminated by ``kind``).
-ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec, NmpcSpec, PerPlaneLqrSpec],
+ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec, NmpcSpec, PerPlaneLqrSpec],  # type: ignore[valid-type]
                            Field(discriminator="kind")]
 
-
-def _scenario_spec(kind: str, cls: type) -> type[BaseModel]:
-    """A pydantic model mirroring a scenario dataclass (same fields and defaults)."""
-    fields: dict[str, Any] = {"kind": (Literal[kind], ...)}  # type: ignore[valid-type]
-    for f in dataclasses.fields(cls):
-        if f.name != "kind":
-            annotation = FiniteFloat | None if f.default is None else FiniteFloat
-            fields[f.name] = (annotation, f.default)
-
-    def build(self):
-        return cls(**{k: v for k, v in self.model_dump().items() if k != "kind"})
-
-    def check(self):
-        self.build()  # the dataclass validates its own values and names the field
-        return self
-
-    base = type(f"_{cls.__name__}Base", (Strict,), {"build": build, "__doc__": cls.__doc__})
-    return create_model(
-        f"{cls.__name__}Spec",
-        __base__=base,
-        __validators__={"check": model_validator(mode="after")(check)},
-        **fields,
-    )
-
-
-_SCENARIO_SPECS = {kind: _scenario_spec(kind, cls) for kind, cls in SCENARIO_KINDS.items()}
+_SCENARIO_SPECS = {kind: _dataclass_spec(cls, f"{cls.__name__}Spec", kind=kind)
+                   for kind, cls in SCENARIO_KINDS.items()}
 ScenarioSpec = Annotated[Union[tuple(_SCENARIO_SPECS.values())], Field(discriminator="kind")]  # type: ignore[misc]
 
 
@@ -342,12 +364,9 @@ class LimitSpec(Strict):
         return self.tolerance if self.tolerance is not None else 1e-3 * (hi - lo)
 
 
-class SimSpec(Strict):
-    """Closed-loop simulation settings (SimOptions, less the torque limit, which is the model's)."""
-
-    dt_s: PositiveFloat = 1e-3
-    fall_pitch_deg: Annotated[float, Field(gt=0, lt=180)] = 45.0
-    compile: Literal[COMPILE_MODES] = "auto"  # type: ignore[valid-type]
+SimSpec = _dataclass_spec(SimOptions, "SimSpec", exclude=("batch_threads",))
+SimSpec.__doc__ = ("Closed-loop simulation settings: SimOptions's fields, bounds and defaults "
+                   "(the torque limit is the model's drive; threads are the executor's).")
 
 
 class ExecutionSpec(Strict):
@@ -358,7 +377,7 @@ class ExecutionSpec(Strict):
     scheduler: str | None = None
     chunk_size: Annotated[int, Field(ge=1, le=10_000)] = 64
     trajectories: Literal["all", "none"] = "all"
-    sim: SimSpec = Field(default_factory=SimSpec)
+    sim: SimSpec = Field(default_factory=SimSpec)  # type: ignore[valid-type]
 
 
 class RobustSpec(Strict):
@@ -434,23 +453,18 @@ class StudyConfig(Strict):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "StudyConfig":
-        nx, nu, n_int = _DIMENSIONS[self.model.kind]
+        layout = self.model.layout()
         for name, spec in self.controllers.items():
-            if getattr(spec, "q_diag", None) is None:
-                continue
-            n = nx + (n_int if spec.integral else 0)
-            if len(spec.q_diag) != n:
-                raise ValueError(
-                    f"controllers.{name}.q_diag: needs {n} entries for the {self.model.kind} model "
-                    f"({'with' if spec.integral else 'without'} integral action), got {len(spec.q_diag)}"
-                )
-            if len(spec.r_diag) != nu:
-                raise ValueError(f"controllers.{name}.r_diag: needs {nu} entries, got {len(spec.r_diag)}")
+            if isinstance(spec, WeightsSpec):
+                try:
+                    spec.check_sizes(layout)
+                except ValueError as err:
+                    raise ValueError(f"controllers.{name}.{err}") from None
         robust = self.analysis.robust
         if robust is not None:
             if self.model.kind != "planar":
                 raise ValueError("analysis.robust: needs model.kind planar (the 3-D LMIs are not built)")
-            lqrs = [n for n, c in self.controllers.items() if c.kind == "lqr" and c.integral]
+            lqrs = [n for n, c in self.controllers.items() if isinstance(c, LqrSpec) and c.integral]
             name = robust.controller or (lqrs[0] if lqrs else None)
             if name not in lqrs:
                 raise ValueError(

@@ -28,6 +28,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from workbench.numerics.memo import Memo
+
 __all__ = ["OcpQpLayout", "ocp_qp_layout"]
 
 
@@ -141,18 +143,14 @@ class OcpQpLayout:
         return sp.csc_matrix((nonzeros, rows, colind), shape=(sparsity.size1(), sparsity.size2()))
 
 
-_PATTERNS: dict = {}
+_PATTERNS = Memo("sparsity patterns")
 
 
 def _pattern_arrays(sparsity: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
     # Sparsity.row() / colind() build Python lists on every call: keep numpy copies.
-    key = id(sparsity)
-    entry = _PATTERNS.get(key)
-    if entry is None or entry[0] is not sparsity:
-        entry = (sparsity, np.asarray(sparsity.row(), dtype=np.int32),
-                 np.asarray(sparsity.colind(), dtype=np.int32))
-        _PATTERNS[key] = entry
-    return entry[1], entry[2]
+    return _PATTERNS.get((), lambda: (np.asarray(sparsity.row(), dtype=np.int32),
+                                      np.asarray(sparsity.colind(), dtype=np.int32)),
+                         anchors=(sparsity,))
 
 
 def _positions(rows: list[int], cols: list[int], shape: tuple[int, int]):

@@ -13,10 +13,13 @@ import functools
 import gc
 import shutil
 import tempfile
+import typing
+from typing import Literal
 
-__all__ = ["COMPILE_MODES", "have_compiler", "function_options", "register_cache"]
+__all__ = ["COMPILE_MODES", "CompileMode", "have_compiler", "function_options", "register_cache"]
 
-COMPILE_MODES = ("auto", "jit", "none")
+CompileMode = Literal["auto", "jit", "none"]
+COMPILE_MODES: tuple[str, ...] = typing.get_args(CompileMode)
 
 
 @functools.lru_cache(maxsize=1)
@@ -25,11 +28,12 @@ def have_compiler() -> bool:
     return shutil.which("gcc") is not None or shutil.which("cc") is not None
 
 
-_CACHES: list[dict] = []
+_CACHES: list = []
 
 
-def register_cache(cache: dict) -> dict:
-    """Declare a memo of compiled Functions, emptied before the build folder is removed."""
+def register_cache(cache):
+    """Declare a memo of compiled Functions (anything with ``clear()``), emptied before the build
+    folder is removed at exit. :class:`workbench.numerics.memo.Memo` registers itself."""
     _CACHES.append(cache)
     return cache
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from workbench import planar_model, spatial_model
-from workbench.sim.integrate import rk4, rk4_sensitivity
+from workbench.numerics.rk4 import rk4, rk4_sensitivity
 
 
 @pytest.mark.parametrize("make", [planar_model, spatial_model], ids=["planar", "spatial"])

@@ -1,0 +1,208 @@
+"""The MPC as a controller: preview, first guess, the back end's solve, shifting and fallbacks.
+
+Q and R are the LQR design's; P is the discrete-time Riccati solution at the MPC step, so with no
+constraint active the MPC's first move is the discrete LQR's. The reference trajectory over the
+horizon comes from the scenario (preview).
+
+Failure is data: each step reports status, iterations and solve time. When a solve fails, the
+controller applies the previous plan shifted by one step (``fallback="shifted_plan"``) while it
+has one left, then the discrete LQR (``fallback="lqr"``); either way the torque is clipped to the
+limit and the step is counted.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+
+import numpy as np
+
+from workbench.control.feedback import reference_matrix
+from workbench.control.lqr import design_lqr
+from workbench.control.mpc.backends import BACKENDS
+from workbench.control.mpc.config import MpcConfig
+from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData
+from workbench.control.mpc.qp import warm_up
+from workbench.models.base import Model, TrimPoint, heading_transform
+from workbench.sim.protocol import Controller, StepInfo
+
+__all__ = ["MpcController", "build_mpc"]
+
+
+class MpcController(Controller):
+    """Nonlinear MPC implementing the controller protocol (see module docstring).
+
+    Build with :func:`build_mpc`. ``design`` is the discrete LQR at the MPC step that supplies
+    the terminal cost, the initial guess and the fallback.
+    """
+
+    def __init__(self, problem: MpcProblem):
+        design = problem.design
+        if not np.allclose(design.Q, np.diag(np.diag(design.Q))):
+            raise ValueError("mpc: Q must be diagonal")
+        self.problem = problem
+        self.model = problem.model
+        self.design = design
+        self.config = problem.config
+        self.dt_s = problem.config.dt_s
+        self._backend = BACKENDS[problem.config.backend](problem)
+        self._E = reference_matrix(problem.model)
+        self._heading = None if self.model.heading is None else self.model.index(self.model.heading[0])
+        self._ref_t: np.ndarray | None = None
+        self._ref = np.zeros((0, 0))
+        self.reset(design.trim.x)
+
+    @property
+    def trim(self) -> TrimPoint:
+        """The operating point of the LQR design behind the terminal cost."""
+        return self.design.trim
+
+    @property
+    def plan(self) -> Plan | None:
+        """The plan the controller holds (shifted after every step), None when it has none."""
+        return self._plan
+
+    # -- protocol -------------------------------------------------------------------------------
+    def reset(self, x0: np.ndarray) -> None:
+        """Forget the plan, the integral state and any preview."""
+        # A full collection now, so that the one building the solver left due does not land in
+        # the middle of a timed solve (it shows as 4 ms spikes in the first run otherwise).
+        gc.collect()
+        self._z = np.zeros(self.design.C_int.shape[0])
+        self._plan = None
+        self._plan_left = 0
+        self._u_prev = np.array(self.design.trim.u, dtype=float)
+
+    def set_reference(self, t: np.ndarray, reference: np.ndarray) -> None:
+        """Reference samples (len(t), n_ref) for preview over the horizon (``simulate`` calls it)."""
+        self._ref_t = np.asarray(t, float)
+        self._ref = np.asarray(reference, float).T
+
+    def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
+        """Solve (or fall back) and return the torque to apply now."""
+        start = time.perf_counter()
+        P, K = self.design.S, self.design.K
+        if self._heading is not None:
+            # The terminal cost and the LQR guess/fallback were made at yaw 0: use them in the
+            # heading frame (the stage cost weighs both ball axes alike, so it needs no turning).
+            T = heading_transform(self.model, float(x[self._heading]), self.problem.n)
+            P, K = T.T @ self.design.S @ T, self.design.K @ T
+        REF = self._preview(t, ref)
+        xhat = np.concatenate([np.asarray(x, float), self._z])
+        XR = self._x_ref(REF)
+        if self._plan is None:
+            self._plan = self._lqr_guess(xhat, XR, K)
+        data = StepData(xhat=xhat, XR=XR, REF=REF, u_prev=self._u_prev, P=P)
+        try:
+            result = self._backend.solve(self._plan, data)
+        except (RuntimeError, np.linalg.LinAlgError, ValueError) as err:
+            result = SolveResult(False, f"error: {str(err).splitlines()[0][:120]}", 0)
+        fallback = ""
+        if result.success and result.plan is not None:
+            u = result.plan.U[:, 0].copy()
+            self._plan = self._shift(result.plan, XR, K)
+            self._plan_left = self.problem.N - 1
+        elif self._plan_left > 0:
+            # The previous plan, shifted once per failed step, is still a feasible torque sequence.
+            u = self._plan.U[:, 0].copy()
+            self._plan = self._shift(self._plan, XR, K)
+            self._plan_left -= 1
+            fallback = "shifted_plan"
+        else:
+            u = self.design.trim.u - K @ (xhat - XR[:, 0])
+            self._plan = None
+            fallback = "lqr"
+        limit = self.problem.torque_limit_Nm
+        u = np.clip(np.nan_to_num(u, nan=0.0), -limit, limit)
+        self._u_prev = u
+        if self.design.integral:
+            self._z = self._z + self.dt_s * (self.design.C_int @ (np.asarray(x, float) - XR[: self.model.nx, 0]))
+        return u, StepInfo(result.success, result.status, time.perf_counter() - start,
+                           result.iterations, fallback)
+
+    # -- pieces ---------------------------------------------------------------------------------
+    def _preview(self, t: float, ref: np.ndarray) -> np.ndarray:
+        """Reference over the horizon, (n_ref, N+1): positions then rates."""
+        N, dt = self.problem.N, self.dt_s
+        half = len(ref) // 2
+        tau = np.arange(N + 1) * dt
+        if self._ref_t is None:
+            # No preview given: hold the current rates, integrate the positions.
+            ref = np.asarray(ref, float)
+            rates = np.repeat(ref[half:, None], N + 1, axis=1)
+            return np.vstack([ref[:half, None] + rates * tau, rates])
+        times = t + tau
+        out = np.vstack([np.interp(times, self._ref_t, row) for row in self._ref])
+        beyond = times > self._ref_t[-1]
+        if np.any(beyond):
+            late = times[beyond] - self._ref_t[-1]
+            out[:half, beyond] = self._ref[:half, -1:] + self._ref[half:, -1:] * late
+            out[half:, beyond] = self._ref[half:, -1:]
+        return out
+
+    def _x_ref(self, REF: np.ndarray) -> np.ndarray:
+        nx = self.model.nx
+        XR = np.zeros((self.problem.n, self.problem.N + 1))
+        XR[:nx] = self.design.trim.x[:, None] + self._E @ REF
+        return XR
+
+    def _lqr_guess(self, xhat: np.ndarray, XR: np.ndarray, K: np.ndarray) -> Plan:
+        # First guess: the saturated discrete LQR rolled out on the linear model (no solver
+        # calls); multiple shooting absorbs its mismatch with the nonlinear model.
+        d, pb = self.design, self.problem
+        X = np.zeros((pb.n, pb.N + 1))
+        U = np.zeros((pb.nu, pb.N))
+        X[:, 0] = xhat
+        lim = pb.torque_limit_Nm
+        base = np.concatenate([d.trim.x, np.zeros(pb.n - self.model.nx)])
+        for k in range(pb.N):
+            U[:, k] = np.clip(d.trim.u - K @ (X[:, k] - XR[:, k]), -lim, lim)
+            X[:, k + 1] = base + d.Ad @ (X[:, k] - base) + d.Bd @ (U[:, k] - d.trim.u)
+        return Plan(X, U)
+
+    def _shift(self, plan: Plan, XR: np.ndarray, K: np.ndarray) -> Plan:
+        # The appended stage repeats the last state and applies the terminal LQR input; the next
+        # iteration's continuity defect corrects it (that is what multiple shooting is for).
+        lim = self.problem.torque_limit_Nm
+        X, U = plan.X, plan.U
+        u_last = np.clip(self.design.trim.u - K @ (X[:, -1] - XR[:, -1]), -lim, lim)
+        return Plan(np.column_stack([X[:, 1:], X[:, -1]]), np.column_stack([U[:, 1:], u_last]))
+
+
+def build_mpc(
+    model: Model,
+    *,
+    Q: np.ndarray,
+    R: np.ndarray,
+    integral: bool = True,
+    config: MpcConfig | None = None,
+    trim: TrimPoint | None = None,
+) -> MpcController:
+    """Build an MPC controller ready to use (compiled pieces are memoized per structure).
+
+    Parameters
+    ----------
+    model : Model
+        Prediction model (its smooth-friction form, parameter values and drive limit).
+    Q, R : numpy.ndarray
+        Weights, as for :func:`workbench.control.lqr.design_lqr` (integral state last).
+    integral : bool
+        Integral action on the ball angle, as the LQR.
+    config : MpcConfig, optional
+    trim : TrimPoint, optional
+        Operating point (default: the model's static equilibrium).
+
+    Raises
+    ------
+    ValueError
+        For bad weights or settings, or no trim point.
+    """
+    cfg = MpcConfig() if config is None else config
+    warm_up()
+    design = design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=1.0 / cfg.dt_s, trim=trim)
+    problem = MpcProblem(
+        model=model, design=design, config=cfg,
+        torque_limit_Nm=cfg.torque_limit(model.drive.torque_limit_Nm),
+        tilt_indices=tuple(model.index(name) for name in model.tilt_states),
+    )
+    return MpcController(problem)

@@ -1,0 +1,216 @@
+"""The MPC's optimal-control problem as typed records every back end reads, and its prediction.
+
+Optimal-control problem (direct multiple shooting, RK4 over each step of ``dt_s``, horizon N):
+
+    min  Σ_k (x_k − x_ref,k)ᵀ Q (x_k − x_ref,k) + (u_k − u_trim)ᵀ R (u_k − u_trim)
+         + (x_N − x_ref,N)ᵀ P (x_N − x_ref,N) + ρ s
+    s.t. x_0 = x̂,  x_{k+1} = F(x_k, u_k)                       (multiple-shooting continuity)
+         |u_k| ≤ torque_limit_Nm,  |u_k − u_{k−1}| ≤ rate · dt    (optional rate limit)
+         |ψ_k| ≤ tilt_limit + s,  s ≥ 0                          (soft tilt bound, exact L∞ penalty)
+
+The state is the plant state plus, with integral action, z = ∫(θ − θ_ref) dt (predicted exactly
+like the LQR's augmented state). F is RK4 on the model's smooth-friction form (``f_smooth_p``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from workbench.control.lqr import LqrDesign
+from workbench.control.mpc.config import MpcConfig
+from workbench.models.base import Model
+from workbench.numerics.rk4 import rk4, rk4_sensitivity
+
+__all__ = ["MpcProblem", "Plan", "SolveResult", "StepData", "stage_function",
+           "stage_linearization"]
+
+
+@dataclass(frozen=True, eq=False)
+class MpcProblem:
+    """Everything a back end needs to know about one MPC controller's problem.
+
+    Attributes
+    ----------
+    model : Model
+        Prediction model (its smooth-friction form and parameter values).
+    design : LqrDesign
+        The discrete LQR at the MPC step: Q and R are the MPC's weights, its Riccati solution the
+        terminal weight P, its gain the initial guess and the fallback.
+    config : MpcConfig
+    torque_limit_Nm : float
+        The resolved bound the plan keeps [N m].
+    tilt_indices : tuple of int
+        State rows of the tilt angles that carry the soft bound.
+    """
+
+    model: Model
+    design: LqrDesign
+    config: MpcConfig
+    torque_limit_Nm: float
+    tilt_indices: tuple[int, ...]
+
+    @property
+    def N(self) -> int:
+        """Horizon in steps."""
+        return self.config.steps
+
+    @property
+    def n(self) -> int:
+        """Predicted (augmented) state size."""
+        return self.design.A.shape[0]
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return self.model.nu
+
+    @property
+    def integral(self) -> bool:
+        """Whether the state carries integral action."""
+        return self.design.integral
+
+    @property
+    def soft(self) -> bool:
+        """Whether the tilt bound has its exact-penalty slack."""
+        return self.config.tilt_constraint == "soft"
+
+    @property
+    def rate_limited(self) -> bool:
+        """Whether the torque rate is bounded."""
+        return self.config.torque_rate_limit_Nm_s is not None
+
+    @property
+    def tilt_limit_rad(self) -> float:
+        """The soft tilt bound [rad]."""
+        return math.radians(self.config.tilt_limit_deg)
+
+    @property
+    def q_diag(self) -> np.ndarray:
+        """The diagonal of Q (the back ends need a diagonal Q)."""
+        return np.diag(self.design.Q)
+
+    @property
+    def structure(self) -> tuple:
+        """What the compiled pieces depend on, by value (weights, gains and parameters are
+        inputs, not part of it)."""
+        return (self.config.dt_s, self.N, self.integral, self.design.C_int.tobytes(),
+                self.rate_limited)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A predicted trajectory: states X (n × N+1) and inputs U (nu × N) [N m]."""
+
+    X: np.ndarray
+    U: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepData:
+    """What changes from one sample to the next.
+
+    Attributes
+    ----------
+    xhat : numpy.ndarray, shape (n,)
+        Measured (augmented) state.
+    XR : numpy.ndarray, shape (n, N+1)
+        State reference over the horizon.
+    REF : numpy.ndarray, shape (n_ref, N+1)
+        Reference samples (positions, then rates) over the horizon.
+    u_prev : numpy.ndarray, shape (nu,)
+        The input applied at the previous sample [N m] (for the rate limit).
+    P : numpy.ndarray, shape (n, n)
+        Terminal weight, turned into the heading frame for 3-D models.
+    """
+
+    xhat: np.ndarray
+    XR: np.ndarray
+    REF: np.ndarray
+    u_prev: np.ndarray
+    P: np.ndarray
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """The outcome of one back-end solve: failure is data.
+
+    Attributes
+    ----------
+    success : bool
+        The answer passed its check (KKT for the QP back ends, IPOPT's status for IPOPT).
+    status : str
+        Why not, or the solver's status text.
+    iterations : int
+        SQP iterations (RTI) or IPOPT iterations.
+    plan : Plan or None
+        The new plan when successful.
+    """
+
+    success: bool
+    status: str
+    iterations: int
+    plan: Plan | None = None
+
+
+def stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:
+    """F(x, u, p, r) -> x_next: RK4 on the (augmented) smooth-friction model over one step.
+
+    r is the reference at the step start (positions, then rates, in the model's
+    ``reference_states`` order); the positions ramp linearly inside the step.
+    """
+    nx = model.nx
+    n_ref = len(model.reference_states)
+    half = n_ref // 2
+    n = nx + (C_int.shape[0] if integral else 0)
+    x = ca.SX.sym("x", n)
+    u = ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", len(model.p))
+    r = ca.SX.sym("r", n_ref)
+    C = ca.DM(C_int)
+
+    def ode(state, tau):
+        xdot = model.f_smooth_p(state[:nx], u, p)
+        if not integral:
+            return xdot
+        return ca.vertcat(xdot, C @ state[:nx] - (r[:half] + r[half:] * tau))
+
+    return ca.Function("F", [x, u, p, r], [rk4(ode, x, dt)],
+                       ["x", "u", "p", "r"], ["x_next"])
+
+
+def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:
+    """(x, u, p, r) -> (x_next, A, B): the step of :func:`stage_function` and its exact Jacobians.
+
+    The continuous Jacobian is one compiled SX function called at the four RK4 stages from an MX
+    graph (:func:`workbench.numerics.rk4.rk4_sensitivity`), so the generated code holds it once.
+    """
+    nx, nu = model.nx, model.nu
+    n_ref = len(model.reference_states)
+    half = n_ref // 2
+    n_int = C_int.shape[0] if integral else 0
+    xs = ca.SX.sym("x", nx)
+    us = ca.SX.sym("u", nu)
+    ps = ca.SX.sym("p", len(model.p))
+    fs = model.f_smooth_p(xs, us, ps)
+    jac = ca.Function("ode_jac", [xs, us, ps], [fs, ca.jacobian(fs, xs), ca.jacobian(fs, us)])
+    x = ca.MX.sym("x", nx + n_int)
+    u = ca.MX.sym("u", nu)
+    p = ca.MX.sym("p", len(model.p))
+    r = ca.MX.sym("r", n_ref)
+    C = ca.DM(C_int)
+
+    def ode_jac(state, tau):
+        f, fx, fu = jac(state[:nx], u, p)
+        if not integral:
+            return f, fx, fu
+        z_dot = C @ state[:nx] - (r[:half] + r[half:] * tau)
+        return (ca.vertcat(f, z_dot),
+                ca.blockcat([[fx, ca.DM.zeros(nx, n_int)], [C, ca.DM.zeros(n_int, n_int)]]),
+                ca.vertcat(fu, ca.DM.zeros(n_int, nu)))
+
+    x_next, A, B = rk4_sensitivity(ode_jac, x, dt)
+    return ca.Function("F_lin", [x, u, p, r], [x_next, A, B], ["x", "u", "p", "r"], ["x_next", "A", "B"])
