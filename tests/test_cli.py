@@ -124,3 +124,22 @@ def test_lqr_explicit_weights_and_discrete(capsys):
 def test_lqr_bad_input(capsys, argv, needle):
     code, out, err = run(capsys, "lqr", "planar", *argv)
     assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_lqr_spatial_prints_the_mimo_gain_and_poles(capsys):
+    code, out, _ = run(capsys, "lqr", "spatial", "--integral", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["model"] == "spatial" and len(data["input_names"]) == 3
+    assert len(data["K"]) == 3 and len(data["K"][0]) == 13  # 10 states + 3 integrals
+    assert len(data["closed_loop_poles"]) == 13 and all(re < 0 for re, _ in data["closed_loop_poles"])
+    assert data["riccati_residual"] < 1e-9
+    # The same design a study's `kind: lqr` controller gets on the 3-D model.
+    from workbench.study.build import build_model, design_controller
+    from workbench.study.schema import LqrSpec, ModelSpec
+
+    model = build_model(ModelSpec(kind="spatial"))
+    expected = design_controller(LqrSpec(kind="lqr", integral=True), model).design.K
+    import numpy as np
+
+    np.testing.assert_allclose(np.array(data["K"]), expected, rtol=1e-12, atol=1e-9)

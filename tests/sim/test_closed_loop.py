@@ -236,3 +236,15 @@ def test_initial_tilt_is_the_same_physical_start_in_both_coordinates():
     np.testing.assert_allclose(r.state("psi"), a.state("psi"), atol=1e-10)
     np.testing.assert_allclose(r.state("phi") + r.state("psi"), a.state("theta"), atol=1e-10)
     assert a.state("theta")[0] == 0.0
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_the_loop_saturates_at_the_models_drive(model, controller, compiled):
+    from workbench.params import Drive
+
+    weak = model.with_values(drive=Drive(torque_limit_Nm=12.0))
+    run = controller if compiled else PythonOnly(controller)
+    traj = simulate(weak, run, InitialTilt(pitch_deg=8.0, duration_s=2.0))
+    assert traj.torque_limit_Nm == 12.0
+    assert np.max(np.abs(traj.u)) == pytest.approx(12.0)  # reached, and never beyond
+    assert np.max(np.abs(traj.u_cmd)) > 12.0

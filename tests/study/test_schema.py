@@ -83,3 +83,40 @@ def test_schema_command_prints_json_schema(capsys):
     assert schema["title"] == "StudyConfig"
     assert "controllers" in schema["properties"]
     assert schema["additionalProperties"] is False
+
+
+def test_settings_defaults_and_bounds_come_from_their_dataclasses():
+    import dataclasses
+
+    from workbench.control.mpc import MpcConfig
+    from workbench.control.requirements import Requirements
+    from workbench.sim.closed_loop import SimOptions
+    from workbench.study.schema import NmpcSpec, RequirementsSpec, SimSpec
+
+    for spec, cls, skip in ((NmpcSpec(kind="nmpc"), MpcConfig, ()),
+                            (SimSpec(), SimOptions, ("batch_threads",)),
+                            (RequirementsSpec(), Requirements, ())):
+        for field in dataclasses.fields(cls):
+            if field.name not in skip:
+                assert getattr(spec, field.name) == field.default, (cls.__name__, field.name)
+    assert NmpcSpec(kind="nmpc").mpc_config() == MpcConfig()
+    assert SimSpec().build() == SimOptions()
+    # The bounds declared on the dataclass are the schema's: the same value fails in both.
+    for bad in ({"tilt_limit_deg": 95.0}, {"sqp_iterations": 0}, {"dt_s": -0.01}):
+        with pytest.raises(ValueError):
+            MpcConfig(**bad)
+        with pytest.raises(ValueError):
+            NmpcSpec(kind="nmpc", **bad)
+    with pytest.raises(ValueError, match="fall_pitch_deg"):
+        SimSpec(fall_pitch_deg=200.0)
+
+
+def test_weights_are_checked_against_the_models_own_sizes():
+    from workbench.study.loader import StudyError, validate_study_dict
+
+    ok = {"name": "w", "model": {"kind": "spatial"},
+          "controllers": {"m": {"kind": "nmpc", "q_diag": [1.0] * 13, "r_diag": [1.0] * 3}}}
+    validate_study_dict(ok)
+    ok["controllers"]["m"]["q_diag"] = [1.0] * 10
+    with pytest.raises(StudyError, match="q_diag: needs 13 entries"):
+        validate_study_dict(ok)

@@ -14,8 +14,8 @@ from workbench.params import BallbotParams, Drive, param_names
 
 _TRIM_CONTINUATION_STEPS = 10
 
-__all__ = ["FrictionForms", "Model", "ModelLayout", "TrimPoint", "assemble_model", "bind_params",
-           "heading_transform", "model_param_names", "param_vector"]
+__all__ = ["Derivation", "FrictionForms", "Model", "ModelLayout", "TrimPoint", "assemble_model",
+           "bind_params", "heading_transform", "model_param_names", "model_symbols", "param_vector"]
 
 
 def model_param_names() -> tuple[str, ...]:
@@ -120,6 +120,11 @@ class FrictionForms:
     rolling_friction_torque_p: ca.Function
 
 
+def _from_layout(name: str, doc: str) -> property:
+    """A read-only view of one of the model layout's names."""
+    return property(lambda self: getattr(self.layout, name), doc=doc)
+
+
 @dataclass(frozen=True, eq=False)
 class Model:
     """A ballbot model: named states and inputs plus compiled CasADi Functions.
@@ -199,35 +204,13 @@ class Model:
     trim_map_p: ca.Function
     trim_solver: ca.Function
 
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        """State order."""
-        return self.layout.state_names
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """Input order."""
-        return self.layout.input_names
-
-    @property
-    def disturbance_names(self) -> tuple[str, ...]:
-        """Disturbance order of ``f_w_p``."""
-        return self.layout.disturbance_names
-
-    @property
-    def reference_states(self) -> tuple[str, ...]:
-        """States a reference moves (positions, then rates)."""
-        return self.layout.reference_states
-
-    @property
-    def tilt_states(self) -> tuple[str, ...]:
-        """Body tilt angles."""
-        return self.layout.tilt_states
-
-    @property
-    def integral_names(self) -> tuple[str, ...]:
-        """Integral states of integral action."""
-        return self.layout.integral_names
+    state_names = _from_layout("state_names", "State order.")
+    input_names = _from_layout("input_names", "Input order.")
+    disturbance_names = _from_layout("disturbance_names", "Disturbance order of ``f_w_p``.")
+    reference_states = _from_layout("reference_states",
+                                    "States a reference moves (positions, then rates).")
+    tilt_states = _from_layout("tilt_states", "Body tilt angles.")
+    integral_names = _from_layout("integral_names", "Integral states of integral action.")
 
     @property
     def f_smooth_p(self) -> ca.Function:
@@ -250,15 +233,8 @@ class Model:
         fn = forms.rolling_friction_torque_p if rolling else forms.friction_torque_p
         return float(fn(np.asarray(x, float), np.asarray(u, float), self.p))
 
-    @property
-    def nx(self) -> int:
-        """Number of states."""
-        return len(self.state_names)
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return len(self.input_names)
+    nx = _from_layout("nx", "Number of states.")
+    nu = _from_layout("nu", "Number of inputs.")
 
     def index(self, state_name: str) -> int:
         """Position of a state by name.
@@ -449,44 +425,62 @@ def bind_params(f_p: ca.Function, p: np.ndarray) -> ca.Function:
     return ca.Function("f", [x, u], [f_p(x, u, ca.DM(p))], ["x", "u"], ["xdot"])
 
 
-def assemble_model(
-    *,
-    name: str,
-    layout: ModelLayout,
-    system: MechanicalSystem,
-    x: ca.SX,
-    u: ca.SX,
-    p: ca.SX,
-    f_p: ca.Function,
-    f_w_p: ca.Function,
-    friction: FrictionModel,
-    friction_forms: FrictionForms | None,
-    drive_rates: ca.SX,
-    integral_outputs: np.ndarray,
-    heading: tuple | None,
-    trim_unknowns: ca.SX,
-    trim_speed: ca.SX,
-    trim_state: ca.SX,
-    trim_input: ca.SX,
-    params: BallbotParams,
-    slope_rad: float,
-    drive: Drive | None,
-) -> Model:
-    """The Model record from a derived mechanical system and its dynamics Functions.
+@dataclass(frozen=True, eq=False)
+class Derivation:
+    """What a model builder derives symbolically, before the shared assembly.
 
-    What every model shares is built here: the Jacobians (of the rolling form), energies, mass
-    matrix, drive rates and the trim root finder, whose unknowns ``trim_unknowns`` give the state
-    ``trim_state`` and input ``trim_input`` of a candidate trim rolling at ``trim_speed``.
-
-    Parameters
+    Attributes
     ----------
+    system : MechanicalSystem
+    x, u, p : casadi.SX
+        State, input and parameter symbols.
     f_p, f_w_p : casadi.Function
         The simulation dynamics ``(x, u, p)`` and ``(x, u, w, p)``.
-    friction_forms : FrictionForms or None
-        None for a model without friction terms (``f_p`` is then its rolling and smooth form).
     drive_rates : casadi.SX
         The rate each input works through, an expression of (x, p) [rad/s].
+    friction : FrictionModel
+    friction_forms : FrictionForms or None
+        None for a model without friction terms (``f_p`` is then its rolling and smooth form).
+    trim : tuple of casadi.SX
+        ``(unknowns z, rolling speed, state(z, speed), input(z))`` of a candidate trim.
     """
+
+    system: MechanicalSystem
+    x: ca.SX
+    u: ca.SX
+    p: ca.SX
+    f_p: ca.Function
+    f_w_p: ca.Function
+    drive_rates: ca.SX
+    friction: FrictionModel
+    friction_forms: FrictionForms | None
+    trim: tuple
+
+
+def model_symbols(layout: ModelLayout):
+    """The symbols a model is derived in: ``(p, P, q, qd, u, w)``.
+
+    p is the parameter vector (:func:`model_param_names` order) and P the same by name; q and qd
+    the generalized coordinates and rates; u the inputs; w the disturbance forces.
+    """
+    names = model_param_names()
+    p = ca.SX.sym("p", len(names))
+    nq = layout.nx // 2
+    return (p, {name: p[i] for i, name in enumerate(names)}, ca.SX.sym("q", nq),
+            ca.SX.sym("qd", nq), ca.SX.sym("u", layout.nu), ca.SX.sym("w", len(layout.disturbance_names)))
+
+
+def assemble_model(name: str, layout: ModelLayout, derived: Derivation, *,
+                   integral_outputs: np.ndarray, heading: tuple | None, params: BallbotParams,
+                   slope_rad: float, drive: Drive | None) -> Model:
+    """The Model record of a derivation: what every model shares is built here.
+
+    The Jacobians (of the rolling form), energies, mass matrix, drive rates and the trim root
+    finder (its unknowns z give the state and input of a candidate trim at a rolling speed).
+    """
+    system, x, u, p = derived.system, derived.x, derived.u, derived.p
+    f_p, friction_forms = derived.f_p, derived.friction_forms
+    trim_unknowns, trim_speed, trim_state, trim_input = derived.trim
     rolling = f_p if friction_forms is None else friction_forms.f_rolling_p
     xdot_rolling = rolling(x, u, p)
     jacobian_p = ca.Function(
@@ -496,7 +490,7 @@ def assemble_model(
     energy_p = ca.Function("energy_p", [x, p], [system.kinetic, system.potential], ["x", "p"],
                            ["T", "U"])
     mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
-    drive_rate_p = ca.Function("drive_rate_p", [x, p], [drive_rates], ["x", "p"], ["rates"])
+    drive_rate_p = ca.Function("drive_rate_p", [x, p], [derived.drive_rates], ["x", "p"], ["rates"])
     trim_map_p = ca.Function("trim_map_p", [trim_unknowns, trim_speed, p], [trim_state, trim_input],
                              ["z", "w", "p"], ["x", "u"])
     nq = layout.nx // 2
@@ -516,12 +510,12 @@ def assemble_model(
         params=params,
         slope_rad=float(slope_rad),
         drive=Drive() if drive is None else drive,
-        friction=friction,
+        friction=derived.friction,
         friction_forms=friction_forms,
         p=p_value,
         f=bind_params(f_p, p_value),
         f_p=f_p,
-        f_w_p=f_w_p,
+        f_w_p=derived.f_w_p,
         jacobian_p=jacobian_p,
         energy_p=energy_p,
         mass_matrix_p=mass_matrix_p,

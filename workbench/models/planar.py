@@ -27,7 +27,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from workbench.models.base import FrictionForms, Model, ModelLayout, assemble_model, model_param_names
+from workbench.models.base import (Derivation, FrictionForms, Model, ModelLayout, assemble_model,
+                                   model_symbols)
 from workbench.models.friction import (
     FrictionModel,
     dynamic_friction_torque,
@@ -126,13 +127,7 @@ def planar_model(
         raise ValueError(f"slope: must be finite, got {slope!r}")
     friction_model = resolve_friction(friction, params)
 
-    names = model_param_names()
-    p = ca.SX.sym("p", len(names))
-    P = {name: p[i] for i, name in enumerate(names)}
-    q = ca.SX.sym("q", 2)
-    qd = ca.SX.sym("qd", 2)
-    u = ca.SX.sym("u", 1)
-    w = ca.SX.sym("w", 1)  # horizontal push on the body's centre of mass [N]
+    p, P, q, qd, u, w = model_symbols(layout)  # w: horizontal push on the body's CoM [N]
 
     psi = q[1]
     theta = q[0] if coordinates == "absolute" else q[0] + q[1]
@@ -235,27 +230,11 @@ def planar_model(
     else:
         x_trim = ca.vertcat(-z[0], z[0], omega_trim, 0)
     direction_value = np.array(ca.DM(ca.evalf(direction))).ravel()
+    derived = Derivation(system, x, u, p, f_p, f_w_p, relative_rate, friction_model, forms,
+                         trim=(z, omega_trim, x_trim, z[1]))
     return assemble_model(
-        name="planar",
-        layout=layout,
-        system=system,
-        x=x,
-        u=u,
-        p=p,
-        f_p=f_p,
-        f_w_p=f_w_p,
-        friction=friction_model,
-        friction_forms=forms,
-        drive_rates=relative_rate,
-        integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :],
-        heading=None,
-        trim_unknowns=z,
-        trim_speed=omega_trim,
-        trim_state=x_trim,
-        trim_input=z[1],
-        params=params,
-        slope_rad=float(slope),
-        drive=drive,
+        "planar", layout, derived, heading=None, params=params, slope_rad=float(slope),
+        integral_outputs=np.concatenate([direction_value, np.zeros(2)])[None, :], drive=drive,
     )
 
 

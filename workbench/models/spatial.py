@@ -27,7 +27,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from workbench.models.base import Model, ModelLayout, assemble_model, model_param_names
+from workbench.models.base import Derivation, Model, ModelLayout, assemble_model, model_symbols
 from workbench.models.friction import FrictionModel
 from workbench.models.lagrange import euler_lagrange, power_force
 from workbench.params import BallbotParams, Drive
@@ -136,13 +136,7 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
                              "(must be 0)")
     if not np.isfinite(slope):
         raise ValueError(f"slope: must be finite, got {slope!r}")
-    names = model_param_names()
-    p = ca.SX.sym("p", len(names))
-    P = {name: p[i] for i, name in enumerate(names)}
-    q = ca.SX.sym("q", 5)
-    qd = ca.SX.sym("qd", 5)
-    u = ca.SX.sym("u", 3)
-    w = ca.SX.sym("w", 2)
+    p, P, q, qd, u, w = model_symbols(SPATIAL_LAYOUT)
     th_x, th_y, ps_x, ps_y, ps_z = (q[i] for i in range(5))
     Rs, L, g, gamma, rw = P["ball_radius"], P["com_height"], P["gravity"], P["slope"], P["wheel_radius"]
 
@@ -195,25 +189,9 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
     # Trim unknowns z = (psi_x, psi_y, tau_1, tau_2, tau_3) rolling along x at rate w_roll.
     z = ca.SX.sym("z", 5)
     w_roll = ca.SX.sym("w_roll")
-    return assemble_model(
-        name="spatial",
-        layout=SPATIAL_LAYOUT,
-        system=system,
-        x=x,
-        u=u,
-        p=p,
-        f_p=f_p,
-        f_w_p=f_w_p,
-        friction=FrictionModel("none"),
-        friction_forms=None,
-        drive_rates=ca.vertcat(*spins),
-        integral_outputs=np.eye(10)[[0, 1, 4]],
-        heading=("psi_z", (("theta_x", "theta_y"), ("theta_x_dot", "theta_y_dot"))),
-        trim_unknowns=z,
-        trim_speed=w_roll,
-        trim_state=ca.vertcat(0, 0, z[0], z[1], 0, 0, w_roll, 0, 0, 0),
-        trim_input=z[2:],
-        params=params,
-        slope_rad=float(slope),
-        drive=drive,
-    )
+    trim_state = ca.vertcat(0, 0, z[0], z[1], 0, 0, w_roll, 0, 0, 0)
+    derived = Derivation(system, x, u, p, f_p, f_w_p, ca.vertcat(*spins), FrictionModel("none"),
+                         None, trim=(z, w_roll, trim_state, z[2:]))
+    heading = ("psi_z", (("theta_x", "theta_y"), ("theta_x_dot", "theta_y_dot")))
+    return assemble_model("spatial", SPATIAL_LAYOUT, derived, integral_outputs=np.eye(10)[[0, 1, 4]],
+                          heading=heading, params=params, slope_rad=float(slope), drive=drive)

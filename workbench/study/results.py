@@ -83,10 +83,8 @@ def _git(*args: str) -> str | None:
 
 def code_fingerprint() -> str:
     """SHA-256 over the workbench package's source files: results of other code are not resumed."""
-    import workbench
-
     digest = hashlib.sha256()
-    root = Path(workbench.__file__).parent
+    root = Path(__file__).resolve().parents[1]  # the workbench package
     for path in sorted(root.rglob("*.py")):
         digest.update(str(path.relative_to(root)).encode())
         digest.update(path.read_bytes())
