@@ -7,6 +7,23 @@ and generalized forces, never from hand-typed accelerations. With p = ∂T/∂q�
 
 become M(q) q̈ = Q − (∂p/∂q) q̇ + ∂T/∂q − ∂U/∂q, with M = ∂²T/∂q̇² (exact for any T that does not
 depend explicitly on time).
+
+Constrained rates. Some bodies turn through angles that are not coordinates of the model but are
+tied to them by a velocity constraint r = H(q) q̇: an omniwheel's spin φ̇_i rolls on the ball. If
+the constraint is integrable (H = ∂φ/∂q for some φ(q), as the planar model's wheel), φ is a
+function of q and substituting r into T is exact. If it is not (the 3-D omniwheels: rolling the
+ball along θx at two headings spins a wheel by different amounts), substituting r into T and
+applying Euler–Lagrange to q drops a term. Lagrange–d'Alembert with the angles φ as extra
+coordinates and the constraint φ̇ = H q̇ (virtual displacements δφ = H δq) gives, after
+eliminating φ̈ and the constraint forces,
+
+    E_q[T(q, q̇, Hq̇)] = Q + Σ_i p_i (D_i − D_iᵀ) q̇,   p_i = ∂T/∂r_i,   (D_i)_jk = ∂H_ij/∂q_k
+
+with E_q the Euler–Lagrange operator of the substituted energy: the naive equations plus a term
+that is quadratic in the rates and does no work (D_i − D_iᵀ is skew), so energy conservation,
+the linearization at rest and motions along one axis cannot reveal its absence. It vanishes
+exactly when every H_i is a gradient (D_i symmetric). :func:`euler_lagrange` adds it for the
+rates it is given as ``constrained_rates``.
 """
 
 from __future__ import annotations
@@ -60,6 +77,7 @@ def euler_lagrange(
     kinetic: ca.SX,
     potential: ca.SX,
     generalized_force: ca.SX,
+    constrained_rates: tuple[ca.SX, ca.SX] | None = None,
 ) -> MechanicalSystem:
     """Derive ``M(q) q̈ = bias(q, q̇)`` from the energies.
 
@@ -68,16 +86,31 @@ def euler_lagrange(
     q, qd : casadi.SX
         Column vectors of generalized coordinates [rad or m] and their rates.
     kinetic : casadi.SX
-        Scalar kinetic energy T(q, q̇) [J].
+        Scalar kinetic energy T(q, q̇) [J]; with ``constrained_rates``, T(q, q̇, r).
     potential : casadi.SX
         Scalar potential energy U(q) [J].
     generalized_force : casadi.SX
         Non-conservative generalized forces Q, same length as q [N m or N].
+    constrained_rates : (r, rates), optional
+        Symbols r appearing in ``kinetic`` for rates that are not derivatives of coordinates, and
+        their values ``rates`` = H(q) q̇ (linear in q̇). They are substituted and the
+        Lagrange–d'Alembert term of the module docstring is added, so the constraint need not
+        be integrable.
 
     Returns
     -------
     MechanicalSystem
+        ``kinetic`` there is T with the constrained rates substituted.
     """
+    correction = ca.SX.zeros(q.shape[0], 1)
+    if constrained_rates is not None:
+        r, rates = constrained_rates
+        impulses = ca.substitute(ca.gradient(kinetic, r), r, rates)  # p_i = ∂T/∂r_i
+        kinetic = ca.substitute(kinetic, r, rates)
+        for i in range(r.shape[0]):
+            h = ca.gradient(rates[i], qd)  # row i of H, a function of q
+            D = ca.jacobian(h, q)
+            correction += impulses[i] * ((D - D.T) @ qd)
     momentum = ca.gradient(kinetic, qd)
     mass_matrix = ca.jacobian(momentum, qd)
     momentum_rate_from_q = ca.jtimes(momentum, q, qd)
@@ -86,6 +119,7 @@ def euler_lagrange(
         - momentum_rate_from_q
         + ca.gradient(kinetic, q)
         - ca.gradient(potential, q)
+        + correction
     )
     return MechanicalSystem(q, qd, mass_matrix, bias, kinetic, potential)
 

@@ -17,6 +17,10 @@ rotation with inertia diag(J_roll, J_pitch, J_yaw) about it), each wheel's point
 (R_s + r_w) c_i, and each wheel's spin J_w (φ̇_i + a_i·ω_body)². The inputs are the three motor
 torques τ_i (on wheel i, reaction on the body), entering through their power τ_i φ̇_i.
 
+The wheel spins are not functions of q: the constraint φ̇ = H(q) q̇ is not integrable in 3-D, so
+they enter :func:`~workbench.models.lagrange.euler_lagrange` as constrained rates (the
+Lagrange–d'Alembert term; substituting them into T alone is wrong whenever J_w > 0).
+
 Friction and ball–body damping are not modelled in 3-D yet (the parameters must be zero).
 """
 
@@ -168,18 +172,20 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
                + translational(P["body_mass"], body) + 0.5 * ca.bilin(inertia, omega_body, omega_body))
     potential = g * (P["ball_mass"] * ball[2] + P["body_mass"] * body[2])
     forces, spins = [], []
+    spin_symbols = ca.SX.sym("wheel_spin", 3)  # φ̇_i, wheel relative to body [rad/s]
     for i in range(3):
         c = ca.vertcat(*contacts[i])
         a = ca.vertcat(*axles[i])
-        spin = -(Rs / rw) * ca.dot(a, omega_rel)  # wheel relative to body [rad/s]
+        spin = -(Rs / rw) * ca.dot(a, omega_rel)  # no slip along the drive direction
         wheel_centre = ball + R @ ((Rs + rw) * c)
         kinetic += translational(P["wheel_mass"], wheel_centre)
-        kinetic += 0.5 * P["wheel_inertia"] * (spin + ca.dot(a, omega_body)) ** 2
+        kinetic += 0.5 * P["wheel_inertia"] * (spin_symbols[i] + ca.dot(a, omega_body)) ** 2
         potential += g * P["wheel_mass"] * wheel_centre[2]
         forces.append((u[i], spin))
         spins.append(spin)
     force = power_force(qd, forces) + w[0] * ca.jacobian(body[0], q).T + w[1] * ca.jacobian(body[1], q).T
-    system = euler_lagrange(q, qd, kinetic, potential, force)
+    system = euler_lagrange(q, qd, kinetic, potential, force,
+                            constrained_rates=(spin_symbols, ca.vertcat(*spins)))
     x = ca.vertcat(q, qd)
     qdd = system.accelerations()
     xdot = ca.vertcat(qd, qdd)
