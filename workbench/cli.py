@@ -246,7 +246,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from workbench.report.compare import comparison_pairs, verdict
+    from workbench.report.compare import comparison_pairs, physical_statements, verdict
     from workbench.report.results_data import load_results
 
     config = _load(args.study)
@@ -260,6 +260,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if code:
         return code
     res = load_results(Path(args.out) / config.name)
+    for statement in physical_statements(res):
+        print(f"\n{statement.text.replace('**', '')}")
     for lqr, mpc in comparison_pairs(res):
         print(f"\n{lqr} vs {mpc}:")
         for statement in verdict(res, lqr, mpc):

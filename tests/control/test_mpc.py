@@ -72,7 +72,10 @@ def test_more_sqp_iterations_do_not_change_the_converged_answer(model, weights):
     scenario = InitialTilt(pitch_deg=10, duration_s=1)
     one = simulate(model, build_mpc(model, Q=Q, R=R), scenario)
     three = simulate(model, build_mpc(model, Q=Q, R=R, config=MpcConfig(sqp_iterations=3)), scenario)
-    assert all(i.iterations == 3 for i in three.step_info)
+    # The cold start iterates to convergence (a multiple of the per-sample count), then 3 a sample.
+    assert three.step_info[0].iterations % 3 == 0 and three.step_info[0].iterations > 3
+    assert all(i.iterations == 3 for i in three.step_info[1:])
+    assert one.step_info[0].iterations > 1 and all(i.iterations == 1 for i in one.step_info[1:])
     np.testing.assert_allclose(one.u, three.u, atol=0.05)
 
 
@@ -122,7 +125,7 @@ def test_infeasible_problem_is_reported_and_falls_back(model, weights):
     Q, R = weights
     for backend in ("rti", "rti_sparse", "ipopt"):
         mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend=backend, tilt_constraint="hard",
-                                                         tilt_limit_deg=5.0))
+                                                         tilt_limit_deg=5.0, horizon_s=1.0))
         traj = simulate(model, mpc, InitialTilt(pitch_deg=8, duration_s=2))
         m = metrics(traj)
         assert m.failed_steps > 0 and m.fallback_steps == m.failed_steps
@@ -162,15 +165,19 @@ def test_long_horizon_condensing_breaks_down_where_the_sparse_qp_does_not(model,
 def test_shifted_plan_fallback_after_a_failed_solve(model, weights, monkeypatch):
     Q, R = weights
     mpc = build_mpc(model, Q=Q, R=R)
-    original = mpc._backend.solve
-    calls = {"n": 0}
+    original_solve, original_step = mpc._backend.solve, mpc.step
+    sample = {"k": -1}
+
+    def counting_step(*args):
+        sample["k"] += 1
+        return original_step(*args)
 
     def flaky(*args):
-        calls["n"] += 1
-        if 20 <= calls["n"] < 23:
+        if 19 <= sample["k"] < 22:
             return SolveResult(False, "injected failure", 0)
-        return original(*args)
+        return original_solve(*args)
 
+    monkeypatch.setattr(mpc, "step", counting_step)
     monkeypatch.setattr(mpc._backend, "solve", flaky)
     traj = simulate(model, mpc, InitialTilt(pitch_deg=5, duration_s=2))
     fallbacks = [i.fallback for i in traj.step_info]

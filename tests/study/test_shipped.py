@@ -15,31 +15,47 @@ def test_there_are_shipped_studies():
     assert {"mass", "com_height", "slope", "design_trade"} <= names
 
 
+@pytest.fixture(scope="module")
+def shipped_runs(tmp_path_factory):
+    """Each shipped study run once (the slow ones are checked by several tests)."""
+    runs = {}
+
+    def run(path):
+        if path.stem not in runs:
+            out = tmp_path_factory.mktemp(path.stem)
+            assert main(["validate", str(path)]) == 0
+            assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+            runs[path.stem] = next(out.iterdir())
+        return runs[path.stem]
+
+    return run
+
+
 @pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
-def test_shipped_study_validates_and_runs(path, tmp_path, capsys):
-    assert main(["validate", str(path)]) == 0
-    assert main(["run", str(path), "--out", str(tmp_path), "--quiet"]) == 0
-    folder = next(tmp_path.iterdir())
+def test_shipped_study_validates_and_runs(path, shipped_runs):
+    folder = shipped_runs(path)
     table = pd.read_csv(folder / "cases.csv")
     assert len(table) > 0 and (table["error"].isna()).all()
     assert (folder / "report.md").exists()
 
 
-def test_lqr_vs_mpc_finds_each_controllers_largest_recoverable_tilt(tmp_path, capsys):
+def test_lqr_vs_mpc_finds_each_controllers_largest_recoverable_tilt(shipped_runs):
     import json
 
-    path = next(p for p in STUDIES if p.stem == "lqr_vs_mpc")
-    assert main(["limits", str(path), "--out", str(tmp_path), "--quiet"]) == 0
-    limits = {d["controller"]: d for d in json.loads((tmp_path / "lqr_vs_mpc" / "limits.json").read_text())}
-    assert limits["lqr"]["status"] == limits["mpc"]["status"] == "found"
-    # Planning with the 30 N m limit buys several degrees of recoverable tilt over clipping.
-    assert limits["mpc"]["value"] > limits["lqr"]["value"] + 3.0
+    folder = shipped_runs(next(p for p in STUDIES if p.stem == "lqr_vs_mpc"))
+    limits = {d["controller"]: d for d in json.loads((folder / "limits.json").read_text())}
+    assert all(lim["status"] == "found" for lim in limits.values())
+    # Planning with the 30 N m limit buys several degrees of recoverable tilt over clipping, more
+    # with a longer horizon, and nothing beats the physical limit.
+    lqr, mpc_1s, mpc_2s, physical = (limits[n]["value"] for n in ("lqr", "mpc_1s", "mpc_2s", "physical"))
+    assert lqr + 3.0 < mpc_1s <= mpc_2s + 0.1 and mpc_2s < physical
+    assert limits["physical"]["horizon_check"]["unchanged"]
+    assert physical - mpc_2s <= 1.5
 
 
-def test_planar_vs_3d_quantifies_the_planar_error(tmp_path, capsys):
-    path = next(p for p in STUDIES if p.stem == "planar_vs_3d")
-    assert main(["run", str(path), "--out", str(tmp_path), "--quiet"]) == 0
-    table = pd.read_csv(tmp_path / "planar_vs_3d" / "cases.csv")
+def test_planar_vs_3d_quantifies_the_planar_error(shipped_runs):
+    folder = shipped_runs(next(p for p in STUDIES if p.stem == "planar_vs_3d"))
+    table = pd.read_csv(folder / "cases.csv")
     err = table.pivot(index="scenarios.turn.rate_rad_s", columns="scenarios.turn.yaw_rate_deg_s",
                       values="planar_tilt_error_deg")
     # Straight runs: the per-plane design on the 3-D robot is exactly the planar prediction.

@@ -15,8 +15,9 @@ import pandas as pd
 from workbench.report.document import Block, Bullets, Heading, Paragraph, Table
 from workbench.report.figures import label_for, solve_time_plot
 from workbench.report.results_data import StudyResults, truthy
+from workbench.study.limits import PHYSICAL
 
-__all__ = ["Statement", "comparison_pairs", "verdict", "comparison_section"]
+__all__ = ["Statement", "comparison_pairs", "verdict", "comparison_section", "physical_statements"]
 
 _LQR_KINDS = ("lqr", "lqr_tuned", "lqr_per_plane")
 _METRICS = ("fell", "max_pitch_deg", "peak_torque_Nm", "saturated_fraction", "settling_time_s",
@@ -120,6 +121,37 @@ def verdict(res: StudyResults, lqr: str, mpc: str) -> list[Statement]:
     return out
 
 
+def physical_statements(res: StudyResults) -> list[Statement]:
+    """Every controller's limit as a fraction of the physical one on the same parameter.
+
+    The physical limit (criterion ``recoverable``) is the best any controller can do with this
+    drive; a controller's ``upright`` limit on the same parameter is how much of it it uses.
+    """
+    out: list[Statement] = []
+    for physical in res.limits:
+        if physical.get("controller") != PHYSICAL or physical.get("value") is None:
+            continue
+        parameter, v_phys = physical["parameter"], float(physical["value"])
+        parts, numbers = [], {"physical_limit": v_phys}
+        for lim in res.limits:
+            if (lim.get("controller") == PHYSICAL or lim["parameter"] != parameter
+                    or lim["criterion"] != "upright" or lim.get("value") is None):
+                continue
+            value = float(lim["value"])
+            parts.append(f"**{lim['controller']} {100 * value / v_phys:.1f} %** ({value:.4g})")
+            numbers[f"{lim['controller']}_fraction"] = value / v_phys
+        if parts:
+            check = physical.get("horizon_check", {})
+            horizon = (f"; the same with a {check['checked_with_s']:g}-s horizon"
+                       if check.get("unchanged") else "")
+            out.append(Statement(
+                f"Physical limit of {label_for(parameter)}: **{v_phys:.4g}** — the largest from "
+                f"which any torque sequence within ±{res.torque_limit_Nm:g} N·m returns the robot to "
+                f"balance (recovery OCP{horizon}). Share of it each controller recovers from: "
+                + ", ".join(parts) + ".", numbers, "limits.json"))
+    return out
+
+
 def comparison_section(res: StudyResults) -> list[Block]:
     """The LQR-vs-MPC section (empty when the study lacks either kind)."""
     pairs = comparison_pairs(res)
@@ -130,6 +162,9 @@ def comparison_section(res: StudyResults) -> list[Block]:
                            Paragraph("Same cases, same plant, same scenarios. Per scenario the worst "
                                      "value over the design points is shown; overlays of the responses "
                                      "are in *Time responses*.")]
+    physical = physical_statements(res)
+    if physical:
+        blocks += [Heading("Against the physical limit", 3), Bullets(tuple(s.text for s in physical))]
     for lqr, mpc in pairs:
         statements = verdict(res, lqr, mpc)
         if statements:

@@ -51,6 +51,9 @@ class Case(Strict):
     design_model : ModelSpec or None
         For a gain fixed at the nominal design (``design_at: nominal``): the study's own model,
         at which the gain is designed; None: designed at ``model``.
+    physical_recovery : bool
+        Also judge whether the robot could return to balance from the scenario's initial state
+        with any torque sequence (``analysis.recoverable``).
     """
 
     case_id: str
@@ -63,11 +66,13 @@ class Case(Strict):
     scenario: ScenarioSpec | None  # type: ignore[valid-type]
     sim: SimSpec  # type: ignore[valid-type]
     design_model: ModelSpec | None = None
+    physical_recovery: bool = False
 
     @staticmethod
     def hash_payload_of(model: ModelSpec, name: str, controller, scenario, sim,
-                        design_model: ModelSpec | None) -> dict:
-        """What the case id is the hash of: every spec that determines the result, as JSON."""
+                        design_model: ModelSpec | None, physical_recovery: bool = False) -> dict:
+        """What the case id is the hash of: every spec that determines the result, as JSON
+        (optional parts only when present, so that ids of cases without them never change)."""
         payload = {
             "model": model.model_dump(mode="json"),
             "controller": {"name": name, **controller.model_dump(mode="json")},
@@ -76,12 +81,15 @@ class Case(Strict):
         }
         if design_model is not None:
             payload["design_model"] = design_model.model_dump(mode="json")
+        if physical_recovery:
+            payload["physical_recovery"] = True
         return payload
 
     def hash_payload(self) -> dict:
         """This case's :meth:`hash_payload_of`."""
         return self.hash_payload_of(self.model, self.controller_name, self.controller,
-                                    self.scenario, self.sim, self.design_model)
+                                    self.scenario, self.sim, self.design_model,
+                                    self.physical_recovery)
 
     def to_wire(self) -> str:
         """The case as JSON, for another process (the process pool, Dask)."""
@@ -104,13 +112,14 @@ def expand(config: StudyConfig) -> list[Case]:
             design_model = config.model if nominal else None  # gain fixed at the study's model
             for s in scenario_indices:
                 scenario = None if s is None else at_point.scenarios[s]
+                recovery = config.analysis.recoverable and scenario is not None
                 payload = Case.hash_payload_of(at_point.model, name, spec, scenario,
-                                               at_point.execution.sim, design_model)
+                                               at_point.execution.sim, design_model, recovery)
                 cases.append(Case(
                     case_id=case_id(payload), index=len(cases), point=dict(point),
                     controller_name=name, scenario_index=s, model=at_point.model,
                     controller=spec, scenario=scenario, sim=at_point.execution.sim,
-                    design_model=design_model,
+                    design_model=design_model, physical_recovery=recovery,
                 ))
     return cases
 

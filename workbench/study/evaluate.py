@@ -20,6 +20,7 @@ from workbench.sim.closed_loop import Trajectory, simulate_batch
 from workbench.sim.metrics import METRIC_NAMES, Metrics, metrics
 from workbench.study.build import build_model, design_controller, sim_options
 from workbench.study.cases import Case
+from workbench.study.physical import scenario_recovery
 
 __all__ = ["CaseRow", "ChunkResult", "PlanarComparison", "StoredTrajectory", "run_chunk",
            "run_wire_chunk"]
@@ -66,6 +67,10 @@ class CaseRow:
         Only for 3-D studies with ``compare_planar``.
     metrics : Metrics or None
         None without a run (no scenario, or a failure).
+    physical_recovery_scale : float or None
+        Only with ``analysis.recoverable``: s*, the largest multiple of the scenario's initial
+        offset from balance that any torque sequence within the drive's limits recovers from
+        (≥ 1: recoverable; NaN when it could not be computed).
     """
 
     case_id: str
@@ -80,6 +85,7 @@ class CaseRow:
     gain: str = ""
     planar: PlanarComparison | None = None
     metrics: Metrics | None = None
+    physical_recovery_scale: float | None = None
 
     def table_row(self) -> dict:
         """The row as ``cases.csv`` columns, in their fixed order."""
@@ -95,6 +101,10 @@ class CaseRow:
             row.update({name: (math.nan if name != "fell" else None) for name in METRIC_NAMES})
         else:
             row.update(self.metrics.as_dict())
+        if self.physical_recovery_scale is not None:
+            scale = self.physical_recovery_scale
+            row.update(physical_recovery_scale=scale,
+                       physically_recoverable=None if math.isnan(scale) else bool(scale >= 1.0))
         return row
 
 
@@ -174,7 +184,8 @@ def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int 
     for case in cases:
         base = CaseRow(case.case_id, case.index, dict(case.point), case.controller_name,
                        case.controller.kind,
-                       planar=PlanarComparison() if case.model.compare_planar else None)
+                       planar=PlanarComparison() if case.model.compare_planar else None,
+                       physical_recovery_scale=math.nan if case.physical_recovery else None)
         try:
             model = build_model(case.model)
             # design_at: nominal designs at the study's own model and runs that gain on this one.
@@ -184,6 +195,8 @@ def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int 
             if design_model is not model and built.design is not None:
                 pole = -spectral_margin(model, built.design)  # the fixed gain at this plant
             row = dataclasses.replace(base, cl_max_real_pole=pole, gain=built.gain)
+            if case.physical_recovery:
+                row = dataclasses.replace(row, physical_recovery_scale=_recovery_scale(case, model))
             if case.scenario is not None:
                 runnable.append(_Runnable(case, model, built.controller, row))
                 continue
@@ -221,6 +234,13 @@ def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int 
                     trajectories[r.case.case_id] = StoredTrajectory.of(traj)
     rows.sort(key=lambda row: row.index)
     return ChunkResult(rows, trajectories, time.perf_counter() - start)
+
+
+def _recovery_scale(case: Case, model) -> float:
+    try:
+        return scenario_recovery(model, case.scenario, case.sim.fall_pitch_deg).scale
+    except ValueError:  # no balance to return to
+        return 0.0
 
 
 def run_wire_chunk(cases: list[str], **options) -> ChunkResult:

@@ -19,6 +19,12 @@ Criteria
     Upright, and every run's pitch settles inside its scenario window.
 ``meets_requirements``
     The controller's design passes the requirement table (:mod:`workbench.control.requirements`).
+``recoverable``
+    The robot's, not a controller's: from every chosen scenario's initial state some torque
+    sequence within the drive's limits returns the robot to balance without a tilt leaving the
+    fall bound (:mod:`workbench.control.recoverable`). Its margin s* − 1 is continuous, so the
+    crossing is refined by Brent's method; the record's controller is ``physical``, and at the
+    limit the bracket is checked again with twice the horizon (``horizon_check``).
 
 The nonlinear criteria only need the controller protocol, so any controller kind works; the
 linear one needs a linear gain and reports ``not_applicable`` for controllers without one.
@@ -40,6 +46,7 @@ from workbench.sim.metrics import metrics
 from workbench.study.build import (DesignedController, build_model, design_controller,
                                    requirements_for, sim_options)
 from workbench.study.loader import apply_overrides
+from workbench.study.physical import scenario_recovery
 from workbench.study.schema import LimitSpec, StudyConfig
 
 __all__ = ["find_limits", "find_limit", "evaluate_criterion", "CriterionNotApplicable"]
@@ -49,6 +56,9 @@ class CriterionNotApplicable(ValueError):
     """The criterion cannot judge this controller (e.g. eigenvalues of an MPC)."""
 
 
+PHYSICAL = "physical"  # the controller name of a ``recoverable`` limit
+
+
 @dataclass
 class _Context:
     config: StudyConfig
@@ -56,6 +66,20 @@ class _Context:
     controller: str
     nominal: DesignedController | None  # the fixed gain's design at the nominal point
     evaluations: int = 0
+    horizon_s: float | None = None  # recoverable: the OCP horizon of this evaluation
+
+
+def _chosen(ctx: _Context, config: StudyConfig):
+    indices = ctx.limit.scenarios if ctx.limit.scenarios is not None else range(len(config.scenarios))
+    return [config.scenarios[i] for i in indices]
+
+
+def _recovery_margin(ctx: _Context, config: StudyConfig, model) -> float:
+    """min over the chosen scenarios of s* − 1 (see the recoverable criterion)."""
+    fall = config.execution.sim.fall_pitch_deg
+    horizon = ctx.horizon_s or ctx.limit.recovery_horizon_s
+    margins = [scenario_recovery(model, spec, fall, horizon).margin for spec in _chosen(ctx, config)]
+    return min(margins)
 
 
 def _build(ctx: _Context, config: StudyConfig, model) -> DesignedController:
@@ -68,9 +92,18 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
     """(criterion holds, continuous margin or None) at a parameter value."""
     ctx.evaluations += 1
     config = apply_overrides(ctx.config, {ctx.limit.parameter: float(value)})
-    model = build_model(config.model)
-    spec = config.controllers[ctx.controller]
     criterion = ctx.limit.criterion
+    try:
+        model = build_model(config.model)
+    except ValueError:
+        return False, (-math.inf if criterion in ("linear_stable", "recoverable") else None)
+    if criterion == "recoverable":
+        try:
+            margin = _recovery_margin(ctx, config, model)
+        except ValueError:  # no balance to return to (a slope the robot cannot stand on)
+            return False, -math.inf
+        return margin >= 0, margin
+    spec = config.controllers[ctx.controller]
     try:
         built = _build(ctx, config, model)
     except ValueError:
@@ -87,8 +120,7 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
         ((results, _),) = assess_designs(model, [built.design], requirements_for(spec),
                                          sample_hz=spec.sample_hz, options=options)
         return bool(results) and all(r.passed for r in results), None
-    chosen = ctx.limit.scenarios if ctx.limit.scenarios is not None else range(len(config.scenarios))
-    for scenario_spec in (config.scenarios[i] for i in chosen):
+    for scenario_spec in _chosen(ctx, config):
         (traj,) = simulate_batch([model], [built.controller], scenario_spec.build(), options)
         m = metrics(traj)
         if m.fell or (criterion == "settles" and not math.isfinite(m.settling_time_s)):
@@ -106,7 +138,7 @@ def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
     }
     try:
         nominal = (design_controller(config.controllers[controller], build_model(config.model))
-                   if limit.gain == "fixed" else None)
+                   if limit.gain == "fixed" and limit.criterion != "recoverable" else None)
     except ValueError as err:
         record.update(status="error", message=f"nominal design failed: {err}")
         return record
@@ -125,7 +157,7 @@ def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
         if flags[i] == flags[i + 1]:
             continue
         a, b = float(grid[i]), float(grid[i + 1])
-        if limit.criterion == "linear_stable" and all(
+        if limit.criterion in ("linear_stable", "recoverable") and all(
             m is not None and math.isfinite(m) for m in (scan[i][1], scan[i + 1][1])
         ):
             value = brentq(lambda v: evaluate_criterion(ctx, v)[1], a, b, xtol=tol)
@@ -147,6 +179,8 @@ def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
     if record["crossings"]:
         record["status"] = "found"
         record["value"] = record["crossings"][0]["value"]
+        if limit.criterion == "recoverable":
+            record["horizon_check"] = _horizon_check(ctx, record["crossings"])
     else:
         record["status"] = "holds_everywhere" if flags[0] else "fails_everywhere"
         record["message"] = (f"{limit.criterion} {'holds' if flags[0] else 'fails'} over the whole range "
@@ -156,10 +190,32 @@ def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
     return record
 
 
+def _horizon_check(ctx: _Context, crossings: list[dict]) -> dict:
+    """Each crossing judged again with twice the OCP horizon, one tolerance either side of it:
+    the same answers mean the horizon was long enough."""
+    base = ctx.limit.recovery_horizon_s
+    tol = ctx.limit.abs_tolerance
+    ctx.horizon_s = 2 * base
+    try:
+        same = []
+        for crossing in crossings:
+            lo, hi = crossing["value"] - tol, crossing["value"] + tol
+            holds_lo, holds_hi = evaluate_criterion(ctx, lo)[0], evaluate_criterion(ctx, hi)[0]
+            expected_lo = crossing["direction"] == "holds_below"
+            same.append(holds_lo == expected_lo and holds_hi != expected_lo)
+    finally:
+        ctx.horizon_s = None
+    return {"horizon_s": base, "checked_with_s": 2 * base, "unchanged": all(same)}
+
+
 def find_limits(config: StudyConfig) -> list[dict]:
-    """All limits of a study, for each named controller (or every controller)."""
+    """All limits of a study, for each named controller (or every controller); a
+    ``recoverable`` limit once, as the ``physical`` one."""
     out = []
     for limit in config.limits:
+        if limit.criterion == "recoverable":
+            out.append(find_limit(config, limit, PHYSICAL))
+            continue
         names = [limit.controller] if limit.controller else list(config.controllers)
         for name in names:
             out.append(find_limit(config, limit, name))

@@ -42,7 +42,7 @@ __all__ = [
     "CRITERIA",
 ]
 
-CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements")
+CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements", "recoverable")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
 
 
@@ -347,6 +347,8 @@ class LimitSpec(Strict):
     tolerance: PositiveFloat | None = None
     scan_points: Annotated[int, Field(ge=3, le=2001)] = 41
     scenarios: list[Annotated[int, Field(ge=0)]] | None = None  # indices; default: all
+    # ``recoverable`` only: horizon of the recovery OCP (checked against twice it at the limit).
+    recovery_horizon_s: PositiveFloat = 3.0
 
     @model_validator(mode="after")
     def _check(self) -> "LimitSpec":
@@ -355,6 +357,9 @@ class LimitSpec(Strict):
             raise ValueError(f"range: needs min < max, got [{lo}, {hi}]")
         if self.gain == "fixed" and self.parameter.startswith("controllers."):
             raise ValueError("gain: fixed cannot be combined with a controller parameter")
+        if self.criterion == "recoverable" and self.controller is not None:
+            raise ValueError("controller: the recoverable criterion is the robot's (any torque "
+                             "sequence within the drive's limits), not a controller's; leave it out")
         return self
 
     @property
@@ -411,10 +416,14 @@ class RobustSpec(Strict):
 
 
 class AnalysisSpec(Strict):
-    """Extra analyses written next to ``cases.csv`` (``linear.json``, ``robust.json``)."""
+    """Extra analyses written next to ``cases.csv`` (``linear.json``, ``robust.json``), and
+    ``recoverable``: per case, whether any torque sequence within the drive's limits brings the
+    robot from the scenario's initial state back to balance (columns ``physical_recovery_scale``,
+    ``physically_recoverable``; see ``workbench.control.recoverable``)."""
 
     linear: bool = False
     robust: RobustSpec | None = None
+    recoverable: bool = False
 
 
 class StudyConfig(Strict):

@@ -21,6 +21,8 @@ __all__ = ["BACKENDS", "MpcBackend"]
 class MpcBackend(Protocol):
     """What the controller needs of a back end."""
 
+    converges: bool  # True when one solve is the converged answer (no cold-start iterations)
+
     def __init__(self, problem: MpcProblem) -> None: ...
 
     def solve(self, guess: Plan, data: StepData) -> SolveResult:

@@ -87,6 +87,8 @@ def _build(problem: MpcProblem) -> _Pieces:
 class CondensedRti:
     """The ``rti`` back end (see module docstring) for one controller's problem."""
 
+    converges = False  # one solve is one SQP step: a cold start iterates it
+
     def __init__(self, problem: MpcProblem):
         pieces = _PIECES.get(("rti",) + problem.structure + (len(problem.tilt_indices),),
                              lambda: _build(problem), anchors=(problem.model.f_smooth_p,))
@@ -98,8 +100,12 @@ class CondensedRti:
         self._q_diag = problem.q_diag
 
     def solve(self, guess: Plan, data: StepData) -> SolveResult:
-        """One real-time iteration (see :meth:`_solve`) with one BLAS thread."""
-        with one_blas_thread():
+        """One real-time iteration (see :meth:`_solve`) with one BLAS thread.
+
+        A plan of a falling robot overflows the condensed matrices; the answer is then non-finite
+        and the KKT check reports it, so numpy need not warn.
+        """
+        with one_blas_thread(), np.errstate(over="ignore", invalid="ignore"):
             return self._solve(guess, data)
 
     def _solve(self, guess: Plan, data: StepData) -> SolveResult:

@@ -24,7 +24,9 @@ class MpcConfig:
     Parameters
     ----------
     horizon_s : float
-        Prediction horizon [s]; N = round(horizon_s / dt_s).
+        Prediction horizon [s]; N = round(horizon_s / dt_s). The default 2 s recovers the Table
+        3.2 robot from 24.5° with 30 N·m, 0.8° short of the physical limit (25.3°); 1 s reaches
+        22.4° (``docs/mpc.md``).
     dt_s : float
         Prediction step and controller period [s].
     torque_limit_Nm : float or None
@@ -42,6 +44,11 @@ class MpcConfig:
         See :data:`workbench.control.mpc.BACKENDS`.
     sqp_iterations : int
         SQP iterations per sample for the RTI back ends (1 = real-time iteration).
+    cold_start_iterations : int
+        SQP iterations at most on a sample without a plan to start from (the first sample, or
+        after the LQR fallback): the RTI back ends iterate from the reference trajectory until
+        the plan's inputs move by less than 1e-6 of the torque limit, so a cold start from a
+        large tilt is as sound as a warm one (see ``docs/mpc.md``).
 
     Raises
     ------
@@ -50,7 +57,7 @@ class MpcConfig:
         horizon shorter than two steps, or a rate limit with ``rti_sparse``.
     """
 
-    horizon_s: PositiveFloat = 1.0
+    horizon_s: PositiveFloat = 2.0
     dt_s: PositiveFloat = 0.02
     torque_limit_Nm: PositiveFloat | None = None
     tilt_limit_deg: Annotated[float, at.Gt(0), at.Lt(90)] = 20.0
@@ -59,6 +66,7 @@ class MpcConfig:
     torque_rate_limit_Nm_s: PositiveFloat | None = None
     backend: MpcBackendName = "rti"
     sqp_iterations: Annotated[int, at.Ge(1), at.Le(20)] = 1
+    cold_start_iterations: Annotated[int, at.Ge(1), at.Le(100)] = 20
 
     def __post_init__(self) -> None:
         check_bounds(self, "mpc")
@@ -66,8 +74,9 @@ class MpcConfig:
             raise ValueError(f"mpc.tilt_constraint: {self.tilt_constraint!r} is not one of soft, hard")
         if self.backend not in MPC_BACKENDS:
             raise ValueError(f"mpc.backend: {self.backend!r} is not one of {', '.join(MPC_BACKENDS)}")
-        if not isinstance(self.sqp_iterations, int):
-            raise ValueError(f"mpc.sqp_iterations: must be an integer >= 1, got {self.sqp_iterations!r}")
+        for name in ("sqp_iterations", "cold_start_iterations"):
+            if not isinstance(getattr(self, name), int):
+                raise ValueError(f"mpc.{name}: must be an integer >= 1, got {getattr(self, name)!r}")
         if self.backend == "rti_sparse" and self.torque_rate_limit_Nm_s is not None:
             raise ValueError("mpc.torque_rate_limit_Nm_s: not supported by backend rti_sparse "
                              "(use rti or ipopt)")

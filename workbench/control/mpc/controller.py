@@ -4,6 +4,13 @@ Q and R are the LQR design's; P is the discrete-time Riccati solution at the MPC
 constraint active the MPC's first move is the discrete LQR's. The reference trajectory over the
 horizon comes from the scenario (preview).
 
+Cold start. A sample without a plan (the first, or after the LQR fallback) starts from the
+reference trajectory — the measured state, then the reference states, the trim input — and the
+RTI back ends iterate the SQP to convergence on it (``cold_start_iterations``). The earlier first
+guess, the saturated LQR rolled out on the linear model, diverges over a long horizon from a
+large tilt (3000° of pitch over 2 s from 18°): linearized along it, every QP was nonsense and the
+MPC fell where a short horizon recovered (issue 18).
+
 Failure is data: each step reports status, iterations and solve time. When a solve fails, the
 controller applies the previous plan shifted by one step (``fallback="shifted_plan"``) while it
 has one left, then the discrete LQR (``fallback="lqr"``); either way the torque is clipped to the
@@ -90,11 +97,12 @@ class MpcController(Controller):
         REF = self._preview(t, ref)
         xhat = np.concatenate([np.asarray(x, float), self._z])
         XR = self._x_ref(REF)
-        if self._plan is None:
-            self._plan = self._lqr_guess(xhat, XR, K)
-        data = StepData(xhat=xhat, XR=XR, REF=REF, u_prev=self._u_prev, P=P)
+        cold = self._plan is None
+        if cold:
+            self._plan = self._reference_guess(xhat, XR)
+        data = StepData(xhat=xhat, XR=XR, REF=REF, u_prev=self._u_prev, P=P, cold=cold)
         try:
-            result = self._backend.solve(self._plan, data)
+            result = self._solve(data, self.config.cold_start_iterations if cold else 1)
         except (RuntimeError, np.linalg.LinAlgError, ValueError) as err:
             result = SolveResult(False, f"error: {str(err).splitlines()[0][:120]}", 0)
         fallback = ""
@@ -121,6 +129,22 @@ class MpcController(Controller):
                            result.iterations, fallback)
 
     # -- pieces ---------------------------------------------------------------------------------
+    def _solve(self, data: StepData, rounds: int) -> SolveResult:
+        """The back end's solve, repeated up to ``rounds`` times until the inputs settle (a cold
+        start); one round is the real-time iteration. IPOPT converges in one."""
+        plan, iterations = self._plan, 0
+        settled = 1e-6 * self.problem.torque_limit_Nm
+        for _ in range(1 if self._backend.converges else rounds):
+            result = self._backend.solve(plan, data)
+            iterations += result.iterations
+            if not result.success:
+                return SolveResult(False, result.status, iterations)
+            change = float(np.max(np.abs(result.plan.U - plan.U)))
+            plan = result.plan
+            if change <= settled:
+                break
+        return SolveResult(True, result.status, iterations, plan)
+
     def _preview(self, t: float, ref: np.ndarray) -> np.ndarray:
         """Reference over the horizon, (n_ref, N+1): positions then rates."""
         N, dt = self.problem.N, self.dt_s
@@ -146,19 +170,13 @@ class MpcController(Controller):
         XR[:nx] = self.design.trim.x[:, None] + self._E @ REF
         return XR
 
-    def _lqr_guess(self, xhat: np.ndarray, XR: np.ndarray, K: np.ndarray) -> Plan:
-        # First guess: the saturated discrete LQR rolled out on the linear model (no solver
-        # calls); multiple shooting absorbs its mismatch with the nonlinear model.
-        d, pb = self.design, self.problem
-        X = np.zeros((pb.n, pb.N + 1))
-        U = np.zeros((pb.nu, pb.N))
+    def _reference_guess(self, xhat: np.ndarray, XR: np.ndarray) -> Plan:
+        # Bounded by construction: the measurement, then the reference, at the trim input.
+        # Multiple shooting carries the mismatch as continuity defects, which the cold-start
+        # iterations remove (a roll-out of any law can diverge over a long horizon).
+        X = XR.copy()
         X[:, 0] = xhat
-        lim = pb.torque_limit_Nm
-        base = np.concatenate([d.trim.x, np.zeros(pb.n - self.model.nx)])
-        for k in range(pb.N):
-            U[:, k] = np.clip(d.trim.u - K @ (X[:, k] - XR[:, k]), -lim, lim)
-            X[:, k + 1] = base + d.Ad @ (X[:, k] - base) + d.Bd @ (U[:, k] - d.trim.u)
-        return Plan(X, U)
+        return Plan(X, np.tile(self.design.trim.u[:, None], (1, self.problem.N)))
 
     def _shift(self, plan: Plan, XR: np.ndarray, K: np.ndarray) -> Plan:
         # The appended stage repeats the last state and applies the terminal LQR input; the next

@@ -1,7 +1,10 @@
 """``ipopt``: the full multiple-shooting NLP solved to convergence by IPOPT at every sample.
 
-Warm-started from the shifted previous plan. The reference back end: use it to check the fast
-path and when solve time does not matter.
+Warm-started from the shifted previous plan and its multipliers, shifted the same way, with a
+small initial barrier parameter (near the recovery limit over 2 s: ~4 iterations a step against
+~30 without the multipliers); a cold start from the reference trajectory uses IPOPT's own
+initial barrier instead (from 24° over 2 s: 46 iterations against 197). The reference back end: use it to check
+the fast path and when solve time does not matter.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ __all__ = ["IpoptNlp"]
 @dataclass(frozen=True, eq=False)
 class _Pieces:
     solver: ca.Function
+    cold_solver: ca.Function
     lbg: np.ndarray
     ubg: np.ndarray
 
@@ -70,16 +74,18 @@ def _build(problem: MpcProblem) -> _Pieces:
     w = ca.vertcat(ca.vec(X), ca.vec(U), s)
     params = ca.vertcat(x0, ca.vec(XR), UR, ca.vec(REF), p, u_prev, ca.vec(Q), ca.vec(R), ca.vec(P))
     nlp = {"x": w, "f": J, "g": ca.vertcat(*g), "p": params}
-    solver = ca.nlpsol("mpc_ipopt", "ipopt", nlp, {
-        "ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-9,
-        "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.max_iter": 200,
-        "ipopt.sb": "yes", "error_on_fail": False,
-    })
-    return _Pieces(solver, np.array(lbg), np.array(ubg))
+    common = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-9, "ipopt.max_iter": 200,
+              "ipopt.sb": "yes", "error_on_fail": False}
+    warm = ca.nlpsol("mpc_ipopt", "ipopt", nlp, {
+        **common, "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4})
+    cold = ca.nlpsol("mpc_ipopt_cold", "ipopt", nlp, common)
+    return _Pieces(warm, cold, np.array(lbg), np.array(ubg))
 
 
 class IpoptNlp:
     """The ``ipopt`` back end (see module docstring) for one controller's problem."""
+
+    converges = True  # IPOPT solves the NLP to convergence in one call
 
     def __init__(self, problem: MpcProblem):
         cfg = problem.config
@@ -87,6 +93,27 @@ class IpoptNlp:
                                                 cfg.tilt_penalty, cfg.torque_rate_limit_Nm_s)
         self._pieces = _PIECES.get(key, lambda: _build(problem), anchors=(problem.model.f_smooth_p,))
         self._problem = problem
+        n = problem.n
+        # Multiplier layout: g = [x0 (n), stage 0, ..., stage N-1], each stage the continuity
+        # (n), the tilt rows and the rate rows; w = [X (n each), U (nu each), s].
+        self._stage_g = (len(self._pieces.lbg) - n) // problem.N
+        self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _shifted_multipliers(self) -> dict:
+        """The last solve's multipliers moved one stage on, as the plan was (empty if none)."""
+        if self._multipliers is None:
+            return {}
+        pb = self._problem
+        N, n, nu, m = pb.N, pb.n, pb.nu, self._stage_g
+        lam_x, lam_g = self._multipliers
+        stages = lam_g[n:].reshape(N, m)
+        # The first continuity row's multiplier is the costate of stage 1, which the initial-state
+        # row now constrains (opposite sign: x_1 enters the defect with −1, x_0's row with +1).
+        lam_g = np.concatenate([-stages[0, :n], stages[1:].ravel(), stages[-1]])
+        X = lam_x[: n * (N + 1)].reshape(N + 1, n)
+        U = lam_x[n * (N + 1) : -1].reshape(N, nu)
+        lam_x = np.concatenate([X[1:].ravel(), X[-1], U[1:].ravel(), U[-1], lam_x[-1:]])
+        return {"lam_x0": lam_x, "lam_g0": lam_g}
 
     def solve(self, guess: Plan, data: StepData) -> SolveResult:
         """Solve the NLP from ``guess``; success is IPOPT's own status."""
@@ -102,11 +129,17 @@ class IpoptNlp:
                                  data.REF.ravel(order="F"), pb.model.p, data.u_prev,
                                  d.Q.ravel(order="F"), d.R.ravel(order="F"),
                                  data.P.ravel(order="F")])
-        sol = pc.solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=pc.lbg, ubg=pc.ubg)
-        stats = pc.solver.stats()
+        if data.cold:
+            solver, warm = pc.cold_solver, {}
+        else:
+            solver, warm = pc.solver, self._shifted_multipliers()
+        sol = solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=pc.lbg, ubg=pc.ubg, **warm)
+        stats = solver.stats()
         w = np.array(sol["x"]).ravel()
         X = w[: n * (N + 1)].reshape(n, N + 1, order="F")
         U = w[n * (N + 1) : n * (N + 1) + nu * N].reshape(nu, N, order="F")
         ok = bool(stats.get("success", False))
+        self._multipliers = ((np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+                             if ok else None)
         return SolveResult(ok, str(stats.get("return_status")), int(stats.get("iter_count", 0)),
                            Plan(X, U) if ok else None)

@@ -123,14 +123,17 @@ class OcpQpLayout:
         cols = np.concatenate([self.x_cols, self.slack_cols[:, None]], axis=1)
         lam = lam_a.copy()
         lam[rows] = 0.0
-        base = H @ w + g
-        r = base + A.T @ lam + lam_x
-        rx = r[cols]  # (N+1, n+1)
-        pi = np.zeros((N, n + 1))
-        pi[N - 1] = rx[N]
-        for k in range(N - 2, -1, -1):
-            pi[k, :n] = rx[k + 1, :n] + A_blocks[k + 1].T @ pi[k + 1, :n]
-            pi[k, n] = rx[k + 1, n] + pi[k + 1, n]
+        # A diverged answer (non-finite numbers) is reported by the caller's KKT check; the
+        # recursion just carries its NaNs there without a warning.
+        with np.errstate(invalid="ignore", over="ignore"):
+            base = H @ w + g
+            r = base + A.T @ lam + lam_x
+            rx = r[cols]  # (N+1, n+1)
+            pi = np.zeros((N, n + 1))
+            pi[N - 1] = rx[N]
+            for k in range(N - 2, -1, -1):
+                pi[k, :n] = rx[k + 1, :n] + A_blocks[k + 1].T @ pi[k + 1, :n]
+                pi[k, n] = rx[k + 1, n] + pi[k + 1, n]
         lam[rows] = pi
         lam_x = lam_x.copy()
         first = self.x_cols[0]

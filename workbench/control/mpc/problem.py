@@ -125,6 +125,8 @@ class StepData:
         The input applied at the previous sample [N m] (for the rate limit).
     P : numpy.ndarray, shape (n, n)
         Terminal weight, turned into the heading frame for 3-D models.
+    cold : bool
+        The guess is the reference trajectory, not a shifted plan (a cold start).
     """
 
     xhat: np.ndarray
@@ -132,6 +134,7 @@ class StepData:
     REF: np.ndarray
     u_prev: np.ndarray
     P: np.ndarray
+    cold: bool = False
 
 
 @dataclass(frozen=True)

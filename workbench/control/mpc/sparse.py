@@ -27,6 +27,7 @@ __all__ = ["SparseRti"]
 class _Pieces:
     linearize: ca.Function
     qp: ca.Function
+    qp_careful: ca.Function
     layout: OcpQpLayout
 
 
@@ -48,17 +49,11 @@ def _linearizer(lin: ca.Function, N: int) -> ca.Function:
                        ["X", "U", "p", "REF"], ["A", "B", "d"], function_options("auto"))
 
 
-def _build(problem: MpcProblem) -> _Pieces:
-    N, n, nu = problem.N, problem.n, problem.nu
-    lin = stage_linearization(problem.model, problem.config.dt_s, problem.integral,
-                              problem.design.C_int)
-    layout = ocp_qp_layout(N, n, nu, list(problem.tilt_indices))
-    hpipm = ca.conic("mpc_ocp_qp", "hpipm", {
+def _hpipm(layout: OcpQpLayout, mode: str, iter_max: int) -> ca.Function:
+    hpipm = ca.conic(f"mpc_ocp_qp_{mode}", "hpipm", {
         "h": layout.h_sparsity, "a": layout.a_sparsity,
-    }, {"N": N, "nx": layout.nx, "nu": layout.nu_stage, "ng": layout.ng,
-        # speed_abs: stop on the absolute complementarity gap without computing residuals each
-        # iteration; the answer is KKT-checked afterwards anyway.
-        "hpipm": {"mode": "speed_abs", "iter_max": 50, "warm_start": 0},
+    }, {"N": layout.N, "nx": layout.nx, "nu": layout.nu_stage, "ng": layout.ng,
+        "hpipm": {"mode": mode, "iter_max": iter_max, "warm_start": 0},
         "error_on_fail": False})
     # Only the seven data inputs: given (zero) x0 / lam_x0 / lam_a0 buffers, the HPIPM interface
     # starts from them and returns wrong answers on most problems after the first; called
@@ -66,13 +61,27 @@ def _build(problem: MpcProblem) -> _Pieces:
     names = hpipm.name_in()[:7]
     ins = [ca.MX.sym(name, hpipm.sparsity_in(i)) for i, name in enumerate(names)]
     outs = hpipm.call(dict(zip(names, ins)))
-    qp = ca.Function("mpc_ocp_qp_data", ins, [outs[k] for k in hpipm.name_out()], names,
-                     hpipm.name_out())
-    return _Pieces(linearize=_linearizer(lin, N), qp=qp, layout=layout)
+    return ca.Function(f"mpc_ocp_qp_data_{mode}", ins, [outs[k] for k in hpipm.name_out()],
+                       names, hpipm.name_out())
+
+
+def _build(problem: MpcProblem) -> _Pieces:
+    N, n, nu = problem.N, problem.n, problem.nu
+    lin = stage_linearization(problem.model, problem.config.dt_s, problem.integral,
+                              problem.design.C_int)
+    layout = ocp_qp_layout(N, n, nu, list(problem.tilt_indices))
+    # speed_abs stops on the absolute complementarity gap without computing residuals each
+    # iteration: fast, and every answer is KKT-checked anyway. Where that check fails (a QP whose
+    # soft tilt bound is violated from the first stage, e.g. a start beyond the bound), the QP is
+    # solved again in HPIPM's balance mode, which checks its residuals.
+    return _Pieces(linearize=_linearizer(lin, N), qp=_hpipm(layout, "speed_abs", 50),
+                   qp_careful=_hpipm(layout, "balance", 200), layout=layout)
 
 
 class SparseRti:
     """The ``rti_sparse`` back end (see module docstring) for one controller's problem."""
+
+    converges = False  # one solve is one SQP step: a cold start iterates it
 
     def __init__(self, problem: MpcProblem):
         pieces = _PIECES.get(("rti_sparse",) + problem.structure + (problem.tilt_indices,),
@@ -81,6 +90,7 @@ class SparseRti:
         self._layout = pieces.layout
         self._linearize = BufferedCall(pieces.linearize)
         self._qp = BufferedCall(pieces.qp)
+        self._qp_careful = BufferedCall(pieces.qp_careful)
         layout, design = pieces.layout, problem.design
         self._q_diag = problem.q_diag
         self._h = np.zeros(layout.h_sparsity.nnz())
@@ -134,10 +144,13 @@ class SparseRti:
                 uba[L.tilt_rows[:, j, 0]] = tilt_lim - psi
                 lba[L.tilt_rows[:, j, 1]] = -tilt_lim - psi
                 uba[L.tilt_rows[:, j, 1]] = np.inf
-            w, _, lam_a, lam_x = (r.copy() for r in self._qp(h, g, a, lba, uba, lbx, ubx))
             Hm, Am = L.csc(h, L.h_sparsity), L.csc(a, L.a_sparsity)
-            lam_a, lam_x = L.completed_multipliers(a[L.a_A], Hm, g, Am, w, lam_a, lam_x)
-            problem = kkt_problem(Hm, g, Am, lba, uba, lbx, ubx, w, lam_a, lam_x)
+            for qp in (self._qp, self._qp_careful):
+                w, _, lam_a, lam_x = (r.copy() for r in qp(h, g, a, lba, uba, lbx, ubx))
+                lam_a, lam_x = L.completed_multipliers(a[L.a_A], Hm, g, Am, w, lam_a, lam_x)
+                problem = kkt_problem(Hm, g, Am, lba, uba, lbx, ubx, w, lam_a, lam_x)
+                if not problem:
+                    break
             if problem:
                 return SolveResult(False, f"qp: {problem}", 0)
             U = U + w[L.u_cols].T
