@@ -103,9 +103,9 @@ def run() -> dict:
     Q, R = bryson_weights(model, MAXIMA, integral=True)
     results, costs, times = {}, {}, {}
     controllers = {
-        "workbench_rti": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti")),
-        "workbench_rti_sparse": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse")),
-        "workbench_ipopt": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt")),
+        "workbench_rti": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=1.0)),
+        "workbench_rti_sparse": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse", horizon_s=1.0)),
+        "workbench_ipopt": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt", horizon_s=1.0)),
     }
     try:
         controllers["do_mpc"] = _DoMpcController(model, controllers["workbench_ipopt"])
