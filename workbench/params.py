@@ -8,6 +8,7 @@ models reduce exactly to the thesis model.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -77,22 +78,31 @@ def check_bounds(record, owner: str) -> None:
     ValueError
         Naming ``owner.field``, the bound and the value, e.g. ``mpc.dt_s: must be > 0, got -1``.
     """
-    hints = typing.get_type_hints(type(record), include_extras=True)
-    for field in dataclasses.fields(record):
-        optional, bounds = _bounds(hints[field.name])
-        if not bounds:
-            continue
-        value = getattr(record, field.name)
+    for name, optional, bounds in _declared_bounds(type(record)):
+        value = getattr(record, name)
         if value is None and optional:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             first = bounds[0]
-            raise ValueError(f"{owner}.{field.name}: must be a finite number "
+            raise ValueError(f"{owner}.{name}: must be a finite number "
                              f"{_BOUND_TEXT[type(first)]} {_bound_value(first)}, got {value!r}")
         for bound in bounds:
             if not _BOUND_TEST[type(bound)](value, _bound_value(bound)):
-                raise ValueError(f"{owner}.{field.name}: must be {_BOUND_TEXT[type(bound)]} "
+                raise ValueError(f"{owner}.{name}: must be {_BOUND_TEXT[type(bound)]} "
                                  f"{_bound_value(bound):g}, got {value!r}")
+
+
+@functools.lru_cache(maxsize=None)
+def _declared_bounds(cls: type) -> tuple:
+    """(field, may be None, bounds) of every bounded field of a dataclass; resolving the type
+    hints costs ~0.3 ms, far more than checking them, so it happens once per class."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    out = []
+    for field in dataclasses.fields(cls):
+        optional, bounds = _bounds(hints[field.name])
+        if bounds:
+            out.append((field.name, optional, tuple(bounds)))
+    return tuple(out)
 
 
 def _bound_value(bound) -> float:

@@ -4,6 +4,7 @@ import re
 import shutil
 import subprocess
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -173,3 +174,30 @@ def test_html_renders_in_headless_chromium_with_every_figure_decoded(results, tm
     problems = [line for line in proc.stderr.splitlines()
                 if "net::ERR" in line or "Uncaught" in line or ("CONSOLE" in line and "error" in line.lower())]
     assert not problems, problems
+
+
+def test_the_physical_limit_statement_quotes_the_limits():
+    """Each controller's limit as a share of the physical one, numbers straight from limits.json."""
+    import pandas as pd
+
+    from workbench.report.compare import physical_statements
+    from workbench.report.results_data import StudyResults
+
+    limits = [
+        {"parameter": "scenarios.1.pitch_deg", "controller": "lqr", "criterion": "upright",
+         "gain": "retuned", "value": 15.0, "tolerance": 0.1},
+        {"parameter": "scenarios.1.pitch_deg", "controller": "mpc", "criterion": "upright",
+         "gain": "retuned", "value": 24.0, "tolerance": 0.1},
+        {"parameter": "model.params.body_mass", "controller": "mpc", "criterion": "upright",
+         "gain": "retuned", "value": 90.0, "tolerance": 0.1},
+        {"parameter": "scenarios.1.pitch_deg", "controller": "physical", "criterion": "recoverable",
+         "gain": "retuned", "value": 25.0, "tolerance": 0.02,
+         "horizon_check": {"horizon_s": 3.0, "checked_with_s": 6.0, "unchanged": True}},
+    ]
+    res = StudyResults(Path("."), {"name": "x", "model": {"torque_limit_Nm": 30}, "controllers": {}},
+                       {}, pd.DataFrame(), limits)
+    (statement,) = physical_statements(res)
+    assert statement.numbers == {"physical_limit": 25.0, "lqr_fraction": 0.6, "mpc_fraction": 0.96}
+    assert "lqr 60.0 %" in statement.text and "mpc 96.0 %" in statement.text
+    assert "6-s horizon" in statement.text and "±30 N·m" in statement.text
+    assert "90" not in statement.text  # a limit on another parameter is not compared

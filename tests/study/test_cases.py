@@ -28,6 +28,9 @@ DESIGN_TRADE_IDS = ["8acc6f13c7e85f8b", "43f81d5cc1c3dbdc", "61299af1b38fd862"]
 def test_case_ids_are_the_hash_of_the_same_specs_as_before():
     cases = expand(load_study(STUDIES / "design_trade.yaml"))
     assert [c.case_id for c in cases[:3]] == DESIGN_TRADE_IDS
+    from workbench.study.cases import case_id
+
+    assert all(case_id(c.hash_payload()) == c.case_id for c in cases)
 
 
 def test_cases_carry_typed_specs():

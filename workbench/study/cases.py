@@ -68,28 +68,15 @@ class Case(Strict):
     design_model: ModelSpec | None = None
     physical_recovery: bool = False
 
-    @staticmethod
-    def hash_payload_of(model: ModelSpec, name: str, controller, scenario, sim,
-                        design_model: ModelSpec | None, physical_recovery: bool = False) -> dict:
-        """What the case id is the hash of: every spec that determines the result, as JSON
-        (optional parts only when present, so that ids of cases without them never change)."""
-        payload = {
-            "model": model.model_dump(mode="json"),
-            "controller": {"name": name, **controller.model_dump(mode="json")},
-            "scenario": None if scenario is None else scenario.model_dump(mode="json"),
-            "sim": sim.model_dump(mode="json"),
-        }
-        if design_model is not None:
-            payload["design_model"] = design_model.model_dump(mode="json")
-        if physical_recovery:
-            payload["physical_recovery"] = True
-        return payload
-
     def hash_payload(self) -> dict:
-        """This case's :meth:`hash_payload_of`."""
-        return self.hash_payload_of(self.model, self.controller_name, self.controller,
-                                    self.scenario, self.sim, self.design_model,
-                                    self.physical_recovery)
+        """What the case id is the hash of: every spec that determines the result, as JSON."""
+        return _payload(
+            self.model.model_dump(mode="json"),
+            {"name": self.controller_name, **self.controller.model_dump(mode="json")},
+            None if self.scenario is None else self.scenario.model_dump(mode="json"),
+            self.sim.model_dump(mode="json"),
+            None if self.design_model is None else self.design_model.model_dump(mode="json"),
+            self.physical_recovery)
 
     def to_wire(self) -> str:
         """The case as JSON, for another process (the process pool, Dask)."""
@@ -101,20 +88,38 @@ class Case(Strict):
         return cls.model_validate_json(text)
 
 
+def _payload(model: dict, controller: dict, scenario: dict | None, sim: dict,
+             design_model: dict | None, physical_recovery: bool) -> dict:
+    # Optional parts only when present, so that the ids of cases without them never change.
+    payload = {"model": model, "controller": controller, "scenario": scenario, "sim": sim}
+    if design_model is not None:
+        payload["design_model"] = design_model
+    if physical_recovery:
+        payload["physical_recovery"] = True
+    return payload
+
+
 def expand(config: StudyConfig) -> list[Case]:
     """All cases of a study, in a deterministic order (points, then controllers, then scenarios)."""
     cases: list[Case] = []
+    nominal_dump = config.model.model_dump(mode="json")
     for point in sweep_points(config.sweep):
         at_point = apply_overrides(config, point) if point else config
         scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
+        # The hash payload of every case at this point, from one dump of each spec.
+        model_dump = at_point.model.model_dump(mode="json")
+        sim_dump = at_point.execution.sim.model_dump(mode="json")
+        scenario_dumps = [s.model_dump(mode="json") for s in at_point.scenarios]
         for name, spec in at_point.controllers.items():
             nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
             design_model = config.model if nominal else None  # gain fixed at the study's model
+            controller_dump = {"name": name, **spec.model_dump(mode="json")}
             for s in scenario_indices:
                 scenario = None if s is None else at_point.scenarios[s]
                 recovery = config.analysis.recoverable and scenario is not None
-                payload = Case.hash_payload_of(at_point.model, name, spec, scenario,
-                                               at_point.execution.sim, design_model, recovery)
+                payload = _payload(model_dump, controller_dump,
+                                   None if s is None else scenario_dumps[s], sim_dump,
+                                   nominal_dump if nominal else None, recovery)
                 cases.append(Case(
                     case_id=case_id(payload), index=len(cases), point=dict(point),
                     controller_name=name, scenario_index=s, model=at_point.model,
