@@ -20,6 +20,7 @@ from workbench.cli import main
 from workbench.study import results as results_module
 from workbench.study.loader import load_study
 from workbench.study.lock import LOCK_NAME, RunLockedError, read_holder, run_lock
+from workbench.study.results import ResultsConflict, config_differences
 from workbench.study.runner import run_study
 
 
@@ -159,15 +160,44 @@ def test_killed_run_is_not_resumed_by_other_code(small, tmp_path, monkeypatch, c
     assert "not resuming earlier results (the workbench code changed)" in capsys.readouterr().out
 
 
-def test_killed_run_is_not_resumed_by_another_configuration(small, tmp_path, capsys):
+def test_killed_run_of_another_configuration_is_kept_not_replaced(small, tmp_path):
     config, path = small
     run_study(config, tmp_path, progress=False)
-    (tmp_path / "small" / "manifest.json").unlink()
+    (tmp_path / "small" / "manifest.json").unlink()  # killed: only the chunks' origin stamp
+    before = sorted(p.name for p in (tmp_path / "small" / "chunks").iterdir())
     other = path.with_name("other.yaml")
     other.write_text(path.read_text().replace("pitch_deg: 3,", "pitch_deg: 4,"))
-    summary = run_study(load_study(other), tmp_path, progress=False)
-    assert summary.resumed == 0
-    assert "the study configuration changed" in capsys.readouterr().out
+    with pytest.raises(ResultsConflict, match=r"another configuration.*scenarios\.0\.pitch_deg"):
+        run_study(load_study(other), tmp_path, progress=False)
+    assert sorted(p.name for p in (tmp_path / "small" / "chunks").iterdir()) == before
+    summary = run_study(load_study(other), tmp_path, progress=False, fresh=True)
+    assert summary.resumed == 0 and summary.ran == 12
+
+
+def test_finished_run_of_another_configuration_is_refused_with_exit_2(small, tmp_path, capsys):
+    config, path = small
+    run_study(config, tmp_path, progress=False)
+    cases_before = (tmp_path / "small" / "cases.csv").read_text()
+    other = path.with_name("other.yaml")
+    other.write_text(path.read_text().replace("pitch_deg: 3,", "pitch_deg: 4,"))
+    args = ["run", str(other), "--out", str(tmp_path), "--quiet", "--no-report"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--fresh" in err and "another name" in err and "scenarios.0.pitch_deg" in err
+    assert (tmp_path / "small" / "cases.csv").read_text() == cases_before  # untouched
+    assert main(["limits", str(other), "--out", str(tmp_path)]) == 2  # limits-only too
+    assert (tmp_path / "small" / "cases.csv").read_text() == cases_before
+    assert main(args + ["--fresh"]) == 0
+    assert (tmp_path / "small" / "cases.csv").read_text() != cases_before
+
+
+def test_config_differences_name_the_dotted_keys():
+    old = {"name": "a", "model": {"params": {"body_mass": 50.0}}, "scenarios": [{"x": 1}, {"x": 2}]}
+    new = {"name": "a", "model": {"params": {"body_mass": 60.0}}, "scenarios": [{"x": 1}, {"x": 3}],
+           "limits": []}
+    assert config_differences(old, new) == ["limits", "model.params.body_mass", "scenarios.1.x"]
+    assert config_differences(old, old) == []
+    assert config_differences({"s": [1]}, {"s": [1, 2]}) == ["s"]
 
 
 def test_chunks_of_unknown_origin_are_not_resumed(small, tmp_path, capsys):

@@ -14,7 +14,7 @@ from tests.study.conftest import SMALL_STUDY
 from workbench.cli import main
 from workbench.sim.metrics import METRIC_NAMES
 from workbench.study.loader import load_study
-from workbench.study.results import ResultStore
+from workbench.study.results import ResultsConflict, ResultStore
 from workbench.study.runner import run_study
 
 REPO = Path(__file__).resolve().parents[2]
@@ -134,7 +134,9 @@ def test_changed_study_is_not_resumed_into_a_mixed_table(write_study, tmp_path):
     run_study(first, tmp_path / "a", progress=False)
     changed_text = SMALL_STUDY.replace("grid: {model.params.body_mass: [40, 60, 80]}", "grid: {model.params.body_pitch_inertia: [10, 14]}")
     changed = load_study(write_study(changed_text, "changed.yaml"))
-    summary = run_study(changed, tmp_path / "a", progress=False)
+    with pytest.raises(ResultsConflict, match="model.params.body_mass"):  # never replaced unasked
+        run_study(changed, tmp_path / "a", progress=False)
+    summary = run_study(changed, tmp_path / "a", progress=False, fresh=True)
     assert summary.resumed == 0
     run_study(changed, tmp_path / "b", progress=False)
     pd.testing.assert_frame_equal(_cases(tmp_path / "a" / "small" / "cases.csv"),

@@ -31,7 +31,15 @@ import yaml
 if TYPE_CHECKING:
     from workbench.study.evaluate import ChunkResult
 
-__all__ = ["ResultStore", "atomic_write_text", "atomic_write_bytes", "config_hash"]
+__all__ = ["ResultStore", "ResultsConflict", "atomic_write_text", "atomic_write_bytes",
+           "config_hash", "config_differences"]
+
+
+class ResultsConflict(ValueError):
+    """The results folder holds results of another configuration of a study with this name.
+
+    Raised instead of replacing them: results are deleted only when asked (``--fresh``).
+    """
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -89,6 +97,25 @@ def code_fingerprint() -> str:
         digest.update(str(path.relative_to(root)).encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
+
+
+def config_differences(old: object, new: object, prefix: str = "") -> list[str]:
+    """Dotted paths at which two resolved study configurations differ (lists by index)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for key in sorted(set(old) | set(new), key=str):
+            path = f"{prefix}.{key}" if prefix else str(key)
+            if key not in old or key not in new:
+                out.append(path)
+            else:
+                out.extend(config_differences(old[key], new[key], path))
+        return out
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        out = []
+        for i, (a, b) in enumerate(zip(old, new)):
+            out.extend(config_differences(a, b, f"{prefix}.{i}" if prefix else str(i)))
+        return out
+    return [] if old == new else [prefix or "(the whole study)"]
 
 
 class ResultStore:
@@ -158,6 +185,45 @@ class ResultStore:
             if self.chunks.exists() and any(self.chunks.glob("chunk-*.csv")):
                 return False, "chunks of unknown origin"
         return True, ""
+
+    def check_not_replacing(self, resolved: dict) -> None:
+        """Refuse to touch results of another configuration of this study (finished or killed).
+
+        Results of the same configuration made by other workbench code are not guarded: re-running
+        the same study after an update is how a user asks for them again.
+
+        Raises
+        ------
+        ResultsConflict
+            Naming the folder, the first differing keys, and the ways on (``--fresh``, another
+            ``name``, ``--out``).
+        """
+        stamps = [p for p in (self.origin, self.dir / "manifest.json") if p.exists()]
+        if not stamps:
+            return
+        changed = False
+        for path in stamps:
+            try:
+                record = json.loads(path.read_text())
+            except (OSError, ValueError):
+                return  # an unreadable stamp: resumable() reports it and the run replaces it
+            if isinstance(record, dict) and record.get("config_hash") != config_hash(resolved):
+                changed = True
+        if not changed:
+            return
+        where = ""
+        try:
+            old = yaml.safe_load((self.dir / "config.resolved.yaml").read_text())
+            keys = config_differences(old, resolved)
+            if keys:
+                shown = ", ".join(keys[:5]) + (f" and {len(keys) - 5} more" if len(keys) > 5 else "")
+                where = f" (it differs in {shown})"
+        except (OSError, yaml.YAMLError):
+            pass
+        raise ResultsConflict(
+            f"{self.dir} holds results of another configuration of study {resolved['name']!r}"
+            f"{where}; they were left untouched. Run with --fresh to replace them, give the study "
+            "another name, or write elsewhere with --out DIR.")
 
     def write_config(self, resolved: dict) -> None:
         """Write ``config.resolved.yaml``; chunks written from now on are stamped with its hash."""

@@ -77,8 +77,17 @@ def run_study(
     ----------
     workers, executor, scheduler
         Override the study's ``execution`` section.
+    fresh
+        Delete earlier results of the study first. Without it, results of the same configuration
+        are resumed (or, made by other code, replaced) and results of another configuration are
+        refused.
     run_cases, run_limits
         ``workbench limits`` runs only the limits.
+
+    Raises
+    ------
+    ResultsConflict
+        ``out_root/<name>/`` holds results of another configuration and ``fresh`` is false.
     """
     start = time.perf_counter()
     exe = config.execution
@@ -89,10 +98,13 @@ def run_study(
     with run_lock(store.dir):  # before touching the folder: one run at a time
         store.remove_stale_temporaries()
         resolved = config.model_dump(mode="json")
+        if not fresh:
+            store.check_not_replacing(resolved)  # results of another configuration: refused
         if not fresh and run_cases:
             ok, why = store.resumable(resolved)
             if not ok:
-                # Rows from another configuration or other code must not mix into this table.
+                # Rows from other code must not mix into this table (the same configuration
+                # again, so the run recreates what it replaces).
                 print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
                 fresh = True
         if fresh:
