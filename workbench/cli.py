@@ -172,6 +172,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     from workbench.study.cases import expand
+    from workbench.study.retention import estimate_disk
     from workbench.study.runner import estimate_seconds, run_study
 
     config = _load(args.study)
@@ -183,6 +184,14 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
         print(f"{config.name}: {len(cases)} cases, {len(config.limits)} limits; "
               f"estimated {estimate_seconds(cases, workers):.0f} s for the cases on {workers} worker(s) "
               "(limits not included)")
+        if cases:
+            disk = estimate_disk(config, cases)
+            print(f"disk: at most {disk.total_MB:.3g} MB ({disk.tables_bytes / 1e6:.3g} MB tables, "
+                  f"{disk.kept_trajectories} trajectories, {disk.trajectories_bytes / 1e6:.3g} MB; "
+                  f"execution.trajectories: {config.execution.trajectories}); budget "
+                  f"execution.disk_budget_MB = {config.execution.disk_budget_MB:g}"
+                  + (" — the run would be refused" if disk.total_MB > config.execution.disk_budget_MB
+                     else ""))
         return 0
     try:
         summary = run_study(config, Path(args.out), workers=args.workers, executor=args.executor,

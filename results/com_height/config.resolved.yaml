@@ -66,6 +66,7 @@ limits:
   tolerance: null
   scan_points: 41
   scenarios: null
+  recovery_horizon_s: 3.0
 - parameter: model.params.com_height
   range:
   - 0.1
@@ -76,6 +77,7 @@ limits:
   tolerance: null
   scan_points: 41
   scenarios: null
+  recovery_horizon_s: 3.0
 - parameter: model.params.com_height
   range:
   - 0.1
@@ -86,12 +88,17 @@ limits:
   tolerance: null
   scan_points: 21
   scenarios: null
+  recovery_horizon_s: 3.0
 execution:
   executor: local
   workers: 1
   scheduler: null
   chunk_size: 64
-  trajectories: all
+  trajectories: report
+  trajectory_rate_Hz: 50.0
+  failure_trajectories: 10
+  disk_budget_MB: 2000.0
+  tables: auto
   sim:
     dt_s: 0.001
     fall_pitch_deg: 45.0
@@ -99,3 +106,4 @@ execution:
 analysis:
   linear: false
   robust: null
+  recoverable: false

@@ -59,12 +59,17 @@ limits:
   tolerance: 0.1
   scan_points: 14
   scenarios: null
+  recovery_horizon_s: 3.0
 execution:
   executor: local
   workers: 1
   scheduler: null
   chunk_size: 64
-  trajectories: all
+  trajectories: report
+  trajectory_rate_Hz: 50.0
+  failure_trajectories: 10
+  disk_budget_MB: 2000.0
+  tables: auto
   sim:
     dt_s: 0.001
     fall_pitch_deg: 45.0
@@ -86,3 +91,4 @@ analysis:
     simulate: true
     trust_tilt_deg: 10.0
     trust_tilt_rate_deg_s: 120.0
+  recoverable: false

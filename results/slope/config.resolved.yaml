@@ -59,6 +59,7 @@ limits:
   tolerance: 0.05
   scan_points: 25
   scenarios: null
+  recovery_horizon_s: 3.0
 - parameter: model.slope_deg
   range:
   - -60.0
@@ -69,6 +70,7 @@ limits:
   tolerance: 0.05
   scan_points: 25
   scenarios: null
+  recovery_horizon_s: 3.0
 - parameter: model.slope_deg
   range:
   - 0.0
@@ -79,12 +81,17 @@ limits:
   tolerance: null
   scan_points: 41
   scenarios: null
+  recovery_horizon_s: 3.0
 execution:
   executor: local
   workers: 1
   scheduler: null
   chunk_size: 64
-  trajectories: all
+  trajectories: report
+  trajectory_rate_Hz: 50.0
+  failure_trajectories: 10
+  disk_budget_MB: 2000.0
+  tables: auto
   sim:
     dt_s: 0.001
     fall_pitch_deg: 45.0
@@ -92,3 +99,4 @@ execution:
 analysis:
   linear: false
   robust: null
+  recoverable: false

@@ -13,3 +13,6 @@ scenarios:
   - {kind: initial_tilt, pitch_deg: 3, duration_s: 10}
 sweep:
   grid: {model.params.rolling_resistance_f0: [0.0, 0.01, 0.02, 0.03, 0.04]}
+# The discrepancy table reads the plateau torque of every velocity step from its trajectory, at
+# the controller rate: keep them all (10 cases).
+execution: {trajectories: all, trajectory_rate_Hz: null}

@@ -121,9 +121,9 @@ def test_the_criterion_in_a_study(tmp_path):
     assert record["value"] == pytest.approx(25.29, abs=0.01)
     assert record["horizon_check"]["unchanged"]
     from workbench.study.cases import expand
-    from workbench.study.evaluate import run_chunk
+    from workbench.study.evaluate import KEEP_NONE, run_chunk
 
-    (row,) = run_chunk(expand(config), keep_trajectories=False).rows
+    (row,) = run_chunk(expand(config), trajectories=KEEP_NONE).rows
     columns = row.table_row()
     assert columns["physical_recovery_scale"] == pytest.approx(25.29 / 15, abs=1e-3)
     assert columns["physically_recoverable"] is True

@@ -251,7 +251,11 @@ def valid_studies(draw) -> dict:
         execution: dict = {"executor": draw(st.sampled_from(["local", "dask"])),
                            "workers": draw(st.integers(1, 256)),
                            "chunk_size": draw(st.integers(1, 10_000)),
-                           "trajectories": draw(st.sampled_from(["all", "none"]))}
+                           "trajectories": draw(st.sampled_from(["report", "all", "none"])),
+                           "trajectory_rate_Hz": draw(st.one_of(st.none(), _floats(1, 1000))),
+                           "failure_trajectories": draw(st.integers(0, 1000)),
+                           "disk_budget_MB": draw(_floats(1, 1e6)),
+                           "tables": draw(st.sampled_from(["auto", "csv", "parquet", "csv+parquet"]))}
         if draw(st.booleans()):
             execution["sim"] = {"dt_s": draw(_floats(1e-4, 1e-2)),
                                 "fall_pitch_deg": draw(_floats(1, 179)),

@@ -121,7 +121,10 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_table(tmp
     ref_dir, got_dir = reference / NAME, killed / NAME
     assert (ref_dir / "cases.csv").read_bytes() == (got_dir / "cases.csv").read_bytes()
     ref_store, got_store = ResultStore(reference, NAME), ResultStore(killed, NAME)
-    ids = [line.split(",", 1)[0] for line in (ref_dir / "cases.csv").read_text().splitlines()[1:]]
+    # The same trajectories are kept (the report's runs and the first failures), equal.
+    ids = sorted(ref_store.stored_trajectory_ids())
+    assert ids and set(ids) == got_store.stored_trajectory_ids()
+    assert (ref_dir / "trajectories.csv").read_bytes() == (got_dir / "trajectories.csv").read_bytes()
     for cid in ids[:: max(len(ids) // 12, 1)]:
         a, b = ref_store.trajectory(cid), got_store.trajectory(cid)
         assert a.keys() == b.keys()

@@ -208,3 +208,23 @@ def test_chunks_of_unknown_origin_are_not_resumed(small, tmp_path, capsys):
     (tmp_path / "small" / "chunks" / "origin.json").unlink()
     assert run_study(config, tmp_path, progress=False).resumed == 0
     assert "chunks of unknown origin" in capsys.readouterr().out
+
+
+def test_how_a_study_runs_or_newer_fields_are_not_another_configuration(small, tmp_path):
+    import yaml
+
+    config, path = small
+    run_study(config, tmp_path, progress=False)
+    # More workers and another description: the same study, run again (nothing refused).
+    other = path.with_name("other.yaml")
+    other.write_text(path.read_text().replace("execution: {chunk_size: 2}",
+                                              "description: again\nexecution: {chunk_size: 3, workers: 1}"))
+    run_study(load_study(other), tmp_path, progress=False)
+    # A field that newer code added is absent from an older run's resolved configuration.
+    resolved = tmp_path / "small" / "config.resolved.yaml"
+    old = yaml.safe_load(resolved.read_text())
+    del old["execution"]["disk_budget_MB"]
+    resolved.write_text(yaml.safe_dump(old, sort_keys=False))
+    manifest = tmp_path / "small" / "manifest.json"
+    manifest.write_text(manifest.read_text().replace('"config_hash": "', '"config_hash": "x'))
+    assert run_study(load_study(other), tmp_path, progress=False).ran == 12

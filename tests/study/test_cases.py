@@ -13,7 +13,7 @@ from workbench.control.mpc import MpcController
 from workbench.control.per_plane import PerPlaneDesign
 from workbench.study.build import build_model, design_controller
 from workbench.study.cases import Case, expand
-from workbench.study.evaluate import run_chunk, run_wire_chunk
+from workbench.study.evaluate import KEEP_NONE, run_chunk, run_wire_chunk
 from workbench.study.loader import load_study, validate_study_dict
 from workbench.study.schema import LqrSpec, NmpcSpec, PerPlaneLqrSpec
 
@@ -63,8 +63,8 @@ def test_a_chunk_over_the_wire_gives_the_same_rows():
         "sweep": {"grid": {"model.params.body_mass": [45, 55]}},
     })
     cases = expand(config)
-    here = run_chunk(cases, keep_trajectories=False)
-    there = run_wire_chunk([c.to_wire() for c in cases], keep_trajectories=False)
+    here = run_chunk(cases, trajectories=KEEP_NONE)
+    there = run_wire_chunk([c.to_wire() for c in cases], trajectories=KEEP_NONE)
     assert json.dumps([r.table_row() for r in here.rows]) == json.dumps([r.table_row() for r in there.rows])
 
 
@@ -91,7 +91,7 @@ def test_row_columns_are_fixed_whatever_fails_first():
         # reference check of the CLI uses the same robot).
         "sweep": {"zip": {"model.params.com_height": [0.1, 0.6], "model.slope_deg": [60.0, 0.0]}},
     })
-    result = run_chunk(expand(config), keep_trajectories=False)
+    result = run_chunk(expand(config), trajectories=KEEP_NONE)
     failed, ok = result.rows
     assert failed.error and not ok.error and ok.metrics is not None
     assert list(failed.table_row()) == list(ok.table_row())

@@ -178,9 +178,9 @@ def comparison_section(res: StudyResults) -> list[Block]:
             continue
         steps = []
         for cid in res.cases.loc[res.cases["controller"] == ctrl, "case_id"]:
-            data = res.trajectory(cid)
-            if data is not None and "solve_time_s" in data:
-                steps.append(1e3 * np.asarray(data["solve_time_s"], float))
+            times = res.solve_times_s(cid)
+            if times is not None:
+                steps.append(1e3 * times)
         if steps:
             samples[f"{ctrl} (every step)"] = np.concatenate(steps)
         else:

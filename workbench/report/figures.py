@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure as MplFigure
+from PIL import Image
 
 from workbench.report.document import Figure
 
@@ -62,9 +63,15 @@ def _new(width: float = 7.5, height: float = 4.2) -> MplFigure:
 
 
 def _png(fig: MplFigure) -> bytes:
+    # A 64-colour palette: line plots with their anti-aliased edges need no more, and the file
+    # (committed, and embedded in the HTML) is about a quarter of the full-colour one's size.
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
-    return buffer.getvalue()
+    image = Image.open(io.BytesIO(buffer.getvalue())).convert("RGB")
+    palette = image.quantize(colors=64, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    palette.save(out, format="PNG", optimize=True)
+    return out.getvalue()
 
 
 def sweep_plot(frame: pd.DataFrame, parameter: str, metric: str, *, group: Sequence[str],

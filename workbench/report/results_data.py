@@ -66,7 +66,30 @@ class StudyResults:
             return None
         with np.load(self.directory / matches.iloc[0]) as data:
             prefix = case_id + "/"
-            return {key[len(prefix):]: data[key] for key in data.files if key.startswith(prefix)}
+            out = {key[len(prefix):]: data[key] for key in data.files if key.startswith(prefix)}
+        return out if "x" in out else None  # only solve times were kept for this case
+
+    def solve_times_s(self, case_id: str) -> np.ndarray | None:
+        """Per-step solve times of an optimizing controller's case [s] (None when not kept)."""
+        index_path = self.directory / "trajectories.csv"
+        if not index_path.exists():
+            return None
+        index = pd.read_csv(index_path, dtype=str)
+        matches = index.loc[index["case_id"] == case_id, "file"]
+        if matches.empty or not (self.directory / matches.iloc[0]).exists():
+            return None
+        with np.load(self.directory / matches.iloc[0]) as data:
+            key = f"{case_id}/solve_time_s"
+            return np.asarray(data[key], float) if key in data.files else None
+
+
+def _read_cases(directory: Path) -> pd.DataFrame:
+    # The Parquet table (large sweeps) first: typed columns, read much faster than the CSV.
+    if (directory / "cases.parquet").exists():
+        return pd.read_parquet(directory / "cases.parquet")
+    if (directory / "cases.csv").exists():
+        return pd.read_csv(directory / "cases.csv", dtype={"case_id": str})
+    return pd.DataFrame()
 
 
 def load_results(directory: Path) -> StudyResults:
@@ -83,8 +106,7 @@ def load_results(directory: Path) -> StudyResults:
             raise FileNotFoundError(f"{directory}: no {required} (not a study results folder)")
     config = yaml.safe_load((directory / "config.resolved.yaml").read_text())
     manifest = json.loads((directory / "manifest.json").read_text())
-    cases_path = directory / "cases.csv"
-    cases = pd.read_csv(cases_path, dtype={"case_id": str}) if cases_path.exists() else pd.DataFrame()
+    cases = _read_cases(directory)
     limits_path = directory / "limits.json"
     limits = json.loads(limits_path.read_text()) if limits_path.exists() else []
     extras = {name: json.loads((directory / name).read_text())

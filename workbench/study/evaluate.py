@@ -22,8 +22,8 @@ from workbench.study.build import build_model, design_controller, sim_options
 from workbench.study.cases import Case
 from workbench.study.physical import scenario_recovery
 
-__all__ = ["CaseRow", "ChunkResult", "PlanarComparison", "StoredTrajectory", "run_chunk",
-           "run_wire_chunk"]
+__all__ = ["CaseRow", "ChunkResult", "PlanarComparison", "StoredTrajectory", "TrajectoryKeep",
+           "KEEP_ALL", "KEEP_NONE", "run_chunk", "run_wire_chunk"]
 
 
 @dataclass(frozen=True)
@@ -109,33 +109,78 @@ class CaseRow:
 
 
 @dataclass(frozen=True)
+class TrajectoryKeep:
+    """Which sampled trajectories a chunk returns, and at what rate.
+
+    Attributes
+    ----------
+    case_ids : frozenset of str or None
+        The cases whose trajectories are kept (None: every case).
+    rate_Hz : float or None
+        Keep every k-th sample, k the largest whole number with k·Δt ≤ 1/rate (None: every
+        sample, the controller rate).
+    solve_times : bool
+        For cases not kept, still keep the per-step solve times of optimizing controllers (a few
+        bytes a step: the report's solve-time distribution is over every case).
+    """
+
+    case_ids: frozenset[str] | None = None
+    rate_Hz: float | None = None
+    solve_times: bool = True
+
+    def keeps(self, case_id: str) -> bool:
+        """Whether the whole trajectory of this case is kept."""
+        return self.case_ids is None or case_id in self.case_ids
+
+
+KEEP_ALL = TrajectoryKeep()
+KEEP_NONE = TrajectoryKeep(case_ids=frozenset(), solve_times=False)
+
+
+@dataclass(frozen=True)
 class StoredTrajectory:
     """The sampled trajectory kept for a case (float32, for the reports).
 
     ``solve_time_s`` holds per-step solve times of optimizing controllers (None for compiled
-    loops, which time no step on its own).
+    loops, which time no step on its own). A record of solve times only has ``t`` None.
     """
 
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    u_cmd: np.ndarray
-    theta_dot_ref: np.ndarray
+    t: np.ndarray | None
+    x: np.ndarray | None
+    u: np.ndarray | None
+    u_cmd: np.ndarray | None
+    theta_dot_ref: np.ndarray | None
     solve_time_s: np.ndarray | None = None
 
     @classmethod
-    def of(cls, traj: Trajectory) -> "StoredTrajectory":
-        """Down-cast a simulated trajectory."""
-        times = (np.array([i.solve_time_s for i in traj.step_info], np.float32)
-                 if traj.step_info else None)
-        return cls(traj.t.astype(np.float32), traj.x.astype(np.float32),
-                   traj.u.astype(np.float32), traj.u_cmd.astype(np.float32),
-                   traj.theta_dot_ref.astype(np.float32), times)
+    def of(cls, traj: Trajectory, rate_Hz: float | None = None) -> "StoredTrajectory":
+        """Down-cast a simulated trajectory, down-sampled to about ``rate_Hz`` (None: every
+        sample); the per-step solve times are never down-sampled."""
+        times = cls._solve_times(traj)
+        every = 1
+        if rate_Hz is not None and len(traj.t) > 1:
+            dt = float(traj.t[1] - traj.t[0])
+            every = max(1, int(math.floor(1.0 / (rate_Hz * dt) + 1e-9)))
+        pick = slice(None, None, every)
+        return cls(traj.t[pick].astype(np.float32), traj.x[pick].astype(np.float32),
+                   traj.u[pick].astype(np.float32), traj.u_cmd[pick].astype(np.float32),
+                   traj.theta_dot_ref[pick].astype(np.float32), times)
+
+    @classmethod
+    def solve_times_of(cls, traj: Trajectory) -> "StoredTrajectory | None":
+        """Only the per-step solve times (None for a loop that times no step)."""
+        times = cls._solve_times(traj)
+        return None if times is None else cls(None, None, None, None, None, times)
+
+    @staticmethod
+    def _solve_times(traj: Trajectory) -> np.ndarray | None:
+        return (np.array([i.solve_time_s for i in traj.step_info], np.float32)
+                if traj.step_info else None)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Name -> array, as stored in the chunk files."""
-        out = {"t": self.t, "x": self.x, "u": self.u, "u_cmd": self.u_cmd,
-               "theta_dot_ref": self.theta_dot_ref}
+        out = {} if self.t is None else {"t": self.t, "x": self.x, "u": self.u,
+                                         "u_cmd": self.u_cmd, "theta_dot_ref": self.theta_dot_ref}
         if self.solve_time_s is not None:
             out["solve_time_s"] = self.solve_time_s
         return out
@@ -158,15 +203,15 @@ class _Runnable:
     row: CaseRow
 
 
-def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int | None = None,
-              threads: int = 2) -> ChunkResult:
+def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
+              pad_to: int | None = None, threads: int = 2) -> ChunkResult:
     """Run cases that share one group key (:func:`workbench.study.cases.group_key`).
 
     Parameters
     ----------
     cases : list of Case
-    keep_trajectories : bool
-        Return sampled trajectories (float32) as well as the rows.
+    trajectories : TrajectoryKeep
+        Which sampled trajectories (float32) to return as well as the rows.
     pad_to : int, optional
         Pad the batch to this many cases by repeating the first, so that every chunk of a study
         re-uses one compiled loop size.
@@ -203,7 +248,7 @@ def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int 
         except Exception as err:  # noqa: BLE001 - failures are data
             row = dataclasses.replace(base, error=_short(err))
         rows.append(row)
-    trajectories: dict[str, StoredTrajectory] = {}
+    kept: dict[str, StoredTrajectory] = {}
     if runnable:
         first = runnable[0].case
         scenario = first.scenario.build()
@@ -230,10 +275,14 @@ def run_chunk(cases: list[Case], *, keep_trajectories: bool = True, pad_to: int 
                     r.row, metrics=metrics(traj), scenario=traj.scenario,
                     scenario_kind=scenario.kind, planar=comparison,
                     error=r.row.error or problem))
-                if keep_trajectories:
-                    trajectories[r.case.case_id] = StoredTrajectory.of(traj)
+                if trajectories.keeps(r.case.case_id):
+                    kept[r.case.case_id] = StoredTrajectory.of(traj, trajectories.rate_Hz)
+                elif trajectories.solve_times:
+                    times = StoredTrajectory.solve_times_of(traj)
+                    if times is not None:
+                        kept[r.case.case_id] = times
     rows.sort(key=lambda row: row.index)
-    return ChunkResult(rows, trajectories, time.perf_counter() - start)
+    return ChunkResult(rows, kept, time.perf_counter() - start)
 
 
 def _recovery_scale(case: Case, model) -> float:

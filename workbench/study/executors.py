@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from workbench.study.cases import Case
-from workbench.study.evaluate import ChunkResult, run_chunk, run_wire_chunk
+from workbench.study.evaluate import KEEP_ALL, ChunkResult, TrajectoryKeep, run_chunk, run_wire_chunk
 
 __all__ = ["execute", "EXECUTORS"]
 
@@ -48,7 +48,7 @@ def execute(
     executor: str = "local",
     workers: int = 1,
     scheduler: str | None = None,
-    keep_trajectories: bool = True,
+    trajectories: TrajectoryKeep = KEEP_ALL,
     pad_to: int | None = None,
     on_result: Callable[[ChunkResult], None],
 ) -> None:
@@ -60,6 +60,8 @@ def execute(
         ``local`` with one worker runs in this process; with more, a process pool ("spawn"
         start method: CasADi's threads and fork do not mix). ``dask`` submits to the scheduler at
         ``scheduler`` or, without one, to a LocalCluster of ``workers`` processes.
+    trajectories : TrajectoryKeep
+        Which sampled trajectories the chunks return (see :mod:`workbench.study.retention`).
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor: {executor!r} is not one of {', '.join(EXECUTORS)}")
@@ -67,7 +69,7 @@ def execute(
         return
     # One process uses both cores through the batch's threads; several processes get one each.
     threads = 2 if executor == "local" and workers <= 1 else 1
-    kwargs = {"keep_trajectories": keep_trajectories, "pad_to": pad_to, "threads": threads}
+    kwargs = {"trajectories": trajectories, "pad_to": pad_to, "threads": threads}
     if executor == "local" and workers <= 1:
         for task in tasks:
             on_result(run_chunk(task, **kwargs))

@@ -4,10 +4,15 @@ Layout of ``results/<study>/``::
 
     config.resolved.yaml   the validated study with every default filled in
     manifest.json          package versions, git SHA, config hash, case count, wall time
-    cases.csv              one row per case, in expansion order
-    trajectories.csv       case id -> chunk file holding its sampled trajectory
+    cases.csv              one row per case, in expansion order (``execution.tables``)
+    cases.parquet          the same table in Parquet (large sweeps; the report reads it first)
+    trajectories.npz       the kept sampled trajectories (``execution.trajectories``), keyed
+                           ``<case id>/<array>``
+    trajectories.csv       case id -> the file holding its trajectory (trajectories.npz)
     limits.json            stability limits
-    chunks/                per-chunk rows (CSV) and trajectories (NPZ) as they finish
+    chunks/                per-chunk rows (CSV) and trajectories (NPZ) as they finish; the
+                           trajectories move into trajectories.npz when the run ends. Only
+                           for resuming: not needed by reports, not committed
     chunks/origin.json     config hash and code fingerprint of the run that wrote the chunks
     run.lock               present while a run holds the folder (see workbench.study.lock)
 """
@@ -15,11 +20,13 @@ Layout of ``results/<study>/``::
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import platform
 import subprocess
 import tempfile
+import zipfile
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -99,23 +106,30 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def config_differences(old: object, new: object, prefix: str = "") -> list[str]:
+# Keys that say how a study runs, not what it computes, and a description: changing them is not
+# another configuration (the run may still start over, but replaces nothing of value).
+_HOW_TO_RUN = ("description", "execution.executor", "execution.workers", "execution.scheduler",
+               "execution.chunk_size", "execution.disk_budget_MB")
+
+
+def config_differences(old: object, new: object) -> list[str]:
     """Dotted paths at which two resolved study configurations differ (lists by index)."""
+    return [".".join(path) or "(the whole study)" for path, _ in _differences(old, new, ())]
+
+
+def _differences(old: object, new: object, path: tuple[str, ...]):
+    # (path, whether the path exists in ``old``): fields newer code added are absent there.
     if isinstance(old, dict) and isinstance(new, dict):
-        out: list[str] = []
         for key in sorted(set(old) | set(new), key=str):
-            path = f"{prefix}.{key}" if prefix else str(key)
             if key not in old or key not in new:
-                out.append(path)
+                yield (*path, str(key)), key in old
             else:
-                out.extend(config_differences(old[key], new[key], path))
-        return out
-    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
-        out = []
+                yield from _differences(old[key], new[key], (*path, str(key)))
+    elif isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
         for i, (a, b) in enumerate(zip(old, new)):
-            out.extend(config_differences(a, b, f"{prefix}.{i}" if prefix else str(i)))
-        return out
-    return [] if old == new else [prefix or "(the whole study)"]
+            yield from _differences(a, b, (*path, str(i)))
+    elif old != new:
+        yield path, True
 
 
 class ResultStore:
@@ -157,8 +171,8 @@ class ResultStore:
         if self.chunks.exists():
             for f in self.chunks.iterdir():
                 f.unlink()
-        for name in ("cases.csv", "trajectories.csv", "limits.json", "manifest.json",
-                     "config.resolved.yaml"):
+        for name in ("cases.csv", "cases.parquet", "trajectories.csv", "trajectories.npz",
+                     "limits.json", "manifest.json", "config.resolved.yaml"):
             (self.dir / name).unlink(missing_ok=True)
 
     def resumable(self, resolved: dict) -> tuple[bool, str]:
@@ -190,7 +204,9 @@ class ResultStore:
         """Refuse to touch results of another configuration of this study (finished or killed).
 
         Results of the same configuration made by other workbench code are not guarded: re-running
-        the same study after an update is how a user asks for them again.
+        the same study after an update is how a user asks for them again. Differences only in
+        how the study runs (executor, workers, scheduler, chunk size, disk budget), in its
+        description, or in fields that newer code added are not another configuration.
 
         Raises
         ------
@@ -214,12 +230,15 @@ class ResultStore:
         where = ""
         try:
             old = yaml.safe_load((self.dir / "config.resolved.yaml").read_text())
-            keys = config_differences(old, resolved)
-            if keys:
-                shown = ", ".join(keys[:5]) + (f" and {len(keys) - 5} more" if len(keys) > 5 else "")
-                where = f" (it differs in {shown})"
         except (OSError, yaml.YAMLError):
-            pass
+            old = None
+        if isinstance(old, dict):
+            keys = [".".join(path) for path, in_old in _differences(old, resolved, ())
+                    if in_old and ".".join(path) not in _HOW_TO_RUN]
+            if not keys:
+                return  # only how it runs, or fields newer code added: the same study
+            shown = ", ".join(keys[:5]) + (f" and {len(keys) - 5} more" if len(keys) > 5 else "")
+            where = f" (it differs in {shown})"
         raise ResultsConflict(
             f"{self.dir} holds results of another configuration of study {resolved['name']!r}"
             f"{where}; they were left untouched. Run with --fresh to replace them, give the study "
@@ -248,22 +267,47 @@ class ResultStore:
             if self._origin is None:
                 raise RuntimeError("write_config must come before write_chunk (origin stamp)")
             atomic_write_text(self.origin, json.dumps(self._origin, indent=2) + "\n")
-        ids = ",".join(sorted(r["case_id"] for r in rows))
-        tag = hashlib.sha256(ids.encode()).hexdigest()[:16]
-        if result.trajectories:
-            arrays = {f"{cid}/{key}": value for cid, stored in result.trajectories.items()
-                      for key, value in stored.arrays().items()}
-            path = self.chunks / f"chunk-{tag}.npz"
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".traj.", suffix=".npz")
-            os.close(fd)
-            np.savez_compressed(tmp, **arrays)
-            os.replace(tmp, path)
+        tag = _tag(r["case_id"] for r in rows)
+        self._write_npz(result, self.chunks / f"chunk-{tag}.npz")
         # The CSV is written last: its presence marks the chunk's cases as done.
         atomic_write_text(self.chunks / f"chunk-{tag}.csv", pd.DataFrame(rows).to_csv(index=False))
 
-    def assemble_cases(self, order: list[str]) -> pd.DataFrame:
-        """Gather chunk rows into ``cases.csv`` in expansion order (one row per case id)."""
+    def write_trajectories(self, result: "ChunkResult") -> None:
+        """Persist trajectories of cases whose rows are already written (the runner's second
+        pass over failing runs); gathered into ``trajectories.npz`` like the chunks'."""
+        if result.trajectories:
+            self._write_npz(result, self.chunks / f"extra-{_tag(result.trajectories)}.npz")
+
+    def _write_npz(self, result: "ChunkResult", path: Path) -> None:
+        if not result.trajectories:
+            return
+        arrays = {f"{cid}/{key}": value for cid, stored in result.trajectories.items()
+                  for key, value in stored.arrays().items()}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".traj.", suffix=".npz")
+        os.close(fd)
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, path)
+
+    def _trajectory_sources(self) -> list[Path]:
+        # Chunk files without their rows belong to a chunk killed before it finished.
+        chunks = [f for f in sorted(self.chunks.glob("chunk-*.npz")) if f.with_suffix(".csv").exists()]
+        extra = sorted(self.chunks.glob("extra-*.npz"))
+        gathered = [self.dir / "trajectories.npz"] if (self.dir / "trajectories.npz").exists() else []
+        return chunks + extra + gathered
+
+    def stored_trajectory_ids(self) -> set[str]:
+        """Ids of cases with a stored sampled trajectory (not solve times only)."""
+        ids: set[str] = set()
+        for source in self._trajectory_sources():
+            with zipfile.ZipFile(source) as archive:
+                ids.update(n.split("/", 1)[0] for n in archive.namelist() if n.endswith("/x.npy"))
+        return ids
+
+    def assemble_cases(self, order: list[str], *, csv: bool = True,
+                       parquet: bool = False) -> pd.DataFrame:
+        """Gather chunk rows into ``cases.csv`` (and/or ``cases.parquet``) in expansion order
+        (one row per case id); :meth:`gather_trajectories` does the trajectories."""
         frames = [pd.read_csv(f, dtype={"case_id": str}) for f in sorted(self.chunks.glob("chunk-*.csv"))]
         table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["case_id"])
         table = table.drop_duplicates("case_id", keep="last").set_index("case_id")
@@ -272,25 +316,64 @@ class ResultStore:
             raise RuntimeError(f"{len(missing)} cases have no result (first: {missing[0]})")
         table = table.loc[order].reset_index()
         table = table.drop(columns=["index"], errors="ignore")
-        atomic_write_text(self.dir / "cases.csv", table.to_csv(index=False))
-        self._index_trajectories(set(order))
+        if csv:
+            atomic_write_text(self.dir / "cases.csv", table.to_csv(index=False))
+        else:
+            (self.dir / "cases.csv").unlink(missing_ok=True)
+        if parquet:
+            buffer = io.BytesIO()
+            # Columns of only missing values (a metric no case has) have no type of their own.
+            table.to_parquet(buffer, index=False)
+            atomic_write_bytes(self.dir / "cases.parquet", buffer.getvalue())
+        else:
+            (self.dir / "cases.parquet").unlink(missing_ok=True)
         return table
 
-    def _index_trajectories(self, wanted: set[str]) -> None:
-        # Chunk composition depends on what a resumed run still had to do, so the case -> file
-        # map lives in its own table and cases.csv stays identical between runs.
-        entries = {}
-        for f in sorted(self.chunks.glob("chunk-*.npz")):
-            if not f.with_suffix(".csv").exists():
-                f.unlink()  # trajectories of a chunk killed before its rows were written
-                continue
-            with np.load(f) as data:
-                for key in data.files:
-                    cid = key.split("/", 1)[0]
-                    if cid in wanted:
-                        entries[cid] = f"chunks/{f.name}"
-        index = pd.DataFrame(sorted(entries.items()), columns=["case_id", "file"])
+    def gather_trajectories(self, order: list[str]) -> None:
+        """Stream the kept trajectories of the cases in ``order`` into ``trajectories.npz``
+        (one array at a time: memory does not grow with the study) and index them in
+        ``trajectories.csv``; the chunk files' copies are then removed.
+
+        Chunk composition depends on what a resumed run still had to do, so the case -> file
+        map lives in its own table and cases.csv stays identical between runs.
+        """
+        for orphan in self.chunks.glob("chunk-*.npz"):
+            if not orphan.with_suffix(".csv").exists():
+                orphan.unlink()  # trajectories of a chunk killed before its rows were written
+        wanted = set(order)
+        best: dict[str, tuple[Path, bool]] = {}  # case -> (source, whole trajectory)
+        sources = self._trajectory_sources()
+        for source in sources:
+            with zipfile.ZipFile(source) as archive:
+                names = archive.namelist()
+            whole = {n.split("/", 1)[0] for n in names if n.endswith("/x.npy")}
+            for cid in {n.split("/", 1)[0] for n in names}:
+                if cid in wanted and (cid not in best or (cid in whole and not best[cid][1])):
+                    best[cid] = (source, cid in whole)
+        target = self.dir / "trajectories.npz"
+        fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=".trajectories.npz.", suffix=".tmp")
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+                for source in sources:
+                    with zipfile.ZipFile(source) as archive:
+                        for name in archive.namelist():
+                            cid = name.split("/", 1)[0]
+                            if best.get(cid, (None,))[0] == source:
+                                out.writestr(name, archive.read(name))
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        if not best:
+            target.unlink()
+        index = pd.DataFrame(sorted((cid, "trajectories.npz") for cid in best),
+                             columns=["case_id", "file"])
         atomic_write_text(self.dir / "trajectories.csv", index.to_csv(index=False))
+        for source in sources:  # now in trajectories.npz (a kill before this is harmless)
+            if source != target:
+                source.unlink(missing_ok=True)
 
     def write_limits(self, limits: list[dict]) -> None:
         atomic_write_text(self.dir / "limits.json", json.dumps(limits, indent=2, default=_json_default) + "\n")
@@ -329,6 +412,10 @@ class ResultStore:
             raise KeyError(f"no stored trajectory for case {case_id}")
         with np.load(self.dir / matches.iloc[0]) as data:
             return {key.split("/", 1)[1]: data[key] for key in data.files if key.startswith(case_id + "/")}
+
+
+def _tag(case_ids) -> str:
+    return hashlib.sha256(",".join(sorted(case_ids)).encode()).hexdigest()[:16]
 
 
 def _json_default(value):

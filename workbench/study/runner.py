@@ -8,15 +8,19 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from workbench.study.cases import Case, expand, group_key
-from workbench.study.evaluate import ChunkResult
+from workbench.study.evaluate import ChunkResult, TrajectoryKeep
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits
 from workbench.study.linear_analysis import linear_analysis
 from workbench.study.lock import run_lock
 from workbench.study.results import ResultStore, atomic_write_text
+from workbench.study.retention import (check_disk_budget, estimate_disk, failure_case_ids,
+                                       misses_requirements, trajectory_keep, writes_csv,
+                                       writes_parquet)
 from workbench.study.robust_step import robust_record
 from workbench.study.schema import StudyConfig, TunedLqrSpec
 
@@ -46,6 +50,23 @@ def plan_tasks(cases: list[Case], chunk_size: int) -> list[list[Case]]:
         for i in range(0, len(members), chunk_size):
             tasks.append(members[i : i + chunk_size])
     return tasks
+
+
+def _keep_failures(config: StudyConfig, cases: list[Case], table, store: ResultStore,
+                   executor: str, workers: int, scheduler: str | None) -> None:
+    """Second pass of ``trajectories: report``: simulate the first failing runs (in expansion
+    order, up to ``execution.failure_trajectories``) once more, keeping their trajectories."""
+    by_id = {c.case_id: c for c in cases}
+    study_cases = [by_id[cid] for cid in table["case_id"]]
+    bad = misses_requirements(table, np.array([c.model.torque_limit_Nm for c in study_cases]))
+    rows = ((c.index, c.case_id, bool(b)) for c, b in zip(study_cases, bad) if c.scenario is not None)
+    chosen = failure_case_ids(rows, store.stored_trajectory_ids(), config.execution.failure_trajectories)
+    if not chosen:
+        return
+    again = [by_id[cid] for cid in chosen]
+    keep = TrajectoryKeep(frozenset(chosen), config.execution.trajectory_rate_Hz)
+    execute(plan_tasks(again, config.execution.chunk_size), executor=executor, workers=workers,
+            scheduler=scheduler, trajectories=keep, pad_to=None, on_result=store.write_trajectories)
 
 
 def estimate_seconds(cases: list[Case], workers: int) -> float:
@@ -111,9 +132,12 @@ def run_study(
             store.clear()
         store.write_config(resolved)
         cases = expand(config) if run_cases else []
+        if cases:
+            check_disk_budget(config, estimate_disk(config, cases))  # before any case runs
         done = store.finished_case_ids() if cases else set()
         todo = [c for c in cases if c.case_id not in done]
         tasks = plan_tasks(todo, exe.chunk_size)
+        keep = trajectory_keep(config, cases)
         failed = 0
         with tqdm(total=len(todo), desc=config.name, unit="case", disable=not progress or not todo) as bar:
             def on_result(result: ChunkResult) -> None:
@@ -123,10 +147,15 @@ def run_study(
                 bar.update(len(result.rows))
 
             execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
-                    keep_trajectories=exe.trajectories == "all",
+                    trajectories=keep,
                     pad_to=exe.chunk_size if len(todo) > exe.chunk_size else None, on_result=on_result)
         if cases:
-            store.assemble_cases([c.case_id for c in cases])
+            order = [c.case_id for c in cases]
+            table = store.assemble_cases(order, csv=writes_csv(exe),
+                                         parquet=writes_parquet(exe, len(cases)))
+            if exe.trajectories == "report" and exe.failure_trajectories:
+                _keep_failures(config, cases, table, store, executor, workers, scheduler)
+            store.gather_trajectories(order)
         limits = find_limits(config) if run_limits and config.limits else []
         if run_limits:
             store.write_limits(limits)

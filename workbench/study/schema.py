@@ -375,13 +375,26 @@ SimSpec.__doc__ = ("Closed-loop simulation settings: SimOptions's fields, bounds
 
 
 class ExecutionSpec(Strict):
-    """How to run the cases."""
+    """How to run the cases, and what of them is kept on disk.
+
+    ``trajectories``: ``report`` (default) keeps the sampled trajectories the report draws — every
+    case at the first design point, the cases at each swept axis's extremes, and up to
+    ``failure_trajectories`` falls or missed requirements, first in expansion order — at
+    ``trajectory_rate_Hz``; ``all`` keeps every case's; ``none`` keeps none. Summary metrics of
+    every case are always kept. ``disk_budget_MB`` refuses a run whose estimated output is
+    larger, before any case runs. ``tables``: ``auto`` writes ``cases.csv`` and, from 10 000
+    cases on, also ``cases.parquet`` (which the report then reads).
+    """
 
     executor: Literal["local", "dask"] = "local"
     workers: Annotated[int, Field(ge=1, le=256)] = 1
     scheduler: str | None = None
     chunk_size: Annotated[int, Field(ge=1, le=10_000)] = 64
-    trajectories: Literal["all", "none"] = "all"
+    trajectories: Literal["report", "all", "none"] = "report"
+    trajectory_rate_Hz: PositiveFloat | None = 50.0
+    failure_trajectories: Annotated[int, Field(ge=0, le=100_000)] = 10
+    disk_budget_MB: PositiveFloat = 2000.0
+    tables: Literal["auto", "csv", "parquet", "csv+parquet"] = "auto"
     sim: SimSpec = Field(default_factory=SimSpec)  # type: ignore[valid-type]
 
 

@@ -51,6 +51,10 @@ execution:
   scheduler: null
   chunk_size: 64
   trajectories: all
+  trajectory_rate_Hz: null
+  failure_trajectories: 10
+  disk_budget_MB: 2000.0
+  tables: auto
   sim:
     dt_s: 0.001
     fall_pitch_deg: 45.0
@@ -58,3 +62,4 @@ execution:
 analysis:
   linear: false
   robust: null
+  recoverable: false

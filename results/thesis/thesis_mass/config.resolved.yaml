@@ -59,7 +59,11 @@ execution:
   workers: 1
   scheduler: null
   chunk_size: 64
-  trajectories: all
+  trajectories: report
+  trajectory_rate_Hz: 50.0
+  failure_trajectories: 10
+  disk_budget_MB: 2000.0
+  tables: auto
   sim:
     dt_s: 0.001
     fall_pitch_deg: 45.0
@@ -67,3 +71,4 @@ execution:
 analysis:
   linear: false
   robust: null
+  recoverable: false

@@ -1,0 +1,231 @@
+"""What a study keeps on disk: which trajectories, and how much space the run will take.
+
+The policy ``execution.trajectories: report`` (the default) keeps the sampled trajectories the
+report draws and nothing reproducible in bulk:
+
+* every case at the first design point (the report's time responses are drawn there);
+* per swept axis, and per controller and scenario, the cases at that axis's smallest and largest
+  value (first in expansion order among ties);
+* up to ``execution.failure_trajectories`` cases that fell, failed, or missed a requirement the
+  report judges (peak commanded torque above the drive's limit; for velocity pulses the pitch
+  overshoot and settling window), first in expansion order. Which cases those are is known only
+  after the run, so the runner simulates them once more at the end; runs are deterministic, so
+  it is the same trajectory.
+
+Limit searches keep no trajectories (the report draws none of their runs). Per-step solve times
+of optimizing controllers are kept for every case, since the report's solve-time distribution is
+over all of them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from workbench.control.requirements import Requirements
+from workbench.study.cases import Case
+from workbench.study.evaluate import KEEP_ALL, KEEP_NONE, TrajectoryKeep
+from workbench.study.schema import ExecutionSpec, NmpcSpec, StudyConfig
+
+__all__ = ["DiskBudgetExceeded", "DiskEstimate", "drawn_case_ids", "trajectory_keep",
+           "misses_requirements", "failure_case_ids", "estimate_disk", "check_disk_budget",
+           "writes_parquet", "writes_csv"]
+
+# Measured on the shipped studies and the 10 000-case benchmark: one row of cases.csv (≈ 40
+# columns of numbers, a gain as text) and its copy in the chunk CSV, with ~30 % to spare.
+ROW_BYTES = 1_000
+PARQUET_ROW_BYTES = 300
+# From this many cases on, ``tables: auto`` also writes the Parquet table.
+PARQUET_FROM_CASES = 10_000
+
+
+class DiskBudgetExceeded(ValueError):
+    """A run's estimated output exceeds ``execution.disk_budget_MB`` (refused before it runs)."""
+
+
+@dataclass(frozen=True)
+class DiskEstimate:
+    """Expected output of a run [bytes], an upper bound (trajectories uncompressed).
+
+    Attributes
+    ----------
+    tables_bytes : float
+        ``cases.csv`` / ``cases.parquet`` and the chunk tables.
+    trajectories_bytes : float
+        The kept sampled trajectories.
+    kept_trajectories : int
+        How many cases keep a trajectory (at most).
+    cases : int
+    """
+
+    tables_bytes: float
+    trajectories_bytes: float
+    kept_trajectories: int
+    cases: int
+
+    @property
+    def total_bytes(self) -> float:
+        return self.tables_bytes + self.trajectories_bytes
+
+    @property
+    def total_MB(self) -> float:
+        return self.total_bytes / 1e6
+
+
+def writes_parquet(execution: ExecutionSpec, n_cases: int) -> bool:
+    """Whether the run writes ``cases.parquet``."""
+    if execution.tables == "auto":
+        return n_cases >= PARQUET_FROM_CASES
+    return "parquet" in execution.tables
+
+
+def writes_csv(execution: ExecutionSpec) -> bool:
+    """Whether the run writes ``cases.csv``."""
+    return execution.tables != "parquet"
+
+
+def _key(case: Case) -> tuple[str, int | None]:
+    return case.controller_name, case.scenario_index
+
+
+def drawn_case_ids(cases: list[Case]) -> frozenset[str]:
+    """Ids of the cases whose trajectories the report draws (see the module docstring)."""
+    runs = [c for c in cases if c.scenario is not None]
+    if not runs:
+        return frozenset()
+    first = runs[0].point
+    keep = {c.case_id for c in runs if c.point == first}
+    axes = list(first)
+    best: dict[tuple, tuple[float, int, str]] = {}
+    for case in runs:
+        for axis in axes:
+            value = float(case.point[axis])
+            for sign in (1.0, -1.0):  # smallest, then largest value of the axis
+                slot = (axis, sign, *_key(case))
+                candidate = (sign * value, case.index, case.case_id)
+                if slot not in best or candidate < best[slot]:
+                    best[slot] = candidate
+    keep.update(case_id for _, _, case_id in best.values())
+    return frozenset(keep)
+
+
+def trajectory_keep(config: StudyConfig, cases: list[Case]) -> TrajectoryKeep:
+    """What the chunks of a run keep, from ``execution.trajectories``."""
+    execution = config.execution
+    if execution.trajectories == "none":
+        return KEEP_NONE
+    if execution.trajectories == "all":
+        return TrajectoryKeep(None, execution.trajectory_rate_Hz) if execution.trajectory_rate_Hz \
+            else KEEP_ALL
+    return TrajectoryKeep(drawn_case_ids(cases), execution.trajectory_rate_Hz)
+
+
+def misses_requirements(table: pd.DataFrame, torque_limit_Nm: np.ndarray,
+                        requirements: Requirements = Requirements()) -> np.ndarray:
+    """Per row of a cases table: whether the run fell, failed, or missed a requirement the report
+    judges from its metrics (the peak commanded torque within ``torque_limit_Nm`` [N m, per
+    row]; for velocity pulses the pitch overshoot and the settling window)."""
+    def column(name, fill):
+        return table[name].to_numpy() if name in table else np.full(len(table), fill)
+
+    error = pd.Series(column("error", ""), dtype=object).fillna("").astype(str).to_numpy() != ""
+    fell = pd.Series(column("fell", False)).astype(str).str.lower().eq("true").to_numpy()
+    with np.errstate(invalid="ignore"):
+        torque = np.asarray(column("peak_torque_Nm", np.nan), float)
+        over = ~(torque <= np.asarray(torque_limit_Nm, float) + 1e-9)
+        lo, hi = requirements.settling_window_s
+        pulse = np.asarray(column("scenario_kind", ""), object) == "velocity_pulse"
+        overshoot = np.asarray(column("pitch_overshoot_deg", np.nan), float)
+        settling = np.asarray(column("settling_time_s", np.nan), float)
+        missed = pulse & ~((overshoot <= requirements.max_pitch_overshoot_deg)
+                           & (settling >= lo) & (settling <= hi))
+    return error | fell | over | missed
+
+
+def failure_case_ids(rows: Iterable[tuple[int, str, bool]], stored: set[str], cap: int) -> list[str]:
+    """Up to ``cap`` ids of failing runs, first in expansion order, that still lack a trajectory.
+
+    Parameters
+    ----------
+    rows : iterable of (index, case id, misses requirements)
+    stored : set of str
+        Ids that already have a stored trajectory (counted against the cap).
+    """
+    failing = sorted((index, cid) for index, cid, bad in rows if bad)
+    chosen = [cid for _, cid in failing[:cap]]
+    return [cid for cid in chosen if cid not in stored]
+
+
+def estimate_disk(config: StudyConfig, cases: list[Case]) -> DiskEstimate:
+    """Upper bound of the run's output on disk (see :class:`DiskEstimate`)."""
+    execution = config.execution
+    n = len(cases)
+    tables = n * (ROW_BYTES + (PARQUET_ROW_BYTES if writes_parquet(execution, n) else 0))
+    runs = [c for c in cases if c.scenario is not None]
+    if execution.trajectories == "none" or not runs:
+        return DiskEstimate(float(tables), 0.0, 0, n)
+    drawn = drawn_case_ids(cases) if execution.trajectories == "report" else frozenset()
+    if execution.trajectories == "all":
+        kept = runs
+    else:
+        kept = [c for c in runs if c.case_id in drawn]
+        # Failures are not known in advance: count the cap against the longest run.
+        longest = max(runs, key=lambda c: float(c.scenario.build().duration_s))
+        kept += [longest] * min(execution.failure_trajectories, len(runs) - len(kept))
+    bytes_ = 0.0
+    per_kind: dict[tuple, float] = {}
+    for case in kept:
+        key = (case.scenario_index, case.controller_name, case.model.kind)
+        if key not in per_kind:
+            per_kind[key] = _trajectory_bytes(case, execution.trajectory_rate_Hz)
+        bytes_ += per_kind[key]
+    solve_steps = 0.0
+    if execution.trajectories == "report":
+        for case in runs:
+            if isinstance(case.controller, NmpcSpec) and case.case_id not in drawn:
+                solve_steps += float(case.scenario.build().duration_s) / _control_period_s(case)
+    return DiskEstimate(float(tables), bytes_ + 4.0 * solve_steps, len(kept), n)
+
+
+def _trajectory_bytes(case: Case, rate_Hz: float | None) -> float:
+    from workbench.models import model_layout
+
+    layout = model_layout(case.model.kind, case.model.coordinates)
+    duration = float(case.scenario.build().duration_s)
+    dt = _control_period_s(case)
+    rate = 1.0 / dt if rate_Hz is None else min(rate_Hz, 1.0 / dt)
+    samples = duration * rate + 1
+    channels = 2 + len(layout.state_names) + 2 * len(layout.input_names)
+    per_step = 4.0 if isinstance(case.controller, NmpcSpec) else 0.0
+    return 4.0 * samples * channels + per_step * duration / dt + 600.0  # + zip entry headers
+
+
+def _control_period_s(case: Case) -> float:
+    # Trajectories are sampled at the controller rate: the MPC's step, the LQR's sample rate.
+    if isinstance(case.controller, NmpcSpec):
+        return float(case.controller.dt_s)
+    return 1.0 / float(case.controller.sample_hz)
+
+
+def check_disk_budget(config: StudyConfig, estimate: DiskEstimate) -> None:
+    """Refuse a run whose estimate exceeds ``execution.disk_budget_MB``.
+
+    Raises
+    ------
+    DiskBudgetExceeded
+        Naming the estimate, the budget key and the ways on.
+    """
+    budget = config.execution.disk_budget_MB
+    if estimate.total_MB <= budget:
+        return
+    raise DiskBudgetExceeded(
+        f"{config.name}: the run would write about {estimate.total_MB:,.0f} MB "
+        f"({estimate.cases} cases, {estimate.kept_trajectories} trajectories, "
+        f"execution.trajectories: {config.execution.trajectories}), more than "
+        f"execution.disk_budget_MB = {budget:g}. Keep fewer trajectories (execution.trajectories: "
+        "report or none), lower execution.trajectory_rate_Hz, run fewer cases, or raise "
+        "execution.disk_budget_MB.")
