@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -143,3 +144,15 @@ def test_lqr_spatial_prints_the_mimo_gain_and_poles(capsys):
     import numpy as np
 
     np.testing.assert_allclose(np.array(data["K"]), expected, rtol=1e-12, atol=1e-9)
+
+
+def test_out_pointing_at_a_file_is_refused_before_anything_runs(tmp_path, capsys):
+    study = Path(__file__).resolve().parents[1] / "studies" / "slope.yaml"
+    blocker = tmp_path / "results.txt"
+    blocker.write_text("not a folder")
+    for out in (blocker, blocker / "deeper"):
+        for extra in ([], ["--dry-run"]):
+            assert main(["run", str(study), "--out", str(out), "--quiet", *extra]) == 2
+            assert "is a file, not a folder" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(blocker)]) == 2
+    assert blocker.read_text() == "not a folder"

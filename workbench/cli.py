@@ -141,6 +141,17 @@ def _cmd_lqr(args: argparse.Namespace) -> int:
     return 0
 
 
+def _out_folder(value: str) -> Path:
+    """``--out``: a folder (created by the run) or nothing yet; never an existing file."""
+    path = Path(value)
+    for part in (path, *path.parents):
+        if part.exists():
+            if not part.is_dir():
+                raise UsageError(f"--out: {part} is a file, not a folder; give a folder for the results")
+            break
+    return path
+
+
 def _load(path: str):
     from workbench.study.loader import StudyError, load_study
 
@@ -176,6 +187,7 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     from workbench.study.runner import estimate_seconds, run_study
 
     config = _load(args.study)
+    out = _out_folder(args.out)
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     workers = args.workers if args.workers is not None else config.execution.workers
@@ -194,7 +206,7 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
                      else ""))
         return 0
     try:
-        summary = run_study(config, Path(args.out), workers=args.workers, executor=args.executor,
+        summary = run_study(config, out, workers=args.workers, executor=args.executor,
                             scheduler=args.scheduler, fresh=args.fresh, progress=not args.quiet,
                             run_cases=run_cases)
     except ValueError as err:
@@ -246,7 +258,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
               f"{summary.wall_s:.1f} s")
 
     try:
-        md = reproduce_thesis(Path(args.studies), Path(args.out), fresh=args.fresh,
+        md = reproduce_thesis(Path(args.studies), _out_folder(args.out), fresh=args.fresh,
                               progress=not args.quiet, on_study=done)
     except (FileNotFoundError, StudyError, ValueError) as err:  # the user's to fix
         raise UsageError(str(err)) from None

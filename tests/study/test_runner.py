@@ -153,3 +153,22 @@ def test_limits_command_keeps_the_case_record(write_study, tmp_path, capsys):
     manifest = json.loads((tmp_path / "small" / "manifest.json").read_text())
     assert manifest["cases"] == 24 and "limits_run" in manifest
     assert len(json.loads((tmp_path / "small" / "limits.json").read_text())) == 2
+
+
+def test_results_have_the_usual_file_mode(write_study, tmp_path):
+    # Temporary files are 0600; what a run leaves is 0666 less the umask (0644 under 022).
+    old = os.umask(0o022)
+    try:
+        from workbench.study import results as results_module
+
+        results_module._umask.cache_clear()
+        path = write_study(SMALL_STUDY)
+        assert main(["run", str(path), "--out", str(tmp_path), "--quiet"]) == 0
+    finally:
+        os.umask(old)
+        results_module._umask.cache_clear()
+    folder = tmp_path / "small"
+    for name in ("cases.csv", "manifest.json", "report.html", "report.md", "trajectories.npz"):
+        assert (folder / name).stat().st_mode & 0o777 == 0o644, name
+    assert all(f.stat().st_mode & 0o777 == 0o644 for f in (folder / "figures").iterdir())
+    assert all(f.stat().st_mode & 0o777 == 0o644 for f in (folder / "chunks").iterdir())

@@ -19,6 +19,7 @@ Layout of ``results/<study>/``::
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import json
@@ -49,8 +50,24 @@ class ResultsConflict(ValueError):
     """
 
 
+@functools.cache
+def _umask() -> int:
+    # Read once: os.umask can only be read by setting it, which races with other threads.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _usual_mode(path: str) -> None:
+    # mkstemp creates 0600 files; results are ordinary files (0644 under umask 022).
+    os.chmod(path, 0o666 & ~_umask())
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write via a temporary file in the same folder and rename: readers never see half a file."""
+    """Write via a temporary file in the same folder and rename: readers never see half a file.
+
+    The file gets the usual mode (0666 less the umask), not the temporary file's 0600.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -58,6 +75,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
+        _usual_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -287,6 +305,7 @@ class ResultStore:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".traj.", suffix=".npz")
         os.close(fd)
         np.savez_compressed(tmp, **arrays)
+        _usual_mode(tmp)
         os.replace(tmp, path)
 
     def _trajectory_sources(self) -> list[Path]:
@@ -361,6 +380,7 @@ class ResultStore:
                             cid = name.split("/", 1)[0]
                             if best.get(cid, (None,))[0] == source:
                                 out.writestr(name, archive.read(name))
+            _usual_mode(tmp)
             os.replace(tmp, target)
         except BaseException:
             if os.path.exists(tmp):
