@@ -1,8 +1,8 @@
 """Shared factories and golden values for the tests.
 
-Golden numbers are from ``shared/reference/planar_table32.md`` (an independent derivation of the
-planar model at the thesis's Table 3.2 parameters), quoted there to 6-7 significant digits; the
-tolerances below allow for that rounding only.
+Golden numbers are from an independent derivation of the planar model at the thesis's Table 3.2
+parameters (the project's reference material, not part of this repository), quoted there to 6-7
+significant digits; the tolerances below allow for that rounding only.
 """
 
 from __future__ import annotations

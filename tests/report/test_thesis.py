@@ -36,7 +36,7 @@ def test_discrepancy_table_covers_every_printed_result(reproduction):
         assert row["verdict"] in ("agrees", "differs", "not checkable")
         if row["verdict"] != "agrees":
             assert len(row["reason"]) > 40, row["id"]  # every difference carries its reason
-    # Facts the reasons rest on (Table 3.2 derivation, ../shared/reference/planar_table32.md).
+    # Facts the reasons rest on (the independent Table 3.2 derivation in tests/problems.py).
     assert rows["open_loop_pole_4"]["workbench"] == "4.66235"
     assert rows["ctrb_rank"]["verdict"] == "agrees"
     assert rows["Q_first_22"]["verdict"] == "agrees" and rows["R_first"]["verdict"] == "agrees"

@@ -16,7 +16,7 @@ from workbench.robust import (
 
 
 def test_nominal_vertex_is_the_reference_linearization_augmented(model, design):
-    # tests/problems.py: independent derivation at Table 3.2 (shared/reference/planar_table32.md).
+    # tests/problems.py: the independent derivation of the planar model at Table 3.2.
     poly = linear_polytope(model, nominal_box(model))
     assert poly.n_vertices == 1
     A, B = poly.A[0], poly.B[0]

@@ -130,7 +130,7 @@ def _ctrb_rows(lin: dict, printed: dict) -> list[Row]:
                           f"the printed {p:g} is a copy of R(1,4). " + reason)
             if (i, j) == (3, 0) and not ok:
                 reason += (f" Its sign (negative) agrees with ours ({o:.4g}) and contradicts the "
-                           "printed formula B(4) = [E(1,1) + E(1,2)]/det E > 0 (md 372).")
+                           "printed formula B(4) = [E(1,1) + E(1,2)]/det E > 0 (§4.1.5).")
             rows.append(Row(f"ctrb_R{i + 1}{j + 1}", f"controllability matrix R({i + 1},{j + 1})", loc,
                             _g(p, 6), _g(o, 6), "agrees" if ok else "differs", reason.strip()))
     rank = printed["controllability_rank"]

@@ -379,7 +379,10 @@ class ResultStore:
                         for name in archive.namelist():
                             cid = name.split("/", 1)[0]
                             if best.get(cid, (None,))[0] == source:
-                                out.writestr(name, archive.read(name))
+                                # A fixed date: the same trajectories give the same bytes.
+                                entry = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+                                entry.compress_type = zipfile.ZIP_DEFLATED
+                                out.writestr(entry, archive.read(name))
             _usual_mode(tmp)
             os.replace(tmp, target)
         except BaseException:
