@@ -21,6 +21,20 @@ from bench.sweep import _study
 
 _CHILD = """
 import json, resource, sys, time
+
+
+def peak_MB():
+    # VmHWM: this process's own peak. ru_maxrss would keep the peak of the process it was
+    # forked from (the bench), which Linux carries across exec.
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 from pathlib import Path
 from workbench.study.loader import validate_study_dict
 from workbench.study.runner import run_study
@@ -33,7 +47,7 @@ print(json.dumps({"wall_s": wall, "cases": summary.cases, "failed": summary.fail
                   "bytes": sum(f.stat().st_size for f in files),
                   "trajectories_bytes": sum(f.stat().st_size for f in files
                                             if f.name == "trajectories.npz"),
-                  "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                  "peak_rss_MB": peak_MB()}))
 """
 
 

@@ -14,6 +14,8 @@ like the LQR's augmented state). F is RK4 on the model's smooth-friction form (`
 
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 
@@ -53,17 +55,18 @@ class MpcProblem:
     torque_limit_Nm: float
     tilt_indices: tuple[int, ...]
 
-    @property
+    # Read several times in every step: computed once (the record is frozen).
+    @functools.cached_property
     def N(self) -> int:
         """Horizon in steps."""
         return self.config.steps
 
-    @property
+    @functools.cached_property
     def n(self) -> int:
         """Predicted (augmented) state size."""
         return self.design.A.shape[0]
 
-    @property
+    @functools.cached_property
     def nu(self) -> int:
         """Number of inputs."""
         return self.model.nu
