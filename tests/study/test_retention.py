@@ -125,6 +125,12 @@ def test_disk_budget_refuses_before_any_case_runs(write_study, tmp_path, capsys)
     assert not (tmp_path / "small" / "chunks").exists() and not (tmp_path / "small" / "cases.csv").exists()
     with pytest.raises(DiskBudgetExceeded):
         run_study(load_study(path), tmp_path, progress=False)
+    # Earlier results of the study survive a refused run, even one asked to start fresh.
+    fits = write_study(SMALL_STUDY, "fits.yaml")
+    assert main(["run", str(fits), "--out", str(tmp_path), "--quiet", "--no-report"]) == 0
+    before = {f.name: f.read_bytes() for f in (tmp_path / "small").iterdir() if f.is_file()}
+    assert main(["run", str(path), "--out", str(tmp_path), "--quiet", "--fresh"]) == 2
+    assert {f.name: f.read_bytes() for f in (tmp_path / "small").iterdir() if f.is_file()} == before
 
 
 def test_disk_estimate_bounds_what_is_written(write_study, tmp_path):

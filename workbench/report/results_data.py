@@ -57,6 +57,15 @@ class StudyResults:
 
     def trajectory(self, case_id: str) -> dict[str, np.ndarray] | None:
         """The stored trajectory of a case, or None when it was not kept."""
+        out = self._stored(case_id)
+        return out if out is not None and "x" in out else None  # else: solve times only
+
+    def solve_times_s(self, case_id: str) -> np.ndarray | None:
+        """Per-step solve times of an optimizing controller's case [s] (None when not kept)."""
+        out = self._stored(case_id)
+        return None if out is None or "solve_time_s" not in out else np.asarray(out["solve_time_s"], float)
+
+    def _stored(self, case_id: str) -> dict[str, np.ndarray] | None:
         index_path = self.directory / "trajectories.csv"
         if not index_path.exists():
             return None
@@ -66,21 +75,7 @@ class StudyResults:
             return None
         with np.load(self.directory / matches.iloc[0]) as data:
             prefix = case_id + "/"
-            out = {key[len(prefix):]: data[key] for key in data.files if key.startswith(prefix)}
-        return out if "x" in out else None  # only solve times were kept for this case
-
-    def solve_times_s(self, case_id: str) -> np.ndarray | None:
-        """Per-step solve times of an optimizing controller's case [s] (None when not kept)."""
-        index_path = self.directory / "trajectories.csv"
-        if not index_path.exists():
-            return None
-        index = pd.read_csv(index_path, dtype=str)
-        matches = index.loc[index["case_id"] == case_id, "file"]
-        if matches.empty or not (self.directory / matches.iloc[0]).exists():
-            return None
-        with np.load(self.directory / matches.iloc[0]) as data:
-            key = f"{case_id}/solve_time_s"
-            return np.asarray(data[key], float) if key in data.files else None
+            return {key[len(prefix):]: data[key] for key in data.files if key.startswith(prefix)}
 
 
 def _read_cases(directory: Path) -> pd.DataFrame:

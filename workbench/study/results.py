@@ -19,6 +19,7 @@ Layout of ``results/<study>/``::
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import io
@@ -63,24 +64,32 @@ def _usual_mode(path: str) -> None:
     os.chmod(path, 0o666 & ~_umask())
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write via a temporary file in the same folder and rename: readers never see half a file.
-
-    The file gets the usual mode (0666 less the umask), not the temporary file's 0600.
-    """
+@contextlib.contextmanager
+def _replacing(path: Path, prefix: str | None = None, suffix: str = ".tmp"):
+    """A temporary file in ``path``'s folder that replaces ``path`` when the block succeeds
+    (with the usual mode, not mkstemp's 0600) and is removed when it fails."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix or f".{path.name}.", suffix=suffix)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
+        yield tmp
         _usual_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write via a temporary file in the same folder and rename: readers never see half a file.
+
+    The file gets the usual mode (0666 less the umask), not the temporary file's 0600.
+    """
+    with _replacing(path) as tmp, open(tmp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -301,12 +310,8 @@ class ResultStore:
             return
         arrays = {f"{cid}/{key}": value for cid, stored in result.trajectories.items()
                   for key, value in stored.arrays().items()}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".traj.", suffix=".npz")
-        os.close(fd)
-        np.savez_compressed(tmp, **arrays)
-        _usual_mode(tmp)
-        os.replace(tmp, path)
+        with _replacing(path, prefix=".traj.", suffix=".npz") as tmp:
+            np.savez_compressed(tmp, **arrays)
 
     def _trajectory_sources(self) -> list[Path]:
         # Chunk files without their rows belong to a chunk killed before it finished.
@@ -370,25 +375,15 @@ class ResultStore:
                 if cid in wanted and (cid not in best or (cid in whole and not best[cid][1])):
                     best[cid] = (source, cid in whole)
         target = self.dir / "trajectories.npz"
-        fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=".trajectories.npz.", suffix=".tmp")
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
-                for source in sources:
-                    with zipfile.ZipFile(source) as archive:
-                        for name in archive.namelist():
-                            cid = name.split("/", 1)[0]
-                            if best.get(cid, (None,))[0] == source:
-                                # A fixed date: the same trajectories give the same bytes.
-                                entry = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-                                entry.compress_type = zipfile.ZIP_DEFLATED
-                                out.writestr(entry, archive.read(name))
-            _usual_mode(tmp)
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with _replacing(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+            for source in sources:
+                with zipfile.ZipFile(source) as archive:
+                    for name in archive.namelist():
+                        if best.get(name.split("/", 1)[0], (None,))[0] == source:
+                            # A fixed date: the same trajectories give the same bytes.
+                            entry = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+                            entry.compress_type = zipfile.ZIP_DEFLATED
+                            out.writestr(entry, archive.read(name))
         if not best:
             target.unlink()
         index = pd.DataFrame(sorted((cid, "trajectories.npz") for cid in best),

@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from workbench.control.requirements import Requirements
+from workbench.models import model_layout
 from workbench.study.cases import Case
 from workbench.study.evaluate import KEEP_ALL, KEEP_NONE, TrajectoryKeep
 from workbench.study.schema import ExecutionSpec, NmpcSpec, StudyConfig
@@ -192,8 +193,6 @@ def estimate_disk(config: StudyConfig, cases: list[Case]) -> DiskEstimate:
 
 
 def _trajectory_bytes(case: Case, rate_Hz: float | None) -> float:
-    from workbench.models import model_layout
-
     layout = model_layout(case.model.kind, case.model.coordinates)
     duration = float(case.scenario.build().duration_s)
     dt = _control_period_s(case)

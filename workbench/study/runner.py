@@ -121,6 +121,10 @@ def run_study(
         resolved = config.model_dump(mode="json")
         if not fresh:
             store.check_not_replacing(resolved)  # results of another configuration: refused
+        cases = expand(config) if run_cases else []
+        if cases:
+            # Before anything is cleared or written: a refused run leaves the folder as it was.
+            check_disk_budget(config, estimate_disk(config, cases))
         if not fresh and run_cases:
             ok, why = store.resumable(resolved)
             if not ok:
@@ -131,9 +135,6 @@ def run_study(
         if fresh:
             store.clear()
         store.write_config(resolved)
-        cases = expand(config) if run_cases else []
-        if cases:
-            check_disk_budget(config, estimate_disk(config, cases))  # before any case runs
         done = store.finished_case_ids() if cases else set()
         todo = [c for c in cases if c.case_id not in done]
         tasks = plan_tasks(todo, exe.chunk_size)
