@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from typing import Annotated
 
 import annotated_types as at
+import numpy as np
 
-__all__ = ["BallbotParams", "Drive", "PositiveFloat", "check_bounds", "param_names", "real_number",
+__all__ = ["BallbotParams", "Drive", "MOTOR_VECTOR", "Motor", "current_bounds", "PositiveFloat", "check_bounds", "param_names", "real_number",
            "replace_known"]
 
 # A float that must be finite and > 0. Bounds are declared on dataclass fields with
@@ -237,17 +238,175 @@ class BallbotParams:
 
 
 @dataclass(frozen=True)
+class Motor:
+    """One drive train: a DC motor behind a gearbox, fed from a supply through a current loop.
+
+    The motor turns ``gear_ratio`` times per turn of its wheel. Electrical equation
+    V_a = R i + L di/dt + k_t ω_m (SI units: the back-EMF constant equals k_t), torque at the wheel
+    τ_w = n η k_t i, motor speed ω_m = n ω_w. The drive electronics run a current loop that
+    tracks the commanded current within ±``current_limit_A`` and a terminal voltage
+    |V_a| ≤ ``supply_voltage_V``. Without inductance the current follows its command at once
+    (inside the voltage bound); with inductance it follows it as a first-order lag of
+    ``current_loop_bandwidth_Hz`` (a PI loop tuned to cancel the L/R pole), with di/dt itself
+    bounded by the voltage left after R i and the back-EMF.
+
+    The torque envelope at the wheel for a wheel speed ω_w (see :meth:`wheel_torque_bounds`):
+    τ_w ≤ n η k_t min(i_max, (V − k_t n ω_w)/R) and τ_w ≥ n η k_t max(−i_max, (−V − k_t n ω_w)/R).
+    The efficiency η scales the torque in both directions (a lossy gear that also brakes less).
+
+    Parameters
+    ----------
+    torque_constant_Nm_A : float
+        Motor torque constant k_t [N m/A] (= back-EMF constant [V s/rad]).
+    resistance_ohm : float
+        Terminal resistance R [Ω].
+    current_limit_A : float
+        Largest current the drive lets through, |i| ≤ this [A].
+    supply_voltage_V : float
+        Supply (bus) voltage V: the terminal voltage stays within ±V [V].
+    gear_ratio : float
+        n, motor turns per wheel turn [-].
+    gear_efficiency : float
+        η in (0, 1] [-]. Default 1.
+    inductance_H : float
+        Terminal inductance L [H]; 0 (default) leaves out the electrical dynamics.
+    rotor_inertia_kgm2 : float
+        Rotor inertia about its shaft [kg m^2]; it adds n² J_r to the wheel inertia the model
+        sees (the rotor's own share of the body's rotation, O(1/n) of it, is left out).
+    current_loop_bandwidth_Hz : float
+        Bandwidth of the current loop [Hz]; used only with inductance. Default 1 kHz.
+
+    Raises
+    ------
+    ValueError
+        Naming ``drive.<field>`` for a value outside its bounds (e.g. a negative resistance or a
+        zero gear ratio).
+
+    Examples
+    --------
+    >>> m = Motor(torque_constant_Nm_A=0.1, resistance_ohm=0.5, current_limit_A=20.0,
+    ...           supply_voltage_V=24.0, gear_ratio=15.0)
+    >>> round(m.stall_torque_Nm, 6)   # n η k_t V / R at the wheel
+    72.0
+    """
+
+    torque_constant_Nm_A: PositiveFloat
+    resistance_ohm: PositiveFloat
+    current_limit_A: PositiveFloat
+    supply_voltage_V: PositiveFloat
+    gear_ratio: PositiveFloat
+    gear_efficiency: Annotated[float, at.Gt(0), at.Le(1)] = 1.0
+    inductance_H: Annotated[float, at.Ge(0)] = 0.0
+    rotor_inertia_kgm2: Annotated[float, at.Ge(0)] = 0.0
+    current_loop_bandwidth_Hz: PositiveFloat = 1000.0
+
+    def __post_init__(self) -> None:
+        check_bounds(self, "drive")
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, float(getattr(self, f.name)))
+
+    @property
+    def torque_per_amp_Nm_A(self) -> float:
+        """n η k_t: wheel torque per ampere [N m/A]."""
+        return self.gear_ratio * self.gear_efficiency * self.torque_constant_Nm_A
+
+    @property
+    def stall_torque_Nm(self) -> float:
+        """Wheel torque at standstill with the full supply voltage and no current limit,
+        n η k_t V / R [N m]."""
+        return self.torque_per_amp_Nm_A * self.supply_voltage_V / self.resistance_ohm
+
+    @property
+    def peak_torque_Nm(self) -> float:
+        """Largest wheel torque at standstill, n η k_t min(i_max, V/R) [N m]."""
+        return self.torque_per_amp_Nm_A * min(self.current_limit_A,
+                                              self.supply_voltage_V / self.resistance_ohm)
+
+    @property
+    def no_load_speed_rad_s(self) -> float:
+        """Wheel speed at which the back-EMF reaches the supply voltage, V / (k_t n) [rad/s]."""
+        return self.supply_voltage_V / (self.torque_constant_Nm_A * self.gear_ratio)
+
+    @property
+    def electrical_time_constant_s(self) -> float:
+        """L / R [s] (0 without inductance)."""
+        return self.inductance_H / self.resistance_ohm
+
+    @property
+    def reflected_inertia_kgm2(self) -> float:
+        """n² J_r: the rotor's inertia as seen at the wheel axle [kg m^2]."""
+        return self.gear_ratio ** 2 * self.rotor_inertia_kgm2
+
+    def vector(self) -> tuple[float, ...]:
+        """The numbers a compiled loop takes, in :data:`MOTOR_VECTOR` order."""
+        return tuple(getattr(self, name) for name in MOTOR_VECTOR)
+
+    def wheel_torque_bounds(self, wheel_speed_rad_s):
+        """(lower, upper) wheel torque the drive can apply at a wheel speed [N m].
+
+        Works on floats, numpy arrays and CasADi expressions. Where back-EMF alone drives more
+        than the current limit (beyond no-load speed), the bound is the voltage-limited value
+        nearest to the allowed range.
+        """
+        return _torque_bounds(self.vector(), wheel_speed_rad_s)
+
+
+# The motor fields a compiled loop takes as numbers, in this order.
+MOTOR_VECTOR = ("torque_constant_Nm_A", "resistance_ohm", "current_limit_A", "supply_voltage_V",
+                "gear_ratio", "gear_efficiency", "inductance_H", "current_loop_bandwidth_Hz")
+
+
+def _fmin(a, b):
+    return a if a <= b else b
+
+
+def _fmax(a, b):
+    return a if a >= b else b
+
+
+def current_bounds(values, motor_speed_rad_s, fmin=None, fmax=None):
+    """(lower, upper) current [A] within the current limit and the voltage left after the
+    back-EMF at a motor speed, for the numbers of :meth:`Motor.vector` (floats, numpy or
+    CasADi; pass ``casadi.fmin``/``fmax`` for symbolic use). Beyond the speed where back-EMF
+    alone drives more than the limit, both bounds are the voltage-limited value nearest to it.
+    """
+    fmin = fmin or (np.minimum if _is_array(motor_speed_rad_s) else _fmin)
+    fmax = fmax or (np.maximum if _is_array(motor_speed_rad_s) else _fmax)
+    k_t, R, i_max, V = values[0], values[1], values[2], values[3]
+    v_lo = (-V - k_t * motor_speed_rad_s) / R
+    v_hi = (V - k_t * motor_speed_rad_s) / R
+    lo = fmax(-i_max, v_lo)
+    hi = fmin(i_max, v_hi)
+    return fmin(lo, v_hi), fmax(hi, v_lo)
+
+
+def _torque_bounds(values, wheel_speed):
+    n = values[4]
+    scale = values[4] * values[5] * values[0]
+    lo, hi = current_bounds(values, n * wheel_speed)
+    return scale * lo, scale * hi
+
+
+def _is_array(value) -> bool:
+    return isinstance(value, np.ndarray)
+
+
+@dataclass(frozen=True)
 class Drive:
     """The robot's drives as the closed loop and the controllers see them, one per model input.
 
-    Today a flat torque bound per input (the thesis's motor: |τ| ≤ 30 N m); the loop saturates
-    every input on it and the MPC plans within it.
+    A flat torque bound per input (the thesis's motor: |τ| ≤ 30 N m) the loop saturates every
+    input on and the MPC plans within; with a ``motor``, the loop saturates on the motor's
+    speed-dependent envelope instead (and the flat bound is the envelope's standstill peak at
+    the input, which the MPC and the tuner keep).
 
     Parameters
     ----------
     torque_limit_Nm : float
         |u_i| ≤ this for every input i [N m] (planar: the ball-equivalent torque; 3-D: each
         wheel's motor torque).
+    motor : Motor or None
+        The drive train of every input (all alike); None: the flat bound only.
 
     Raises
     ------
@@ -256,6 +415,7 @@ class Drive:
     """
 
     torque_limit_Nm: PositiveFloat = 30.0
+    motor: Motor | None = None
 
     def __post_init__(self) -> None:
         check_bounds(self, "drive")

@@ -145,6 +145,11 @@ class Model:
         in 3-D), in the order of the position entries of ``reference_states``.
     drive_rate_p : casadi.Function
         ``(x, p) -> rates``: the rate each input does work through (power = u·rate) [rad/s].
+    input_gearing_p : casadi.Function
+        ``(p) -> c``: input i is c_i times the torque on wheel i, and wheel i turns (relative to
+        the body) at c_i times the input's rate (power is the same either side). Planar:
+        c = −R_s/r_w (the input is the ball-equivalent torque); 3-D: c = 1 (the inputs are the
+        wheel torques).
     heading : tuple or None
         ``(yaw_state, pairs)`` for models whose horizontal dynamics are the same in every heading
         (3-D): the state pairs that rotate like a horizontal vector with the yaw. A linear design
@@ -187,6 +192,7 @@ class Model:
     layout: ModelLayout
     integral_outputs: np.ndarray
     drive_rate_p: ca.Function
+    input_gearing_p: ca.Function
     heading: tuple | None
     param_names: tuple[str, ...]
     params: BallbotParams
@@ -298,6 +304,11 @@ class Model:
             self, params=new_params, slope_rad=new_slope, drive=new_drive, p=p,
             f=bind_params(self.f_p, p),
         )
+
+    def input_gearing(self) -> np.ndarray:
+        """c at this model's parameters: input i = c_i × wheel torque i (see
+        ``input_gearing_p``), shape (nu,)."""
+        return np.array(self.input_gearing_p(self.p)).ravel()
 
     def mass_matrix(self, x: np.ndarray | None = None) -> np.ndarray:
         """Generalized mass matrix at state x (default: the static trim point)."""
@@ -438,6 +449,8 @@ class Derivation:
         The simulation dynamics ``(x, u, p)`` and ``(x, u, w, p)``.
     drive_rates : casadi.SX
         The rate each input works through, an expression of (x, p) [rad/s].
+    input_gearing : casadi.SX
+        Input per wheel torque, an expression of p (see ``Model.input_gearing_p``).
     friction : FrictionModel
     friction_forms : FrictionForms or None
         None for a model without friction terms (``f_p`` is then its rolling and smooth form).
@@ -452,6 +465,7 @@ class Derivation:
     f_p: ca.Function
     f_w_p: ca.Function
     drive_rates: ca.SX
+    input_gearing: ca.SX
     friction: FrictionModel
     friction_forms: FrictionForms | None
     trim: tuple
@@ -491,6 +505,7 @@ def assemble_model(name: str, layout: ModelLayout, derived: Derivation, *,
                            ["T", "U"])
     mass_matrix_p = ca.Function("mass_matrix_p", [x, p], [system.mass_matrix], ["x", "p"], ["M"])
     drive_rate_p = ca.Function("drive_rate_p", [x, p], [derived.drive_rates], ["x", "p"], ["rates"])
+    input_gearing_p = ca.Function("input_gearing_p", [p], [derived.input_gearing], ["p"], ["c"])
     trim_map_p = ca.Function("trim_map_p", [trim_unknowns, trim_speed, p], [trim_state, trim_input],
                              ["z", "w", "p"], ["x", "u"])
     nq = layout.nx // 2
@@ -505,6 +520,7 @@ def assemble_model(name: str, layout: ModelLayout, derived: Derivation, *,
         layout=layout,
         integral_outputs=integral_outputs,
         drive_rate_p=drive_rate_p,
+        input_gearing_p=input_gearing_p,
         heading=heading,
         param_names=model_param_names(),
         params=params,

@@ -230,7 +230,9 @@ def planar_model(
     else:
         x_trim = ca.vertcat(-z[0], z[0], omega_trim, 0)
     direction_value = np.array(ca.DM(ca.evalf(direction))).ravel()
-    derived = Derivation(system, x, u, p, f_p, f_w_p, relative_rate, friction_model, forms,
+    # Ball-equivalent torque per wheel torque (see motor_torque): u = −(R_s/r_w) τ_m.
+    gearing = -P["ball_radius"] / P["wheel_radius"]
+    derived = Derivation(system, x, u, p, f_p, f_w_p, relative_rate, gearing, friction_model, forms,
                          trim=(z, omega_trim, x_trim, z[1]))
     return assemble_model(
         "planar", layout, derived, heading=None, params=params, slope_rad=float(slope),

@@ -196,7 +196,8 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
     z = ca.SX.sym("z", 5)
     w_roll = ca.SX.sym("w_roll")
     trim_state = ca.vertcat(0, 0, z[0], z[1], 0, 0, w_roll, 0, 0, 0)
-    derived = Derivation(system, x, u, p, f_p, f_w_p, ca.vertcat(*spins), FrictionModel("none"),
+    derived = Derivation(system, x, u, p, f_p, f_w_p, ca.vertcat(*spins), ca.DM.ones(3),
+                         FrictionModel("none"),
                          None, trim=(z, w_roll, trim_state, z[2:]))
     heading = ("psi_z", (("theta_x", "theta_y"), ("theta_x_dot", "theta_y_dot")))
     return assemble_model("spatial", SPATIAL_LAYOUT, derived, integral_outputs=np.eye(10)[[0, 1, 4]],

@@ -5,6 +5,12 @@ integrated with fixed-step RK4 (default 1 kHz) while the controller's input is h
 samples (ZOH) and saturated at the model's drive limit (``model.drive``). A run ends early — recorded, not raised — when a
 tilt state leaves ±``fall_pitch_deg`` or the state stops being finite: ``fell`` and ``fall_time_s``.
 
+With a motor on the drive (``Drive.motor``) the inputs are limited by its speed-dependent
+envelope, and with inductance follow its current loop, at every plant step
+(:mod:`workbench.sim.drive`); with a :class:`~workbench.sim.timing.LoopTiming` each command
+reaches the robot its delay after the sample it was computed from (:mod:`workbench.sim.timing`).
+Without either the loop is the ideal one, unchanged.
+
 Controllers that offer a :class:`~workbench.sim.protocol.CompiledLaw` (LQR) run in one
 compiled CasADi loop (``mapaccum`` over controller periods, optionally JIT-compiled to C), and many
 cases run in one vectorized call (:func:`simulate_batch`). Any other controller (MPC) runs in a
@@ -27,9 +33,11 @@ from workbench.models.base import Model
 from workbench.numerics.jit import COMPILE_MODES, CompileMode, function_options
 from workbench.numerics.memo import Memo
 from workbench.numerics.rk4 import rk4
-from workbench.params import PositiveFloat, check_bounds
+from workbench.params import MOTOR_VECTOR, PositiveFloat, check_bounds
+from workbench.sim.drive import DriveKind, DriveLog, drive_kind, drive_vector, plant_period
 from workbench.sim.protocol import CompiledLaw, Controller, StepInfo
 from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
+from workbench.sim.timing import NO_DELAY, DelaySplit, LoopTiming
 
 __all__ = ["SimOptions", "Trajectory", "simulate", "simulate_batch", "COMPILE_MODES"]
 
@@ -102,6 +110,11 @@ class Trajectory(ReferenceColumns):
         Scenario label.
     step_info : tuple of StepInfo
         Per-step reports of a non-compiled controller (empty for compiled loops).
+    drive_log : DriveLog or None
+        What the motors did per period (None without a motor on the drive).
+
+    With a delay, ``u`` is the mean torque on the robot over each period (the delayed commands),
+    ``u_cmd`` what the controller commanded at its start.
     """
 
     t: np.ndarray
@@ -121,6 +134,7 @@ class Trajectory(ReferenceColumns):
     window: tuple[float, float]
     scenario: str
     step_info: tuple[StepInfo, ...] = field(default=())
+    drive_log: DriveLog | None = None
 
     def state(self, name: str) -> np.ndarray:
         """One state's time series by name."""
@@ -224,6 +238,7 @@ def simulate(
     controller: Controller,
     scenario: Scenario,
     options: SimOptions | None = None,
+    timing: LoopTiming | None = None,
 ) -> Trajectory:
     """Run one scenario in closed loop on the nonlinear model.
 
@@ -236,13 +251,15 @@ def simulate(
         the whole loop is compiled.
     scenario : Scenario
     options : SimOptions, optional
+    timing : LoopTiming, optional
+        Delays between the sample and the torque (default: none).
 
     Returns
     -------
     Trajectory
         A fall or a non-finite state is recorded in ``fell``/``fall_time_s``, never raised.
     """
-    return simulate_batch([model], [controller], scenario, options)[0]
+    return simulate_batch([model], [controller], scenario, options, timing)[0]
 
 
 def simulate_batch(
@@ -250,6 +267,7 @@ def simulate_batch(
     controllers: Sequence[Controller],
     scenario: Scenario,
     options: SimOptions | None = None,
+    timing: LoopTiming | None = None,
 ) -> list[Trajectory]:
     """Run one scenario for many controllers, optionally on many parameter variants, at once.
 
@@ -264,6 +282,8 @@ def simulate_batch(
     controllers : sequence of Controller
     scenario : Scenario
     options : SimOptions, optional
+    timing : LoopTiming, optional
+        Delays between the sample and the torque, the same for every case (default: none).
     """
     options = SimOptions() if options is None else options
     models = [model] * len(controllers) if isinstance(model, Model) else list(model)
@@ -278,22 +298,54 @@ def simulate_batch(
     laws: dict[int, CompiledLaw] = {}
     for i, controller in enumerate(controllers):
         law = controller.compiled_law()
+        split = _split(timing, controller.dt_s, options.dt_s)
+        kind = drive_kind(models[i].drive)
         if law is None:
-            results[i] = _simulate_python(models[i], controller, scenario, options)
+            results[i] = _simulate_python(models[i], controller, scenario, options, split)
         else:
             laws[i] = law
-            groups.setdefault(law.structure + (controller.dt_s,), []).append(i)
+            groups.setdefault(law.structure + (controller.dt_s, kind, split), []).append(i)
     for indices in groups.values():
         trajectories = _simulate_compiled(
             [models[i] for i in indices], [controllers[i] for i in indices],
             [laws[i] for i in indices], scenario, options,
+            _split(timing, controllers[indices[0]].dt_s, options.dt_s),
         )
         for i, traj in zip(indices, trajectories):
             results[i] = traj
     return results  # type: ignore[return-value]
 
 
-def _simulate_compiled(models, controllers, laws, scenario, options):
+def _split(timing: LoopTiming | None, period_s: float, grid_s: float) -> DelaySplit:
+    return NO_DELAY if timing is None else timing.split(period_s, grid_s)
+
+
+def _ideal(kind: DriveKind, split: DelaySplit) -> bool:
+    """The ideal loop: a flat torque limit and no delay (the loop kept exactly as it was)."""
+    return not kind.motor and split.none
+
+
+def _trim_input(model: Model, controller: Controller) -> np.ndarray:
+    """The input held before the run starts (what fills a delay line)."""
+    trim = controller.trim if controller.trim is not None else model.trim()
+    return np.asarray(trim.u, float).reshape(model.nu)
+
+
+def _initial_drive_state(model: Model, controller: Controller, split: DelaySplit) -> np.ndarray:
+    """(motor currents, delay line) at the start: the trim input held, its current flowing."""
+    u0 = _trim_input(model, controller)
+    parts = []
+    if drive_kind(model.drive).inductive:
+        motor = model.drive.motor
+        parts.append(u0 / (model.input_gearing() * motor.torque_per_amp_Nm_A))
+    parts.append(np.tile(u0, split.buffered))
+    return np.concatenate(parts)
+
+
+def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DELAY):
+    kind = drive_kind(models[0].drive)
+    if not _ideal(kind, split):
+        return _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind)
     dt_c = controllers[0].dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     signals = [_signals_for(m, c, scenario) for m, c in zip(models, controllers)]
@@ -329,6 +381,110 @@ def _simulate_compiled(models, controllers, laws, scenario, options):
     return out
 
 
+def _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind):
+    """The compiled loop with a motor and/or a delay (see :func:`drive_loop`)."""
+    dt_c = controllers[0].dt_s
+    n_sub = _substeps(dt_c, options.dt_s)
+    signals = [_signals_for(m, c, scenario) for m, c in zip(models, controllers)]
+    n_periods = signals[0].t.size - 1
+    n_cases = len(controllers)
+    loop = drive_loop(models[0], laws[0], n_periods, n_sub, options, n_cases, split, kind)
+    p_all = np.column_stack([_run_params(m, sig) for m, sig in zip(models, signals)])
+    s0 = np.column_stack([
+        np.concatenate([sig.x0, law.c0, [0.0], _initial_drive_state(m, c, split)])
+        for sig, law, m, c in zip(signals, laws, models, controllers)])
+    refs = np.hstack([sig.reference[:-1].T for sig in signals])
+    pushes = np.hstack([sig.push.T for sig in signals])
+    thetas = np.column_stack([law.theta for law in laws])
+    fall_bound = math.radians(options.fall_pitch_deg)
+    limits_all = np.column_stack([np.concatenate([[fall_bound], drive_vector(m.drive)])
+                                  for m in models])
+    S, U_cmd, U, RATES, LOG = (np.array(v) for v in loop(s0, refs, pushes, p_all, thetas,
+                                                          limits_all))
+    model = models[0]
+    nx, nu, nc = model.nx, model.nu, laws[0].c0.size
+    out = []
+    for k, sig in enumerate(signals):
+        cols = slice(k * n_periods, (k + 1) * n_periods)
+        states = S[:, cols]
+        fell, fall_time = _first_fall(states[nx + nc], sig.t)
+        x = np.vstack([sig.x0, states[:nx].T])
+        out.append(Trajectory(
+            t=sig.t, x=x,
+            u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
+            reference=sig.reference, reference_names=model.reference_states, push=sig.push,
+            drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(models[k], x[-1:], p_all[:, k])]),
+            tilt_names=model.tilt_states,
+            fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
+            torque_limit_Nm=models[k].drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
+            drive_log=DriveLog.from_columns(LOG[:, cols].T, nu) if kind.motor else None,
+        ))
+    return out
+
+
+def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split: DelaySplit,
+                 kind: DriveKind) -> ca.Function:
+    """One controller period of the loop with a drive model and a delay line.
+
+    State s = (x, c, fell, motor currents, delay line of the last ``split.buffered`` commands,
+    oldest first); inputs ``(s, r, w, p, theta, limits)`` with limits = (fall bound [rad],
+    :func:`workbench.sim.drive.drive_vector`); outputs ``(s_next, u_cmd, u, drive_rate, log)``.
+    Public so that analyses can linearize exactly what the loop simulates.
+    """
+    nx, nu, nc = model.nx, model.nu, law.c0.size
+    ne = nu if kind.inductive else 0
+    nb = split.buffered
+    nd = len(drive_vector_template(kind))
+    s = ca.MX.sym("s", nx + nc + 1 + ne + nb * nu)
+    r = ca.MX.sym("r", len(model.reference_states))
+    w = ca.MX.sym("w", model.nw)
+    p = ca.MX.sym("p", len(model.p))
+    theta = ca.MX.sym("theta", law.theta.size)
+    limits = ca.MX.sym("limits", 1 + nd)
+    x, c, fell = s[:nx], s[nx:nx + nc], s[nx + nc]
+    e = s[nx + nc + 1:nx + nc + 1 + ne] if ne else ca.MX(0, 1)
+    line = s[nx + nc + 1 + ne:] if nb else ca.MX(0, 1)
+    u_cmd, c_next = law.function(x, c, r, theta)
+    u_cmd = ca.if_else(fell, 0, u_cmd)
+    commands = ca.vertcat(line, u_cmd)  # u_{k-nb}, ..., u_{k-1}, u_k
+    m = split.periods
+    late = commands[(nb - m) * nu:(nb - m + 1) * nu]
+    early = commands[(nb - m - 1) * nu:(nb - m) * nu] if split.fraction_s > 0 else late
+    plant = plant_period(model, n_sub, dt_s, split.fraction_s, kind)
+    x_new, e_new, u_mean, log = plant(x, e, early, late, w, p, limits[1:])
+    finite, upright = _finite_and_upright(model, x_new, limits[0])
+    keep = ca.logic_or(fell, ca.logic_not(finite))
+    parts = [ca.if_else(keep, x, x_new), ca.if_else(fell, c, c_next),
+             ca.logic_or(fell, ca.logic_not(ca.logic_and(finite, upright)))]
+    if ne:
+        parts.append(ca.if_else(keep, e, e_new))
+    if nb:
+        parts.append(commands[nu:])
+    s_next = ca.vertcat(*parts)
+    return ca.Function(
+        "drive_period", [s, r, w, p, theta, limits],
+        [s_next, u_cmd, ca.if_else(fell, 0, u_mean), model.drive_rate_p(x, p),
+         ca.if_else(fell, 0, log)],
+        ["s", "r", "w", "p", "theta", "limits"], ["s_next", "u_cmd", "u", "drive_rate", "log"])
+
+
+def drive_vector_template(kind: DriveKind) -> tuple:
+    """The names of a drive vector of this kind (its length is the loop's)."""
+    return MOTOR_VECTOR if kind.motor else ("torque_limit_Nm",)
+
+
+def drive_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
+               n_cases: int, split: DelaySplit, kind: DriveKind) -> ca.Function:
+    """The closed loop with a drive model and delay line as one CasADi Function (memoized);
+    like :func:`compiled_loop`, with limits = (fall bound, drive vector) and a fifth output, the
+    drive log."""
+    key = (law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases,
+           options.batch_threads, split, kind)
+    return _LOOPS.get(key, lambda: _build_mapped(
+        drive_period(model, law, n_sub, options.dt_s, split, kind), model, law, n_periods,
+        options, n_cases), anchors=(model.f_w_p,))
+
+
 # Compiled loops are expensive to build (C compilation) and pure functions of their key and of
 # the model's compiled dynamics, so they are memoized per process.
 _LOOPS = Memo("closed loops")
@@ -355,14 +511,20 @@ def compiled_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, op
 
 def _build_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
                 n_cases: int) -> ca.Function:
-    period = _loop_period(model, law, n_sub, options.dt_s)
+    return _build_mapped(_loop_period(model, law, n_sub, options.dt_s), model, law, n_periods,
+                         options, n_cases)
+
+
+def _build_mapped(period: ca.Function, model: Model, law: CompiledLaw, n_periods: int,
+                  options: SimOptions, n_cases: int) -> ca.Function:
+    """A period function accumulated over the run and mapped over the cases of a batch."""
     accumulate = period.mapaccum("loop", n_periods, [0], [0])
     s0 = ca.MX.sym("s0", period.size1_in(0))
     refs = ca.MX.sym("r", len(model.reference_states), n_periods)
     push = ca.MX.sym("w", model.nw, n_periods)
     p = ca.MX.sym("p", len(model.p))
     theta = ca.MX.sym("theta", law.theta.size)
-    limits = ca.MX.sym("limits", 2)
+    limits = ca.MX.sym("limits", period.size1_in(5))
     # Per-case constants enter once and are repeated inside, so a batch passes one column
     # per case (not one per period).
     outs = accumulate(s0, refs, push, ca.repmat(p, 1, n_periods),
@@ -382,7 +544,10 @@ def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.array(mapped(x.T, p)).T.reshape(x.shape[0], model.nu)
 
 
-def _simulate_python(model, controller, scenario, options):
+def _simulate_python(model, controller, scenario, options, split=NO_DELAY):
+    kind = drive_kind(model.drive)
+    if not _ideal(kind, split):
+        return _simulate_python_drive(model, controller, scenario, options, split, kind)
     dt_c = controller.dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     sig = _signals_for(model, controller, scenario)
@@ -425,6 +590,71 @@ def _simulate_python(model, controller, scenario, options):
         drive_rate=_drive_rates(model, x, p_run), tilt_names=model.tilt_states, fell=fell, fall_time_s=fall_time, state_names=model.state_names,
         dt_control_s=dt_c, torque_limit_Nm=limit, window=sig.window, scenario=sig.name,
         step_info=tuple(infos),
+    )
+
+
+def _simulate_python_drive(model, controller, scenario, options, split, kind):
+    """The Python loop with a drive model and/or a delay line (same plant as the compiled one)."""
+    dt_c = controller.dt_s
+    n_sub = _substeps(dt_c, options.dt_s)
+    sig = _signals_for(model, controller, scenario)
+    p_run = _run_params(model, sig)
+    plant = _PLANTS.get((n_sub, options.dt_s, split.fraction_s, kind),
+                        lambda: plant_period(model, n_sub, options.dt_s, split.fraction_s, kind),
+                        anchors=(model.f_w_p,))
+    d = drive_vector(model.drive)
+    n = sig.t.size - 1
+    x = np.empty((n + 1, model.nx))
+    x[0] = sig.x0
+    u_cmd = np.zeros((n, model.nu))
+    u = np.zeros((n, model.nu))
+    log = np.zeros((n, 2 * model.nu + 2))
+    infos: list[StepInfo] = []
+    bound = math.radians(options.fall_pitch_deg)
+    tilt = _tilt_indices(model)
+    state0 = _initial_drive_state(model, controller, split)
+    ne = model.nu if kind.inductive else 0
+    e = state0[:ne]
+    line = list(state0[ne:].reshape(split.buffered, model.nu))
+    controller.reset(sig.x0)
+    controller.set_reference(sig.t, sig.reference)
+    fell, fall_time = False, float("nan")
+    m, nb = split.periods, split.buffered
+    for k in range(n):
+        if fell:
+            x[k + 1] = x[k]
+            continue
+        start = time.perf_counter()
+        try:
+            cmd, info = controller.step(float(sig.t[k]), x[k], sig.reference[k])
+            cmd = np.asarray(cmd, float).reshape(model.nu)
+        except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
+            cmd = np.zeros(model.nu)
+            info = StepInfo(False, f"controller raised {type(err).__name__}: {err}",
+                            time.perf_counter() - start, 0, "zero")
+        infos.append(info)
+        u_cmd[k] = cmd
+        commands = line + [np.nan_to_num(cmd, nan=0.0)]
+        late = commands[nb - m]
+        early = commands[nb - m - 1] if split.fraction_s > 0 else late
+        line = commands[1:]
+        x_new, e_new, u_mean, period_log = plant(x[k], e, early, late, sig.push[k], p_run, d)
+        x_new = np.array(x_new).ravel()
+        u[k] = np.array(u_mean).ravel()
+        log[k] = np.array(period_log).ravel()
+        finite = np.all(np.isfinite(x_new)) and np.all(np.abs(x_new) < 1e12)
+        x[k + 1] = x_new if finite else x[k]
+        if finite:
+            e = np.array(e_new).ravel()
+        if not finite or any(abs(x_new[i]) >= bound for i in tilt):
+            fell, fall_time = True, float(sig.t[k + 1])
+    return Trajectory(
+        t=sig.t, x=x, u=u, u_cmd=u_cmd, reference=sig.reference,
+        reference_names=model.reference_states, push=sig.push,
+        drive_rate=_drive_rates(model, x, p_run), tilt_names=model.tilt_states, fell=fell,
+        fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
+        torque_limit_Nm=model.drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
+        step_info=tuple(infos), drive_log=DriveLog.from_columns(log, model.nu) if kind.motor else None,
     )
 
 

@@ -34,6 +34,17 @@ The tilt is the body pitch ψ for planar models and the tilt magnitude √(ψx²
     compiled loops, where no step is timed on its own.
 ``failed_steps``, ``fallback_steps``
     Steps whose solve failed, and steps whose torque came from a fallback (shifted plan or LQR).
+
+With a motor on the drive (:class:`DriveMetrics`, from the run's drive log, see
+:mod:`workbench.sim.drive`):
+
+``peak_motor_current_A``, ``peak_motor_speed_rad_s``
+    Largest |current| and |motor speed| of any motor over the run [A], [rad/s] (speed after the
+    gear: the motor shaft's).
+``voltage_limited_fraction``
+    Fraction of the run during which the supply voltage was the binding limit of a drive [-].
+``supply_energy_J``
+    Energy drawn from the supply over the run, all motors, regeneration not credited [J].
 """
 
 from __future__ import annotations
@@ -45,7 +56,8 @@ import numpy as np
 
 from workbench.sim.closed_loop import Trajectory
 
-__all__ = ["Metrics", "metrics", "METRIC_NAMES", "tilt"]
+__all__ = ["Metrics", "DriveMetrics", "metrics", "drive_metrics", "METRIC_NAMES",
+           "DRIVE_METRIC_NAMES", "tilt"]
 
 SETTLING_FRACTION = 0.02
 SETTLING_FLOOR_DEG = 0.05
@@ -75,6 +87,38 @@ class Metrics:
 
 
 METRIC_NAMES = tuple(Metrics.__dataclass_fields__)
+
+
+@dataclass(frozen=True)
+class DriveMetrics:
+    """What the motors did over a run (see the module docstring); NaN where there was no run."""
+
+    peak_motor_current_A: float = math.nan
+    peak_motor_speed_rad_s: float = math.nan
+    voltage_limited_fraction: float = math.nan
+    supply_energy_J: float = math.nan
+
+    def as_dict(self) -> dict:
+        """Plain dict, for tables."""
+        return asdict(self)
+
+
+DRIVE_METRIC_NAMES = tuple(DriveMetrics.__dataclass_fields__)
+
+
+def drive_metrics(traj: Trajectory) -> DriveMetrics | None:
+    """The drive metrics of a run on a motor drive (None without a motor)."""
+    log = traj.drive_log
+    if log is None:
+        return None
+    if log.current_peak_A.size == 0:
+        return DriveMetrics(0.0, 0.0, 0.0, 0.0)
+    return DriveMetrics(
+        peak_motor_current_A=float(np.max(log.current_peak_A)),
+        peak_motor_speed_rad_s=float(np.max(log.speed_peak_rad_s)),
+        voltage_limited_fraction=float(np.mean(log.voltage_limited_fraction)),
+        supply_energy_J=float(np.sum(log.supply_energy_J)),
+    )
 
 
 def _tracking_errors(traj: Trajectory) -> np.ndarray:

@@ -24,6 +24,7 @@ from workbench.models.planar import planar_model
 from workbench.models.spatial import spatial_model
 from workbench.numerics.memo import Memo
 from workbench.sim.closed_loop import SimOptions
+from workbench.sim.drive import with_motor
 from workbench.sim.protocol import Controller
 from workbench.study.schema import (LqrSpec, ModelSpec, NmpcSpec, PerPlaneLqrSpec, TunedLqrSpec,
                                     WeightsSpec)
@@ -51,12 +52,16 @@ def build_model(spec: ModelSpec) -> Model:
 
     One compiled structure per process and (kind, friction, coordinates); parameter values, slope
     and drive are swapped in with ``Model.with_values``, so sweeps never re-derive the model.
+    With a ``drive`` (motor) section the rotor's reflected inertia n² J_r joins the wheel
+    inertia and the drives are the motor's (:func:`workbench.sim.drive.with_motor`).
     """
     friction = spec.friction_model()
     key = (spec.kind, friction, spec.coordinates)
     base = _STRUCTURES.get(key, lambda: _BUILDERS[spec.kind](friction, spec.coordinates))
-    return base.with_values(spec.ballbot_params(), slope=math.radians(spec.slope_deg),
-                            drive=spec.drive())
+    model = base.with_values(spec.ballbot_params(), slope=math.radians(spec.slope_deg),
+                             drive=spec.flat_drive())
+    motor = spec.motor()
+    return model if motor is None else with_motor(model, motor)
 
 
 def sim_options(spec) -> SimOptions:

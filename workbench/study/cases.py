@@ -14,7 +14,7 @@ import json
 
 from workbench.study.loader import apply_overrides
 from workbench.study.schema import (ControllerSpec, LqrSpec, ModelSpec, ScenarioSpec, SimSpec,
-                                    Strict, StudyConfig)
+                                    Strict, StudyConfig, TimingSpec)
 from workbench.study.sweep import sweep_points
 
 __all__ = ["Case", "expand", "case_id", "group_key"]
@@ -54,6 +54,8 @@ class Case(Strict):
     physical_recovery : bool
         Also judge whether the robot could return to balance from the scenario's initial state
         with any torque sequence (``analysis.recoverable``).
+    timing : TimingSpec or None
+        Delays between sample and torque (the study's ``timing``); None: none.
     """
 
     case_id: str
@@ -67,6 +69,7 @@ class Case(Strict):
     sim: SimSpec  # type: ignore[valid-type]
     design_model: ModelSpec | None = None
     physical_recovery: bool = False
+    timing: TimingSpec | None = None  # type: ignore[valid-type]
 
     def hash_payload(self) -> dict:
         """What the case id is the hash of: every spec that determines the result, as JSON."""
@@ -76,7 +79,8 @@ class Case(Strict):
             None if self.scenario is None else self.scenario.model_dump(mode="json"),
             self.sim.model_dump(mode="json"),
             None if self.design_model is None else self.design_model.model_dump(mode="json"),
-            self.physical_recovery)
+            self.physical_recovery,
+            None if self.timing is None else self.timing.model_dump(mode="json"))
 
     def to_wire(self) -> str:
         """The case as JSON, for another process (the process pool, Dask)."""
@@ -89,13 +93,15 @@ class Case(Strict):
 
 
 def _payload(model: dict, controller: dict, scenario: dict | None, sim: dict,
-             design_model: dict | None, physical_recovery: bool) -> dict:
+             design_model: dict | None, physical_recovery: bool, timing: dict | None) -> dict:
     # Optional parts only when present, so that the ids of cases without them never change.
     payload = {"model": model, "controller": controller, "scenario": scenario, "sim": sim}
     if design_model is not None:
         payload["design_model"] = design_model
     if physical_recovery:
         payload["physical_recovery"] = True
+    if timing is not None:
+        payload["timing"] = timing
     return payload
 
 
@@ -110,6 +116,7 @@ def expand(config: StudyConfig) -> list[Case]:
         model_dump = at_point.model.model_dump(mode="json")
         sim_dump = at_point.execution.sim.model_dump(mode="json")
         scenario_dumps = [s.model_dump(mode="json") for s in at_point.scenarios]
+        timing_dump = None if at_point.timing is None else at_point.timing.model_dump(mode="json")
         for name, spec in at_point.controllers.items():
             nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
             design_model = config.model if nominal else None  # gain fixed at the study's model
@@ -119,12 +126,13 @@ def expand(config: StudyConfig) -> list[Case]:
                 recovery = config.analysis.recoverable and scenario is not None
                 payload = _payload(model_dump, controller_dump,
                                    None if s is None else scenario_dumps[s], sim_dump,
-                                   nominal_dump if nominal else None, recovery)
+                                   nominal_dump if nominal else None, recovery, timing_dump)
                 cases.append(Case(
                     case_id=case_id(payload), index=len(cases), point=dict(point),
                     controller_name=name, scenario_index=s, model=at_point.model,
                     controller=spec, scenario=scenario, sim=at_point.execution.sim,
                     design_model=design_model, physical_recovery=recovery,
+                    timing=at_point.timing,
                 ))
     return cases
 
@@ -138,11 +146,15 @@ def group_key(case: Case) -> str:
     """Cases with equal keys can share one compiled, vectorized loop."""
     model = case.model
     key = {
-        "model": [model.kind, model.friction_model().mode, model.coordinates, model.torque_limit_Nm],
+        "model": [model.kind, model.friction_model().mode, model.coordinates, model.torque_limit_Nm]
+        # A motor's numbers are loop inputs; only whether it has electrical dynamics is structure.
+        + ([] if model.drive is None else ["motor", model.drive.inductance_H > 0]),
         # Everything but the weights fixes a controller's compiled structure.
         "controller": case.controller.model_dump(mode="json", exclude=set(_WEIGHT_FIELDS)),
         "scenario": None if case.scenario is None else case.scenario.model_dump(mode="json"),
         "sim": case.sim.model_dump(mode="json"),
     }
+    if case.timing is not None:  # the delay line and the split period are loop structure
+        key["timing"] = case.timing.model_dump(mode="json")
     return json.dumps(key, sort_keys=True)
 

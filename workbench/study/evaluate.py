@@ -17,7 +17,8 @@ import numpy as np
 from workbench.control.lqr import spectral_margin
 from workbench.models.spatial import torque_map
 from workbench.sim.closed_loop import Trajectory, simulate_batch
-from workbench.sim.metrics import METRIC_NAMES, Metrics, metrics
+from workbench.sim.metrics import (DRIVE_METRIC_NAMES, METRIC_NAMES, DriveMetrics, Metrics,
+                                   drive_metrics, metrics)
 from workbench.study.build import build_model, design_controller, sim_options
 from workbench.study.cases import Case
 from workbench.study.physical import scenario_recovery
@@ -71,6 +72,8 @@ class CaseRow:
         Only with ``analysis.recoverable``: s*, the largest multiple of the scenario's initial
         offset from balance that any torque sequence within the drive's limits recovers from
         (≥ 1: recoverable; NaN when it could not be computed).
+    drive : DriveMetrics or None
+        Only for a robot with a motor (``model.drive``): what the motors did (NaN without a run).
     """
 
     case_id: str
@@ -86,6 +89,7 @@ class CaseRow:
     planar: PlanarComparison | None = None
     metrics: Metrics | None = None
     physical_recovery_scale: float | None = None
+    drive: DriveMetrics | None = None
 
     def table_row(self) -> dict:
         """The row as ``cases.csv`` columns, in their fixed order."""
@@ -101,6 +105,8 @@ class CaseRow:
             row.update({name: (math.nan if name != "fell" else None) for name in METRIC_NAMES})
         else:
             row.update(self.metrics.as_dict())
+        if self.drive is not None:
+            row.update({name: getattr(self.drive, name) for name in DRIVE_METRIC_NAMES})
         if self.physical_recovery_scale is not None:
             scale = self.physical_recovery_scale
             row.update(physical_recovery_scale=scale,
@@ -230,7 +236,8 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
         base = CaseRow(case.case_id, case.index, dict(case.point), case.controller_name,
                        case.controller.kind,
                        planar=PlanarComparison() if case.model.compare_planar else None,
-                       physical_recovery_scale=math.nan if case.physical_recovery else None)
+                       physical_recovery_scale=math.nan if case.physical_recovery else None,
+                       drive=DriveMetrics() if case.model.drive is not None else None)
         try:
             model = build_model(case.model)
             # design_at: nominal designs at the study's own model and runs that gain on this one.
@@ -263,7 +270,8 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
             models += [models[0]] * extra
             controllers += [controllers[0]] * extra
         try:
-            trajs = simulate_batch(models, controllers, scenario, options)
+            timing = None if first.timing is None else first.timing.build()
+            trajs = simulate_batch(models, controllers, scenario, options, timing)
         except Exception as err:  # noqa: BLE001 - a failed batch is recorded per case
             rows += [dataclasses.replace(r.row, error=_short(err)) for r in runnable]
         else:
@@ -273,6 +281,7 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
             for r, traj, (comparison, problem) in zip(runnable, trajs, planar):
                 rows.append(dataclasses.replace(
                     r.row, metrics=metrics(traj), scenario=traj.scenario,
+                    drive=drive_metrics(traj) or r.row.drive,
                     scenario_kind=scenario.kind, planar=comparison,
                     error=r.row.error or problem))
                 if trajectories.keeps(r.case.case_id):
@@ -317,7 +326,9 @@ def _compare_with_planar(runnable: list[_Runnable], trajs, scenario, options):
         keep.append(i)
     if not twins:
         return out
-    planar_runs = simulate_batch(twins, controllers, scenario, options)
+    first = runnable[0].case
+    timing = None if first.timing is None else first.timing.build()
+    planar_runs = simulate_batch(twins, controllers, scenario, options, timing)
     for i, planar in zip(keep, planar_runs):
         traj, model = trajs[i], runnable[i].model
         pitch_error = traj.state("psi_y") - planar.state("psi")

@@ -11,7 +11,11 @@ Criteria
 ``linear_stable``
     Closed-loop eigenvalues of the linearization at the point with the controller's gain. With
     ``gain: fixed`` the gain is designed once at the nominal study point (the thesis's L = 0.9 m
-    is such a limit); with ``gain: retuned`` it is redesigned at every point.
+    is such a limit); with ``gain: retuned`` it is redesigned at every point. In a study with a
+    ``timing`` section (or a limit over a ``timing.*`` parameter) the loop is judged as what
+    it is, sampled at the controller's rate with its delays and the motor's current loop: the
+    exact period map of :mod:`workbench.control.sampled` (margin −ln ρ / T), so the largest
+    tolerable delay and the lowest loop rate are limits of this criterion.
 ``upright``
     No run of the study's scenarios (or of the limit's ``scenarios``, by index) falls
     (nonlinear model, saturation).
@@ -40,6 +44,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from workbench.control.lqr import spectral_margin
+from workbench.control.sampled import sampled_closed_loop
 from workbench.control.tuner import assess_designs
 from workbench.sim.closed_loop import simulate_batch
 from workbench.sim.metrics import metrics
@@ -111,9 +116,17 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
     if criterion == "linear_stable":
         if built.design is None:
             raise CriterionNotApplicable("linear_stable needs a controller with a linear gain")
-        margin = spectral_margin(model, built.design)
+        timing = config.loop_timing()
+        if timing is None:
+            margin = spectral_margin(model, built.design)
+        else:
+            try:
+                margin = sampled_closed_loop(model, built.controller, timing).margin_per_s
+            except ValueError:
+                return False, -math.inf
         return margin > 0, margin
     options = sim_options(config.execution.sim)
+    timing = config.loop_timing()
     if criterion == "meets_requirements":
         if built.design is None:
             raise CriterionNotApplicable("meets_requirements judges LQR designs (the tuner's table)")
@@ -121,7 +134,8 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
                                          sample_hz=spec.sample_hz, options=options)
         return bool(results) and all(r.passed for r in results), None
     for scenario_spec in _chosen(ctx, config):
-        (traj,) = simulate_batch([model], [built.controller], scenario_spec.build(), options)
+        (traj,) = simulate_batch([model], [built.controller], scenario_spec.build(), options,
+                                 timing)
         m = metrics(traj)
         if m.fell or (criterion == "settles" and not math.isfinite(m.settling_time_s)):
             return False, None

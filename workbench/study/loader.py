@@ -299,9 +299,13 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
     _check_points(config, points, source, root)
 
 
+SWEEPABLE_SECTIONS = ("model", "controllers", "scenarios", "timing")
+
+
 def _path_problem(config: StudyConfig, path: str, value: float) -> str | None:
-    if not (path.startswith("model.") or path.startswith("controllers.") or path.startswith("scenarios.")):
-        return "a swept path must start with model., controllers. or scenarios."
+    if path.split(".")[0] not in SWEEPABLE_SECTIONS:
+        return ("a swept path must start with "
+                + ", ".join(f"{name}." for name in SWEEPABLE_SECTIONS))
     try:
         apply_overrides(config, {path: value})
     except PathError as err:

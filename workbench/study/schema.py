@@ -13,7 +13,8 @@ import types
 import typing
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, create_model, field_validator, model_serializer,
+                      model_validator)
 
 from workbench.control.bryson import BrysonMaxima, bryson_field_names
 from workbench.control.mpc.config import MpcConfig
@@ -21,9 +22,10 @@ from workbench.control.requirements import Requirements
 from workbench.control.tuner import SearchSpace
 from workbench.models import MODEL_KINDS, ModelLayout, model_layout
 from workbench.models.friction import FRICTION_MODES, FrictionModel, resolve_friction
-from workbench.params import BallbotParams, Drive, param_names
+from workbench.params import BallbotParams, Drive, Motor, param_names
 from workbench.sim.closed_loop import SimOptions
 from workbench.sim.scenarios import SCENARIO_KINDS
+from workbench.sim.timing import LoopTiming
 
 __all__ = [
     "StudyConfig",
@@ -39,6 +41,8 @@ __all__ = [
     "LimitSpec",
     "ExecutionSpec",
     "SimSpec",
+    "MotorSpec",
+    "TimingSpec",
     "CRITERIA",
 ]
 
@@ -50,6 +54,22 @@ class Strict(BaseModel):
     """Base: unknown keys are errors, values are validated on assignment too."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class OptionalSections(Strict):
+    """A Strict model whose optional sections (``_SECTIONS``) are left out of its dump while
+    unset, so that adding such a section to the schema changes no existing case id or stored
+    configuration."""
+
+    _SECTIONS: typing.ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _drop_unset_sections(self, handler):
+        data = handler(self)
+        for name in self._SECTIONS:
+            if data.get(name, 0) is None:
+                del data[name]
+        return data
 
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
@@ -85,7 +105,8 @@ def dataclass_fields(cls: type, *, exclude: tuple[str, ...] = ()) -> dict[str, A
     for f in dataclasses.fields(cls):
         if f.name in exclude or not f.init:
             continue
-        fields[f.name] = (_finite(hints[f.name]), f.default)
+        default = ... if f.default is dataclasses.MISSING else f.default  # ...: required
+        fields[f.name] = (_finite(hints[f.name]), default)
     return fields
 
 
@@ -113,8 +134,23 @@ def _dataclass_spec(cls: type, name: str, *, base: type[BaseModel] = None,
                         __validators__={"check": model_validator(mode="after")(check)}, **fields)
 
 
-class ModelSpec(Strict):
-    """The robot: model family, parameter overrides (BallbotParams field names), floor, motor."""
+MotorSpec = _dataclass_spec(Motor, "MotorSpec")
+MotorSpec.__doc__ = ("A DC motor, gearbox and supply per drive (workbench.params.Motor): the motor "
+                     "constants, current limit, gear ratio and supply voltage are required.")
+
+TimingSpec = _dataclass_spec(LoopTiming, "TimingSpec")
+TimingSpec.__doc__ = ("Delays between sampling the state and the torque it leads to "
+                      "(workbench.sim.timing.LoopTiming) [s].")
+
+
+class ModelSpec(OptionalSections):
+    """The robot: model family, parameter overrides (BallbotParams field names), floor, motor.
+
+    ``torque_limit_Nm`` is the flat drive limit; with ``drive`` (a motor per input) the loop
+    saturates on the motor's torque–speed envelope instead and the flat limit is not used.
+    """
+
+    _SECTIONS = ("drive",)
 
     kind: Literal[MODEL_KINDS] = "planar"  # type: ignore[valid-type]
     params: dict[str, FiniteFloat] = Field(default_factory=dict)
@@ -123,6 +159,7 @@ class ModelSpec(Strict):
     coordinates: Literal["absolute", "relative"] = "absolute"
     torque_limit_Nm: PositiveFloat = Drive.torque_limit_Nm
     compare_planar: bool = False
+    drive: MotorSpec | None = None  # type: ignore[valid-type]
 
     @model_validator(mode="after")
     def _spatial_limits(self) -> "ModelSpec":
@@ -152,9 +189,13 @@ class ModelSpec(Strict):
         """The BallbotParams these overrides describe."""
         return BallbotParams(**self.params)
 
-    def drive(self) -> Drive:
-        """The robot's drives."""
+    def flat_drive(self) -> Drive:
+        """The flat torque limit of the drives (without the motor; see ``build_model``)."""
         return Drive(torque_limit_Nm=self.torque_limit_Nm)
+
+    def motor(self) -> Motor | None:
+        """The motor of every drive, or None."""
+        return None if self.drive is None else self.drive.build()
 
     def friction_model(self) -> FrictionModel:
         """The concrete friction form (``auto`` resolved; the 3-D model has none)."""
@@ -439,8 +480,10 @@ class AnalysisSpec(Strict):
     recoverable: bool = False
 
 
-class StudyConfig(Strict):
+class StudyConfig(OptionalSections):
     """A whole study."""
+
+    _SECTIONS = ("timing",)
 
     name: str
     description: str = ""
@@ -451,6 +494,11 @@ class StudyConfig(Strict):
     limits: list[LimitSpec] = Field(default_factory=list)
     execution: ExecutionSpec = Field(default_factory=ExecutionSpec)
     analysis: AnalysisSpec = Field(default_factory=AnalysisSpec)
+    timing: TimingSpec | None = None  # type: ignore[valid-type]
+
+    def loop_timing(self) -> LoopTiming | None:
+        """The delays of the loop (None: none)."""
+        return None if self.timing is None else self.timing.build()
 
     @field_validator("name")
     @classmethod
