@@ -143,3 +143,64 @@ limits:
     assert record["status"] == "found"
     assert record["crossings"][0]["direction"] == "holds_above"
     assert 20 < record["value"] < 1000
+
+
+SENSED = """
+name: sensed
+controllers:
+  a: {kind: lqr, integral: true}
+  b: {kind: lqr, integral: true, bryson: {pitch_deg: 8}}
+scenarios: [{kind: initial_tilt, pitch_deg: 3, duration_s: 1.5}]
+sensors: {imu: {rate_hz: 500, gyro_bias_rad_s: 0.01}, seed: 4}
+estimator: {kind: complementary, crossover_hz: 0.3}
+sweep: {grid: {estimator.crossover_hz: [0.3, 60.0]}}
+"""
+
+
+def test_an_estimator_study_is_reproducible_and_records_a_diverging_filter(tmp_path):
+    path = _study(tmp_path, SENSED)
+    tables = []
+    for run in ("one", "two"):
+        assert main(["run", str(path), "--out", str(tmp_path / run), "--quiet"]) == 0
+        tables.append(pd.read_csv(tmp_path / run / "sensed" / "cases.csv"))
+    columns = ["estimation_rms_pitch_deg", "max_pitch_deg", "fell", "estimator_diverged"]
+    pd.testing.assert_frame_equal(tables[0][columns], tables[1][columns])
+    table = tables[0]
+    assert table["error"].isna().all()
+    slow = table[table["estimator.crossover_hz"] == 0.3]
+    fast = table[table["estimator.crossover_hz"] == 60.0]
+    assert not slow["fell"].any() and (slow["estimation_rms_pitch_deg"] < 2.0).all()
+    # A 60 Hz crossover trusts the accelerometer, which the recovery's own accelerations
+    # corrupt: the loop through it goes unstable. The rows say so; the sweep went on.
+    assert (fast["fell"] | fast["estimator_diverged"]).all()
+    # Both controllers saw the same noise at a point (paired comparison): same seed per point.
+    cases = expand(load_study(path))
+    seeds = {(c.point["estimator.crossover_hz"], c.controller_name): c.noise_seed for c in cases}
+    assert seeds[(0.3, "a")] == seeds[(0.3, "b")] != seeds[(60.0, "a")]
+
+
+@pytest.mark.parametrize("body,message", [
+    ("sensors: {imu: {rate_hz: 500}}\n", "sensors: need an estimator"),
+    ("model: {kind: spatial}\nestimator: {kind: kalman}\n", "only the planar model"),
+    ("sensors: {imu: {rate_hz: -5}}\nestimator: {kind: kalman}\n", "sensors.imu.rate_hz"),
+    ("estimator: {kind: magic}\n", "estimator.kind"),
+])
+def test_bad_sensing_is_refused_naming_the_key(tmp_path, body, message):
+    path = _study(tmp_path, "name: s\ncontrollers: {lqr: {kind: lqr}}\n" + body)
+    with pytest.raises(StudyError, match=message):
+        load_study(path)
+
+
+def test_an_imu_rate_the_loop_cannot_run_is_the_cases_error(tmp_path):
+    path = _study(tmp_path, """
+name: rates
+controllers: {lqr: {kind: lqr, integral: true, sample_hz: 100}}
+scenarios: [{kind: initial_tilt, pitch_deg: 2, duration_s: 1}]
+estimator: {kind: kalman}
+sweep: {grid: {sensors.imu.rate_hz: [250, 500]}}
+""")
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    table = pd.read_csv(tmp_path / "out" / "rates" / "cases.csv")
+    bad = table[table["sensors.imu.rate_hz"] == 250]
+    assert bad["error"].str.contains("whole multiple").all()
+    assert table[table["sensors.imu.rate_hz"] == 500]["error"].isna().all()

@@ -34,10 +34,13 @@ from workbench.numerics.jit import COMPILE_MODES, CompileMode, function_options
 from workbench.numerics.memo import Memo
 from workbench.numerics.rk4 import rk4
 from workbench.params import MOTOR_VECTOR, PositiveFloat, check_bounds
-from workbench.sim.drive import DriveKind, DriveLog, drive_kind, drive_vector, plant_period
+from workbench.sim.drive import (DriveKind, DriveLog, drive_kind, drive_vector, integrate_period,
+                                 plant_period)
+from workbench.sim.estimators import Sensing, SensingPlan, estimator_step, quantize, sensing_plan
+from workbench.sim.sensors import measurement_function, sensor_noise
 from workbench.sim.protocol import CompiledLaw, Controller, StepInfo
 from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
-from workbench.sim.timing import NO_DELAY, DelaySplit, LoopTiming
+from workbench.sim.timing import NO_DELAY, DelaySplit, LoopTiming, plant_steps
 
 __all__ = ["SimOptions", "Trajectory", "simulate", "simulate_batch", "COMPILE_MODES"]
 
@@ -112,6 +115,8 @@ class Trajectory(ReferenceColumns):
         Per-step reports of a non-compiled controller (empty for compiled loops).
     drive_log : DriveLog or None
         What the motors did per period (None without a motor on the drive).
+    x_estimate : numpy.ndarray or None, shape (N + 1, nx)
+        The estimate the controller acted on at each sample (None: it saw the true state).
 
     With a delay, ``u`` is the mean torque on the robot over each period (the delayed commands),
     ``u_cmd`` what the controller commanded at its start.
@@ -135,6 +140,7 @@ class Trajectory(ReferenceColumns):
     scenario: str
     step_info: tuple[StepInfo, ...] = field(default=())
     drive_log: DriveLog | None = None
+    x_estimate: np.ndarray | None = None
 
     def state(self, name: str) -> np.ndarray:
         """One state's time series by name."""
@@ -239,6 +245,7 @@ def simulate(
     scenario: Scenario,
     options: SimOptions | None = None,
     timing: LoopTiming | None = None,
+    sensing: Sensing | None = None,
 ) -> Trajectory:
     """Run one scenario in closed loop on the nonlinear model.
 
@@ -253,13 +260,21 @@ def simulate(
     options : SimOptions, optional
     timing : LoopTiming, optional
         Delays between the sample and the torque (default: none).
+    sensing : Sensing, optional
+        Sensors and an estimator (kind other than ``none``): the controller acts on the
+        estimate (default: on the true state).
 
     Returns
     -------
     Trajectory
         A fall or a non-finite state is recorded in ``fell``/``fall_time_s``, never raised.
+
+    Raises
+    ------
+    ValueError
+        For sensing that cannot run on this model or at these rates.
     """
-    return simulate_batch([model], [controller], scenario, options, timing)[0]
+    return simulate_batch([model], [controller], scenario, options, timing, sensing)[0]
 
 
 def simulate_batch(
@@ -268,6 +283,7 @@ def simulate_batch(
     scenario: Scenario,
     options: SimOptions | None = None,
     timing: LoopTiming | None = None,
+    sensing: Sensing | Sequence[Sensing | None] | None = None,
 ) -> list[Trajectory]:
     """Run one scenario for many controllers, optionally on many parameter variants, at once.
 
@@ -284,6 +300,8 @@ def simulate_batch(
     options : SimOptions, optional
     timing : LoopTiming, optional
         Delays between the sample and the torque, the same for every case (default: none).
+    sensing : Sensing or sequence of Sensing, optional
+        One for every case, or one per case (each with its own noise seed).
     """
     options = SimOptions() if options is None else options
     models = [model] * len(controllers) if isinstance(model, Model) else list(model)
@@ -293,6 +311,12 @@ def simulate_batch(
     if any(m.f_w_p is not structure for m in models):
         raise ValueError("model: all models of a batch must share one compiled structure "
                          "(make variants with Model.with_values)")
+    sensings = (list(sensing) if isinstance(sensing, Sequence) else [sensing] * len(controllers))
+    if len(sensings) != len(controllers):
+        raise ValueError("sensing: need one per controller (or a single one)")
+    plans = [None if sense is None or sense.estimator.kind == "none"
+             else sensing_plan(m, sense, c.dt_s, options.dt_s)
+             for m, c, sense in zip(models, controllers, sensings)]
     results: list[Trajectory | None] = [None] * len(controllers)
     groups: dict[tuple, list[int]] = {}
     laws: dict[int, CompiledLaw] = {}
@@ -301,15 +325,19 @@ def simulate_batch(
         split = _split(timing, controller.dt_s, options.dt_s)
         kind = drive_kind(models[i].drive)
         if law is None:
-            results[i] = _simulate_python(models[i], controller, scenario, options, split)
+            results[i] = _simulate_python(models[i], controller, scenario, options, split,
+                                          plans[i])
         else:
             laws[i] = law
-            groups.setdefault(law.structure + (controller.dt_s, kind, split), []).append(i)
+            sensed = None if plans[i] is None else plans[i].structure
+            groups.setdefault(law.structure + (controller.dt_s, kind, split, sensed),
+                              []).append(i)
     for indices in groups.values():
         trajectories = _simulate_compiled(
             [models[i] for i in indices], [controllers[i] for i in indices],
             [laws[i] for i in indices], scenario, options,
             _split(timing, controllers[indices[0]].dt_s, options.dt_s),
+            [plans[i] for i in indices],
         )
         for i, traj in zip(indices, trajectories):
             results[i] = traj
@@ -320,9 +348,10 @@ def _split(timing: LoopTiming | None, period_s: float, grid_s: float) -> DelaySp
     return NO_DELAY if timing is None else timing.split(period_s, grid_s)
 
 
-def _ideal(kind: DriveKind, split: DelaySplit) -> bool:
-    """The ideal loop: a flat torque limit and no delay (the loop kept exactly as it was)."""
-    return not kind.motor and split.none
+def _ideal(kind: DriveKind, split: DelaySplit, plan: SensingPlan | None = None) -> bool:
+    """The ideal loop: a flat torque limit, no delay, the true state (the loop kept exactly as
+    it was)."""
+    return not kind.motor and split.none and plan is None
 
 
 def _trim_input(model: Model, controller: Controller) -> np.ndarray:
@@ -342,10 +371,12 @@ def _initial_drive_state(model: Model, controller: Controller, split: DelaySplit
     return np.concatenate(parts)
 
 
-def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DELAY):
+def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DELAY, plans=None):
     kind = drive_kind(models[0].drive)
-    if not _ideal(kind, split):
-        return _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind)
+    plans = plans or [None] * len(models)
+    if not _ideal(kind, split, plans[0]):
+        return _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind,
+                                        plans)
     dt_c = controllers[0].dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     signals = [_signals_for(m, c, scenario) for m, c in zip(models, controllers)]
@@ -381,26 +412,44 @@ def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DE
     return out
 
 
-def _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind):
-    """The compiled loop with a motor and/or a delay (see :func:`drive_loop`)."""
+def _noise_columns(plan: SensingPlan, n_periods: int) -> np.ndarray:
+    """The run's IMU errors, one column of 3 k entries per period (k samples per period)."""
+    k = plan.samples_per_period
+    errors = sensor_noise(plan.sensors, n_periods * k, plan.seed)
+    return errors.reshape(n_periods, 3 * k).T
+
+
+def _estimator_numbers(model: Model, plan: SensingPlan) -> np.ndarray:
+    """theta_est of :func:`drive_period`: (encoder quantum, flat torque limit, the plan's)."""
+    return np.concatenate([[plan.quantum_rad, model.drive.torque_limit_Nm], plan.theta])
+
+
+def _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind, plans):
+    """The compiled loop with a motor, a delay and/or sensing (see :func:`drive_loop`)."""
     dt_c = controllers[0].dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     signals = [_signals_for(m, c, scenario) for m, c in zip(models, controllers)]
     n_periods = signals[0].t.size - 1
     n_cases = len(controllers)
-    loop = drive_loop(models[0], laws[0], n_periods, n_sub, options, n_cases, split, kind)
+    plan0 = plans[0]
+    loop = drive_loop(models[0], laws[0], n_periods, n_sub, options, n_cases, split, kind, plan0)
     p_all = np.column_stack([_run_params(m, sig) for m, sig in zip(models, signals)])
     s0 = np.column_stack([
-        np.concatenate([sig.x0, law.c0, [0.0], _initial_drive_state(m, c, split)])
-        for sig, law, m, c in zip(signals, laws, models, controllers)])
+        np.concatenate([sig.x0, law.c0, [0.0], _initial_drive_state(m, c, split)]
+                       + ([] if plan is None else [plan.initial_state(sig.x0)]))
+        for sig, law, m, c, plan in zip(signals, laws, models, controllers, plans)])
     refs = np.hstack([sig.reference[:-1].T for sig in signals])
     pushes = np.hstack([sig.push.T for sig in signals])
     thetas = np.column_stack([law.theta for law in laws])
     fall_bound = math.radians(options.fall_pitch_deg)
     limits_all = np.column_stack([np.concatenate([[fall_bound], drive_vector(m.drive)])
                                   for m in models])
-    S, U_cmd, U, RATES, LOG = (np.array(v) for v in loop(s0, refs, pushes, p_all, thetas,
-                                                          limits_all))
+    args = [s0, refs, pushes, p_all, thetas, limits_all]
+    if plan0 is not None:
+        args += [np.hstack([_noise_columns(plan, n_periods) for plan in plans]),
+                 np.column_stack([_estimator_numbers(m, plan) for m, plan in zip(models, plans)])]
+    outputs = [np.array(v) for v in loop(*args)]
+    S, U_cmd, U, RATES, LOG = outputs[:5]
     model = models[0]
     nx, nu, nc = model.nx, model.nu, laws[0].c0.size
     out = []
@@ -409,6 +458,10 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
         states = S[:, cols]
         fell, fall_time = _first_fall(states[nx + nc], sig.t)
         x = np.vstack([sig.x0, states[:nx].T])
+        estimate = None
+        if plan0 is not None:
+            last = states[S.shape[0] - plan0.state_size:S.shape[0] - plan0.state_size + nx, -1]
+            estimate = np.vstack([outputs[5][:, cols].T, last])
         out.append(Trajectory(
             t=sig.t, x=x,
             u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
@@ -418,40 +471,62 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
             fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
             torque_limit_Nm=models[k].drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
             drive_log=DriveLog.from_columns(LOG[:, cols].T, nu) if kind.motor else None,
+            x_estimate=estimate,
         ))
     return out
 
 
 def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split: DelaySplit,
-                 kind: DriveKind) -> ca.Function:
-    """One controller period of the loop with a drive model and a delay line.
+                 kind: DriveKind, plan: SensingPlan | None = None) -> ca.Function:
+    """One controller period of the loop with a drive model, a delay line and, optionally,
+    sensors and an estimator (``plan``): then the law acts on the estimate.
 
     State s = (x, c, fell, motor currents, delay line of the last ``split.buffered`` commands,
-    oldest first); inputs ``(s, r, w, p, theta, limits)`` with limits = (fall bound [rad],
-    :func:`workbench.sim.drive.drive_vector`); outputs ``(s_next, u_cmd, u, drive_rate, log)``.
-    Public so that analyses can linearize exactly what the loop simulates.
+    oldest first, estimator state); inputs ``(s, r, w, p, theta, limits)`` with limits = (fall
+    bound [rad], :func:`workbench.sim.drive.drive_vector`), and with a plan also ``noise`` (the
+    period's IMU errors, 3 per sample) and ``theta_est`` ((encoder quantum, flat torque limit,
+    the estimator's numbers)); outputs ``(s_next, u_cmd, u, drive_rate, log)`` and with a plan
+    ``x_hat``, the estimate the law used. Public so that analyses can linearize exactly what the
+    loop simulates.
     """
     nx, nu, nc = model.nx, model.nu, law.c0.size
     ne = nu if kind.inductive else 0
     nb = split.buffered
+    nest = 0 if plan is None else plan.state_size
     nd = len(drive_vector_template(kind))
-    s = ca.MX.sym("s", nx + nc + 1 + ne + nb * nu)
+    s = ca.MX.sym("s", nx + nc + 1 + ne + nb * nu + nest)
     r = ca.MX.sym("r", len(model.reference_states))
     w = ca.MX.sym("w", model.nw)
     p = ca.MX.sym("p", len(model.p))
     theta = ca.MX.sym("theta", law.theta.size)
     limits = ca.MX.sym("limits", 1 + nd)
     x, c, fell = s[:nx], s[nx:nx + nc], s[nx + nc]
-    e = s[nx + nc + 1:nx + nc + 1 + ne] if ne else ca.MX(0, 1)
-    line = s[nx + nc + 1 + ne:] if nb else ca.MX(0, 1)
-    u_cmd, c_next = law.function(x, c, r, theta)
+    at = nx + nc + 1
+    e = s[at:at + ne] if ne else ca.MX(0, 1)
+    line = s[at + ne:at + ne + nb * nu] if nb else ca.MX(0, 1)
+    est = s[at + ne + nb * nu:] if nest else ca.MX(0, 1)
+    seen = x if plan is None else est[:nx]
+    u_cmd, c_next = law.function(seen, c, r, theta)
     u_cmd = ca.if_else(fell, 0, u_cmd)
     commands = ca.vertcat(line, u_cmd)  # u_{k-nb}, ..., u_{k-1}, u_k
     m = split.periods
     late = commands[(nb - m) * nu:(nb - m + 1) * nu]
     early = commands[(nb - m - 1) * nu:(nb - m) * nu] if split.fraction_s > 0 else late
-    plant = plant_period(model, n_sub, dt_s, split.fraction_s, kind)
-    x_new, e_new, u_mean, log = plant(x, e, early, late, w, p, limits[1:])
+    steps = plant_steps(n_sub, dt_s, split.fraction_s)
+    inputs = [s, r, w, p, theta, limits]
+    if plan is None:
+        x_new, e_new, u_mean, log, _ = integrate_period(model, kind, steps, x, e, early, late, w,
+                                                        p, limits[1:])
+        est_new = est
+    else:
+        noise = ca.MX.sym("noise", 3 * plan.samples_per_period)
+        theta_est = ca.MX.sym("theta_est", 2 + plan.theta.size)
+        inputs += [noise, theta_est]
+        on_step = _sampler(model, plan, noise, theta_est, w, p)
+        x_new, e_new, u_mean, log, est_new = integrate_period(
+            model, kind, steps, x, e, early, late, w, p, limits[1:], on_step=on_step,
+            carry=(est, 0))
+        est_new = est_new[0]
     finite, upright = _finite_and_upright(model, x_new, limits[0])
     keep = ca.logic_or(fell, ca.logic_not(finite))
     parts = [ca.if_else(keep, x, x_new), ca.if_else(fell, c, c_next),
@@ -460,12 +535,36 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
         parts.append(ca.if_else(keep, e, e_new))
     if nb:
         parts.append(commands[nu:])
+    if nest:
+        parts.append(ca.if_else(keep, est, est_new))
     s_next = ca.vertcat(*parts)
-    return ca.Function(
-        "drive_period", [s, r, w, p, theta, limits],
-        [s_next, u_cmd, ca.if_else(fell, 0, u_mean), model.drive_rate_p(x, p),
-         ca.if_else(fell, 0, log)],
-        ["s", "r", "w", "p", "theta", "limits"], ["s_next", "u_cmd", "u", "drive_rate", "log"])
+    outputs = [s_next, u_cmd, ca.if_else(fell, 0, u_mean), model.drive_rate_p(x, p),
+               ca.if_else(fell, 0, log)]
+    names_in = ["s", "r", "w", "p", "theta", "limits"] + (["noise", "theta_est"] if plan else [])
+    names_out = ["s_next", "u_cmd", "u", "drive_rate", "log"] + (["x_hat"] if plan else [])
+    if plan is not None:
+        outputs.append(seen)
+    return ca.Function("drive_period", inputs, outputs, names_in, names_out)
+
+
+def _sampler(model: Model, plan: SensingPlan, noise, theta_est, w, p):
+    """The on-step hook that samples the sensors every IMU period and steps the estimator."""
+    measure = measurement_function(model, plan.sensors.imu)
+    update = estimator_step(model, plan)
+    h = plan.imu_period_s
+    quantum, flat = theta_est[0], theta_est[1]
+
+    def on_step(index, t_end, x, u_applied, command, carry):
+        est, taken = carry
+        if abs(t_end - (taken + 1) * h) > 1e-9 * h:
+            return carry
+        y = measure(x, u_applied, w, p)
+        errors = noise[3 * taken:3 * taken + 3]
+        y = ca.vertcat(y[:3] + errors, quantize(y[3], quantum))
+        known = ca.fmin(ca.fmax(command, -flat), flat)
+        return update(est, y, known, p, theta_est[2:]), taken + 1
+
+    return on_step
 
 
 def drive_vector_template(kind: DriveKind) -> tuple:
@@ -474,14 +573,15 @@ def drive_vector_template(kind: DriveKind) -> tuple:
 
 
 def drive_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
-               n_cases: int, split: DelaySplit, kind: DriveKind) -> ca.Function:
+               n_cases: int, split: DelaySplit, kind: DriveKind,
+               plan: SensingPlan | None = None) -> ca.Function:
     """The closed loop with a drive model and delay line as one CasADi Function (memoized);
     like :func:`compiled_loop`, with limits = (fall bound, drive vector) and a fifth output, the
     drive log."""
     key = (law.structure, n_periods, n_sub, options.dt_s, options.compile, n_cases,
-           options.batch_threads, split, kind)
+           options.batch_threads, split, kind, None if plan is None else plan.structure)
     return _LOOPS.get(key, lambda: _build_mapped(
-        drive_period(model, law, n_sub, options.dt_s, split, kind), model, law, n_periods,
+        drive_period(model, law, n_sub, options.dt_s, split, kind, plan), model, law, n_periods,
         options, n_cases), anchors=(model.f_w_p,))
 
 
@@ -515,21 +615,33 @@ def _build_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, opti
                          options, n_cases)
 
 
+_PER_PERIOD = ("r", "w", "noise")  # period inputs that change every period; the rest per case
+
+
 def _build_mapped(period: ca.Function, model: Model, law: CompiledLaw, n_periods: int,
                   options: SimOptions, n_cases: int) -> ca.Function:
-    """A period function accumulated over the run and mapped over the cases of a batch."""
+    """A period function accumulated over the run and mapped over the cases of a batch.
+
+    Input 0 is the accumulated loop state; inputs named in ``_PER_PERIOD`` take one column per
+    period, the others (parameters, gains, limits) one column per case.
+    """
     accumulate = period.mapaccum("loop", n_periods, [0], [0])
-    s0 = ca.MX.sym("s0", period.size1_in(0))
-    refs = ca.MX.sym("r", len(model.reference_states), n_periods)
-    push = ca.MX.sym("w", model.nw, n_periods)
-    p = ca.MX.sym("p", len(model.p))
-    theta = ca.MX.sym("theta", law.theta.size)
-    limits = ca.MX.sym("limits", period.size1_in(5))
-    # Per-case constants enter once and are repeated inside, so a batch passes one column
-    # per case (not one per period).
-    outs = accumulate(s0, refs, push, ca.repmat(p, 1, n_periods),
-                      ca.repmat(theta, 1, n_periods), ca.repmat(limits, 1, n_periods))
-    loop = ca.Function("closed_loop_case", [s0, refs, push, p, theta, limits], outs)
+    args, inner = [], []
+    for i in range(period.n_in()):
+        name, size = period.name_in(i), period.size1_in(i)
+        if i == 0:
+            sym = ca.MX.sym("s0", size)
+            inner.append(sym)
+        elif name in _PER_PERIOD:
+            sym = ca.MX.sym(name, size, n_periods)
+            inner.append(sym)
+        else:
+            # Per-case constants enter once and are repeated inside, so a batch passes one
+            # column per case (not one per period).
+            sym = ca.MX.sym(name, size)
+            inner.append(ca.repmat(sym, 1, n_periods))
+        args.append(sym)
+    loop = ca.Function("closed_loop_case", args, accumulate(*inner))
     if n_cases > 1:
         loop = loop.map(n_cases, "thread", options.batch_threads) if options.batch_threads > 1 \
             else loop.map(n_cases, "serial")
@@ -544,10 +656,10 @@ def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.array(mapped(x.T, p)).T.reshape(x.shape[0], model.nu)
 
 
-def _simulate_python(model, controller, scenario, options, split=NO_DELAY):
+def _simulate_python(model, controller, scenario, options, split=NO_DELAY, plan=None):
     kind = drive_kind(model.drive)
-    if not _ideal(kind, split):
-        return _simulate_python_drive(model, controller, scenario, options, split, kind)
+    if not _ideal(kind, split, plan):
+        return _simulate_python_drive(model, controller, scenario, options, split, kind, plan)
     dt_c = controller.dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     sig = _signals_for(model, controller, scenario)
@@ -593,15 +705,52 @@ def _simulate_python(model, controller, scenario, options, split=NO_DELAY):
     )
 
 
-def _simulate_python_drive(model, controller, scenario, options, split, kind):
-    """The Python loop with a drive model and/or a delay line (same plant as the compiled one)."""
+def sensed_plant_period(model: Model, n_sub: int, dt_s: float, split: DelaySplit,
+                        kind: DriveKind, plan: SensingPlan) -> ca.Function:
+    """One controller period of plant, drive, sensors and estimator (the Python loop's):
+    ``(x, e, est, u_early, u_late, w, p, d, noise, theta_est) -> (x_next, e_next, est_next,
+    u_mean, log)``; see :func:`drive_period` for the inputs."""
+    nu = model.nu
+    x = ca.MX.sym("x", model.nx)
+    e = ca.MX.sym("e", nu if kind.inductive else 0)
+    est = ca.MX.sym("est", plan.state_size)
+    u_early, u_late = ca.MX.sym("u_early", nu), ca.MX.sym("u_late", nu)
+    w, p = ca.MX.sym("w", model.nw), ca.MX.sym("p", len(model.p))
+    d = ca.MX.sym("d", len(drive_vector_template(kind)))
+    noise = ca.MX.sym("noise", 3 * plan.samples_per_period)
+    theta_est = ca.MX.sym("theta_est", 2 + plan.theta.size)
+    x_next, e_next, u_mean, log, carry = integrate_period(
+        model, kind, plant_steps(n_sub, dt_s, split.fraction_s), x, e, u_early, u_late, w, p, d,
+        on_step=_sampler(model, plan, noise, theta_est, w, p), carry=(est, 0))
+    return ca.Function("sensed_plant_period",
+                       [x, e, est, u_early, u_late, w, p, d, noise, theta_est],
+                       [x_next, e_next, carry[0], u_mean, log])
+
+
+def _simulate_python_drive(model, controller, scenario, options, split, kind, plan=None):
+    """The Python loop with a drive model, a delay line and/or sensing (the same plant, drive,
+    sensors and estimator as the compiled loop)."""
     dt_c = controller.dt_s
     n_sub = _substeps(dt_c, options.dt_s)
     sig = _signals_for(model, controller, scenario)
     p_run = _run_params(model, sig)
-    plant = _PLANTS.get((n_sub, options.dt_s, split.fraction_s, kind),
-                        lambda: plant_period(model, n_sub, options.dt_s, split.fraction_s, kind),
-                        anchors=(model.f_w_p,))
+    if plan is None:
+        plain = _PLANTS.get((n_sub, options.dt_s, split.fraction_s, kind),
+                            lambda: plant_period(model, n_sub, options.dt_s, split.fraction_s, kind),
+                            anchors=(model.f_w_p,))
+
+        def plant(x, e, est, early, late, w, k):
+            x_next, e_next, u_mean, log = plain(x, e, early, late, w, p_run, d)
+            return x_next, e_next, est, u_mean, log
+    else:
+        sensed = _PLANTS.get((n_sub, options.dt_s, split, kind, plan.structure),
+                             lambda: sensed_plant_period(model, n_sub, options.dt_s, split, kind,
+                                                         plan), anchors=(model.f_w_p,))
+        noise = _noise_columns(plan, sig.t.size - 1)
+        theta_est = _estimator_numbers(model, plan)
+
+        def plant(x, e, est, early, late, w, k):
+            return sensed(x, e, est, early, late, w, p_run, d, noise[:, k], theta_est)
     d = drive_vector(model.drive)
     n = sig.t.size - 1
     x = np.empty((n + 1, model.nx))
@@ -609,6 +758,8 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind):
     u_cmd = np.zeros((n, model.nu))
     u = np.zeros((n, model.nu))
     log = np.zeros((n, 2 * model.nu + 2))
+    estimate = None if plan is None else np.empty((n + 1, model.nx))
+    est = np.zeros(0) if plan is None else plan.initial_state(sig.x0)
     infos: list[StepInfo] = []
     bound = math.radians(options.fall_pitch_deg)
     tilt = _tilt_indices(model)
@@ -621,12 +772,15 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind):
     fell, fall_time = False, float("nan")
     m, nb = split.periods, split.buffered
     for k in range(n):
+        if estimate is not None:
+            estimate[k] = est[:model.nx]
         if fell:
             x[k + 1] = x[k]
             continue
+        seen = x[k] if plan is None else est[:model.nx]
         start = time.perf_counter()
         try:
-            cmd, info = controller.step(float(sig.t[k]), x[k], sig.reference[k])
+            cmd, info = controller.step(float(sig.t[k]), seen, sig.reference[k])
             cmd = np.asarray(cmd, float).reshape(model.nu)
         except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
             cmd = np.zeros(model.nu)
@@ -638,7 +792,8 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind):
         late = commands[nb - m]
         early = commands[nb - m - 1] if split.fraction_s > 0 else late
         line = commands[1:]
-        x_new, e_new, u_mean, period_log = plant(x[k], e, early, late, sig.push[k], p_run, d)
+        x_new, e_new, est_new, u_mean, period_log = plant(x[k], e, est, early, late,
+                                                          sig.push[k], k)
         x_new = np.array(x_new).ravel()
         u[k] = np.array(u_mean).ravel()
         log[k] = np.array(period_log).ravel()
@@ -646,8 +801,11 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind):
         x[k + 1] = x_new if finite else x[k]
         if finite:
             e = np.array(e_new).ravel()
+            est = np.array(est_new).ravel()
         if not finite or any(abs(x_new[i]) >= bound for i in tilt):
             fell, fall_time = True, float(sig.t[k + 1])
+    if estimate is not None:
+        estimate[n] = est[:model.nx]
     return Trajectory(
         t=sig.t, x=x, u=u, u_cmd=u_cmd, reference=sig.reference,
         reference_names=model.reference_states, push=sig.push,
@@ -655,6 +813,7 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind):
         fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
         torque_limit_Nm=model.drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
         step_info=tuple(infos), drive_log=DriveLog.from_columns(log, model.nu) if kind.motor else None,
+        x_estimate=estimate,
     )
 
 

@@ -15,7 +15,8 @@ becomes a current command i_cmd = u / (c n η k_t) (c the model's input gearing,
   reference; from then on the loop holds it).
 
 The torque on the robot is c n η k_t times the current: held over the step without inductance,
-along the exact current path (at the RK4 stage times) with it; ``u`` reports the period's mean. What the drive
+with it along the exact current path at the RK4 stage times where the step resolves the current
+loop (rate·h ≤ 1), else the step's mean current; ``u`` reports the period's mean. What the drive
 records per step — peak current and motor speed, the time the voltage bound was the binding one,
 and the energy drawn from the supply, ∫ max(0, V_a i) dt summed over the drives (regeneration is
 not credited: a supply that cannot take current back is the conservative case) — is summed into
@@ -35,7 +36,7 @@ from workbench.params import MOTOR_VECTOR, Drive, Motor, current_bounds
 from workbench.sim.timing import plant_steps
 
 __all__ = ["DriveLog", "DriveKind", "drive_kind", "drive_vector", "plant_period", "current_update",
-           "with_motor", "input_torque_bounds"]
+           "with_motor", "input_torque_bounds", "integrate_period"]
 
 
 
@@ -177,9 +178,14 @@ def current_update(values, i0, i_cmd, motor_speed, h, module=ca):
     mean = area / h
     limited = where(either, t_run / h, 0.0)
 
+    resolved = rate * h <= 1.0
+
     def current_at(tau):
-        """The current τ into the step (the same exact path)."""
-        return where(tau <= t_hit, target + (i0 - target) * module.exp(-rate * tau), i_ref)
+        """The current the mechanics sees τ into the step: the exact path where the step
+        resolves it (rate·h ≤ 1), else the step's mean (the transient is over almost at once,
+        and RK4's samples at 0, h/2, h would weigh its start far too much)."""
+        path = where(tau <= t_hit, target + (i0 - target) * module.exp(-rate * tau), i_ref)
+        return where(resolved, path, mean)
 
     return i1, mean, limited, current_at
 
@@ -203,28 +209,44 @@ def plant_period(model: Model, n_sub: int, dt_s: float, fraction_s: float,
     w = ca.MX.sym("w", model.nw)
     p = ca.MX.sym("p", len(model.p))
     d = ca.MX.sym("d", len(MOTOR_VECTOR) if kind.motor else 1)
+    x_next, e_next, u_mean, log, _ = integrate_period(
+        model, kind, plant_steps(n_sub, dt_s, fraction_s), x, e, u_early, u_late, w, p, d)
+    return ca.Function("plant_period", [x, e, u_early, u_late, w, p, d],
+                       [x_next, e_next, u_mean, log],
+                       ["x", "e", "u_early", "u_late", "w", "p", "d"],
+                       ["x_next", "e_next", "u_mean", "log"])
+
+
+def integrate_period(model: Model, kind: DriveKind, steps, x, e, u_early, u_late, w, p, d,
+                     on_step=None, carry=None):
+    """The symbolic plant and drive over one period's steps (see :func:`plant_period`).
+
+    ``on_step(index, t_end, x, u_applied, u_command, carry) -> carry`` is called after each step
+    (sensors sample there); returns ``(x, e, u_mean, log, carry)``.
+    """
+    nu = model.nu
     step = _drive_step(model, kind)
-    steps = plant_steps(n_sub, dt_s, fraction_s)
     xk, ek = x, e
-    total_u = ca.MX.zeros(nu)
+    total_u = 0
     peak_i = ca.MX.zeros(nu)
     peak_w = ca.MX.zeros(nu)
     limited = 0
     energy = 0
-    period = n_sub * dt_s
-    for h, early in steps:
-        xk, ek, u_applied, i_peak, speed, vlim, joules = step(xk, ek, u_early if early else u_late,
-                                                              w, p, d, h)
-        total_u += h * u_applied
+    period = sum(h for h, _ in steps)
+    t = 0.0
+    for index, (h, early) in enumerate(steps):
+        command = u_early if early else u_late
+        xk, ek, u_applied, i_peak, speed, vlim, joules = step(xk, ek, command, w, p, d, h)
+        t += h
+        total_u = total_u + h * u_applied
         peak_i = ca.fmax(peak_i, i_peak)
         peak_w = ca.fmax(peak_w, speed)
         limited += h * vlim
         energy += joules
+        if on_step is not None:
+            carry = on_step(index, t, xk, u_applied, command, carry)
     log = ca.vertcat(peak_i, peak_w, limited / period, energy)
-    return ca.Function("plant_period", [x, e, u_early, u_late, w, p, d],
-                       [xk, ek, total_u / period, log],
-                       ["x", "e", "u_early", "u_late", "w", "p", "d"],
-                       ["x_next", "e_next", "u_mean", "log"])
+    return xk, ek, total_u / period, log, carry
 
 
 def _drive_step(model: Model, kind: DriveKind) -> ca.Function:
@@ -269,7 +291,7 @@ def _drive_step(model: Model, kind: DriveKind) -> ca.Function:
             joules = ca.sum1(ca.fmax(0, power)) * h
         u = per_amp * i_mean
         if kind.inductive:
-            # RK4 sees the exact current path at its stage times, not the step's mean.
+            # RK4 sees the current path at its stage times (see current_update).
             x_next = rk4(lambda state, tau: model.f_w_p(state, per_amp * current_at(tau), w, p),
                          x, h)
         speed = ca.fabs(motor_speed)

@@ -45,6 +45,14 @@ With a motor on the drive (:class:`DriveMetrics`, from the run's drive log, see
     Fraction of the run during which the supply voltage was the binding limit of a drive [-].
 ``supply_energy_J``
     Energy drawn from the supply over the run, all motors, regeneration not credited [J].
+
+With sensors and an estimator (:class:`SensingMetrics`, from the estimate the controller acted
+on):
+
+``estimation_rms_pitch_deg``
+    RMS over the controller samples of the tilt estimate's error ψ̂ − ψ [deg] (up to a fall).
+``estimator_diverged``
+    The estimate stopped being finite, or its tilt was off by more than the fall bound's 45°.
 """
 
 from __future__ import annotations
@@ -56,8 +64,8 @@ import numpy as np
 
 from workbench.sim.closed_loop import Trajectory
 
-__all__ = ["Metrics", "DriveMetrics", "metrics", "drive_metrics", "METRIC_NAMES",
-           "DRIVE_METRIC_NAMES", "tilt"]
+__all__ = ["Metrics", "DriveMetrics", "SensingMetrics", "metrics", "drive_metrics",
+           "sensing_metrics", "METRIC_NAMES", "DRIVE_METRIC_NAMES", "SENSING_METRIC_NAMES", "tilt"]
 
 SETTLING_FRACTION = 0.02
 SETTLING_FLOOR_DEG = 0.05
@@ -104,6 +112,39 @@ class DriveMetrics:
 
 
 DRIVE_METRIC_NAMES = tuple(DriveMetrics.__dataclass_fields__)
+
+
+@dataclass(frozen=True)
+class SensingMetrics:
+    """How well the estimator tracked the state (see the module docstring); NaN/None where
+    there was no run."""
+
+    estimation_rms_pitch_deg: float = math.nan
+    estimator_diverged: bool | None = None
+
+
+SENSING_METRIC_NAMES = tuple(SensingMetrics.__dataclass_fields__)
+DIVERGED_DEG = 45.0
+
+
+def sensing_metrics(traj: Trajectory) -> SensingMetrics | None:
+    """The estimation metrics of a run through an estimator (None when the controller saw the
+    true state)."""
+    if traj.x_estimate is None:
+        return None
+    true, est = tilt_of(traj, traj.x), tilt_of(traj, traj.x_estimate)
+    last = traj.x.shape[0] if not traj.fell else int(np.searchsorted(traj.t, traj.fall_time_s))
+    error = np.degrees(est[:max(last, 1)] - true[:max(last, 1)])
+    finite = np.all(np.isfinite(traj.x_estimate[:max(last, 1)]))
+    diverged = (not finite) or bool(np.nanmax(np.abs(error)) > DIVERGED_DEG)
+    rms = float(np.sqrt(np.mean(error ** 2))) if finite else math.inf
+    return SensingMetrics(rms, diverged)
+
+
+def tilt_of(traj: Trajectory, x: np.ndarray) -> np.ndarray:
+    """The tilt (as :func:`tilt`) of any state history in the trajectory's state order."""
+    columns = [x[:, traj.state_names.index(name)] for name in traj.tilt_names]
+    return columns[0] if len(columns) == 1 else np.sqrt(sum(c ** 2 for c in columns))
 
 
 def drive_metrics(traj: Trajectory) -> DriveMetrics | None:

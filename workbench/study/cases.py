@@ -12,9 +12,12 @@ from __future__ import annotations
 import hashlib
 import json
 
+from workbench.sim.estimators import Sensing
+from workbench.sim.sensors import Sensors
 from workbench.study.loader import apply_overrides
-from workbench.study.schema import (ControllerSpec, LqrSpec, ModelSpec, ScenarioSpec, SimSpec,
-                                    Strict, StudyConfig, TimingSpec)
+from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, ModelSpec,
+                                    ScenarioSpec, SensorsSpec, SimSpec, Strict, StudyConfig,
+                                    TimingSpec)
 from workbench.study.sweep import sweep_points
 
 __all__ = ["Case", "expand", "case_id", "group_key"]
@@ -56,6 +59,12 @@ class Case(Strict):
         with any torque sequence (``analysis.recoverable``).
     timing : TimingSpec or None
         Delays between sample and torque (the study's ``timing``); None: none.
+    sensors : SensorsSpec or None
+    estimator : EstimatorSpec or None
+        The study's sensors and estimator (None: the controller sees the true state).
+    noise_seed : int
+        Seed of this case's sensor noise: of the sensors' seed, the sweep point and the
+        scenario, so that every controller at one point and scenario sees the same noise.
     """
 
     case_id: str
@@ -70,6 +79,16 @@ class Case(Strict):
     design_model: ModelSpec | None = None
     physical_recovery: bool = False
     timing: TimingSpec | None = None  # type: ignore[valid-type]
+    sensors: SensorsSpec | None = None
+    estimator: EstimatorSpec | None = None  # type: ignore[valid-type]
+    noise_seed: int = 0
+
+    def sensing(self) -> Sensing | None:
+        """The case's sensors, estimator and noise seed (None: the true state)."""
+        if self.estimator is None or self.estimator.kind == "none":
+            return None
+        sensors = self.sensors.build() if self.sensors is not None else Sensors()
+        return Sensing(sensors, self.estimator.build(), self.noise_seed)
 
     def hash_payload(self) -> dict:
         """What the case id is the hash of: every spec that determines the result, as JSON."""
@@ -80,7 +99,8 @@ class Case(Strict):
             self.sim.model_dump(mode="json"),
             None if self.design_model is None else self.design_model.model_dump(mode="json"),
             self.physical_recovery,
-            None if self.timing is None else self.timing.model_dump(mode="json"))
+            None if self.timing is None else self.timing.model_dump(mode="json"),
+            _sensing_dump(self.sensors, self.estimator))
 
     def to_wire(self) -> str:
         """The case as JSON, for another process (the process pool, Dask)."""
@@ -93,7 +113,8 @@ class Case(Strict):
 
 
 def _payload(model: dict, controller: dict, scenario: dict | None, sim: dict,
-             design_model: dict | None, physical_recovery: bool, timing: dict | None) -> dict:
+             design_model: dict | None, physical_recovery: bool, timing: dict | None,
+             sensing: dict | None = None) -> dict:
     # Optional parts only when present, so that the ids of cases without them never change.
     payload = {"model": model, "controller": controller, "scenario": scenario, "sim": sim}
     if design_model is not None:
@@ -102,7 +123,22 @@ def _payload(model: dict, controller: dict, scenario: dict | None, sim: dict,
         payload["physical_recovery"] = True
     if timing is not None:
         payload["timing"] = timing
+    if sensing is not None:
+        payload["sensing"] = sensing
     return payload
+
+
+def _sensing_dump(sensors, estimator) -> dict | None:
+    if estimator is None and sensors is None:
+        return None
+    return {"sensors": None if sensors is None else sensors.model_dump(mode="json"),
+            "estimator": None if estimator is None else estimator.model_dump(mode="json")}
+
+
+def _noise_seed(sensors, point: dict, scenario_index: int | None) -> int:
+    text = json.dumps([0 if sensors is None else sensors.seed, point, scenario_index],
+                      sort_keys=True)
+    return int(hashlib.sha256(text.encode()).hexdigest()[:8], 16)
 
 
 def expand(config: StudyConfig) -> list[Case]:
@@ -117,6 +153,7 @@ def expand(config: StudyConfig) -> list[Case]:
         sim_dump = at_point.execution.sim.model_dump(mode="json")
         scenario_dumps = [s.model_dump(mode="json") for s in at_point.scenarios]
         timing_dump = None if at_point.timing is None else at_point.timing.model_dump(mode="json")
+        sensing_dump = _sensing_dump(at_point.sensors, at_point.estimator)
         for name, spec in at_point.controllers.items():
             nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
             design_model = config.model if nominal else None  # gain fixed at the study's model
@@ -126,13 +163,16 @@ def expand(config: StudyConfig) -> list[Case]:
                 recovery = config.analysis.recoverable and scenario is not None
                 payload = _payload(model_dump, controller_dump,
                                    None if s is None else scenario_dumps[s], sim_dump,
-                                   nominal_dump if nominal else None, recovery, timing_dump)
+                                   nominal_dump if nominal else None, recovery, timing_dump,
+                                   sensing_dump)
                 cases.append(Case(
                     case_id=case_id(payload), index=len(cases), point=dict(point),
                     controller_name=name, scenario_index=s, model=at_point.model,
                     controller=spec, scenario=scenario, sim=at_point.execution.sim,
                     design_model=design_model, physical_recovery=recovery,
-                    timing=at_point.timing,
+                    timing=at_point.timing, sensors=at_point.sensors,
+                    estimator=at_point.estimator,
+                    noise_seed=_noise_seed(at_point.sensors, point, s),
                 ))
     return cases
 
@@ -156,5 +196,7 @@ def group_key(case: Case) -> str:
     }
     if case.timing is not None:  # the delay line and the split period are loop structure
         key["timing"] = case.timing.model_dump(mode="json")
+    if case.estimator is not None:  # rates and estimator kind are structure
+        key["sensing"] = _sensing_dump(case.sensors, case.estimator)
     return json.dumps(key, sort_keys=True)
 

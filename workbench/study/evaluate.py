@@ -17,8 +17,9 @@ import numpy as np
 from workbench.control.lqr import spectral_margin
 from workbench.models.spatial import torque_map
 from workbench.sim.closed_loop import Trajectory, simulate_batch
-from workbench.sim.metrics import (DRIVE_METRIC_NAMES, METRIC_NAMES, DriveMetrics, Metrics,
-                                   drive_metrics, metrics)
+from workbench.sim.metrics import (DRIVE_METRIC_NAMES, METRIC_NAMES, SENSING_METRIC_NAMES,
+                                   DriveMetrics, Metrics, SensingMetrics, drive_metrics, metrics,
+                                   sensing_metrics)
 from workbench.study.build import build_model, design_controller, sim_options
 from workbench.study.cases import Case
 from workbench.study.physical import scenario_recovery
@@ -74,6 +75,8 @@ class CaseRow:
         (≥ 1: recoverable; NaN when it could not be computed).
     drive : DriveMetrics or None
         Only for a robot with a motor (``model.drive``): what the motors did (NaN without a run).
+    sensing : SensingMetrics or None
+        Only with an estimator: how well it tracked the state.
     """
 
     case_id: str
@@ -90,6 +93,7 @@ class CaseRow:
     metrics: Metrics | None = None
     physical_recovery_scale: float | None = None
     drive: DriveMetrics | None = None
+    sensing: SensingMetrics | None = None
 
     def table_row(self) -> dict:
         """The row as ``cases.csv`` columns, in their fixed order."""
@@ -107,6 +111,8 @@ class CaseRow:
             row.update(self.metrics.as_dict())
         if self.drive is not None:
             row.update({name: getattr(self.drive, name) for name in DRIVE_METRIC_NAMES})
+        if self.sensing is not None:
+            row.update({name: getattr(self.sensing, name) for name in SENSING_METRIC_NAMES})
         if self.physical_recovery_scale is not None:
             scale = self.physical_recovery_scale
             row.update(physical_recovery_scale=scale,
@@ -237,7 +243,8 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
                        case.controller.kind,
                        planar=PlanarComparison() if case.model.compare_planar else None,
                        physical_recovery_scale=math.nan if case.physical_recovery else None,
-                       drive=DriveMetrics() if case.model.drive is not None else None)
+                       drive=DriveMetrics() if case.model.drive is not None else None,
+                       sensing=SensingMetrics() if case.sensing() is not None else None)
         try:
             model = build_model(case.model)
             # design_at: nominal designs at the study's own model and runs that gain on this one.
@@ -271,7 +278,9 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
             controllers += [controllers[0]] * extra
         try:
             timing = None if first.timing is None else first.timing.build()
-            trajs = simulate_batch(models, controllers, scenario, options, timing)
+            sensing = [r.case.sensing() for r in runnable]
+            sensing += [sensing[0]] * (len(models) - len(sensing))  # the padding's
+            trajs = simulate_batch(models, controllers, scenario, options, timing, sensing)
         except Exception as err:  # noqa: BLE001 - a failed batch is recorded per case
             rows += [dataclasses.replace(r.row, error=_short(err)) for r in runnable]
         else:
@@ -282,6 +291,7 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
                 rows.append(dataclasses.replace(
                     r.row, metrics=metrics(traj), scenario=traj.scenario,
                     drive=drive_metrics(traj) or r.row.drive,
+                    sensing=sensing_metrics(traj) or r.row.sensing,
                     scenario_kind=scenario.kind, planar=comparison,
                     error=r.row.error or problem))
                 if trajectories.keeps(r.case.case_id):

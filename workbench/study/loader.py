@@ -299,7 +299,7 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
     _check_points(config, points, source, root)
 
 
-SWEEPABLE_SECTIONS = ("model", "controllers", "scenarios", "timing")
+SWEEPABLE_SECTIONS = ("model", "controllers", "scenarios", "timing", "sensors", "estimator")
 
 
 def _path_problem(config: StudyConfig, path: str, value: float) -> str | None:

@@ -25,6 +25,8 @@ from workbench.models.friction import FRICTION_MODES, FrictionModel, resolve_fri
 from workbench.params import BallbotParams, Drive, Motor, param_names
 from workbench.sim.closed_loop import SimOptions
 from workbench.sim.scenarios import SCENARIO_KINDS
+from workbench.sim.estimators import EstimatorConfig
+from workbench.sim.sensors import Encoder, Imu, Sensors
 from workbench.sim.timing import LoopTiming
 
 __all__ = [
@@ -43,6 +45,8 @@ __all__ = [
     "SimSpec",
     "MotorSpec",
     "TimingSpec",
+    "SensorsSpec",
+    "EstimatorSpec",
     "CRITERIA",
 ]
 
@@ -141,6 +145,30 @@ MotorSpec.__doc__ = ("A DC motor, gearbox and supply per drive (workbench.params
 TimingSpec = _dataclass_spec(LoopTiming, "TimingSpec")
 TimingSpec.__doc__ = ("Delays between sampling the state and the torque it leads to "
                       "(workbench.sim.timing.LoopTiming) [s].")
+
+
+ImuSpec = _dataclass_spec(Imu, "ImuSpec")
+ImuSpec.__doc__ = "IMU: rate, noise densities, biases and bias walks, mounting height (SI units)."
+EncoderSpec = _dataclass_spec(Encoder, "EncoderSpec")
+EncoderSpec.__doc__ = "Drive encoders: counts per turn of the motor shaft (of the wheel without a motor)."
+
+
+class SensorsSpec(Strict):
+    """What the robot measures (planar model): an IMU and the drive encoders; ``seed`` of the
+    noise (every controller at one sweep point and scenario sees the same noise)."""
+
+    imu: ImuSpec = Field(default_factory=ImuSpec)  # type: ignore[valid-type]
+    encoder: EncoderSpec = Field(default_factory=EncoderSpec)  # type: ignore[valid-type]
+    seed: Annotated[int, Field(ge=0)] = 0
+
+    def build(self) -> Sensors:
+        """The Sensors record."""
+        return Sensors(self.imu.build(), self.encoder.build(), self.seed)
+
+
+EstimatorSpec = _dataclass_spec(EstimatorConfig, "EstimatorSpec")
+EstimatorSpec.__doc__ = ("The estimator the controllers act through: none (the true state), "
+                         "complementary (tilt filter) or kalman (steady_state or extended).")
 
 
 class ModelSpec(OptionalSections):
@@ -483,7 +511,7 @@ class AnalysisSpec(Strict):
 class StudyConfig(OptionalSections):
     """A whole study."""
 
-    _SECTIONS = ("timing",)
+    _SECTIONS = ("timing", "sensors", "estimator")
 
     name: str
     description: str = ""
@@ -495,10 +523,23 @@ class StudyConfig(OptionalSections):
     execution: ExecutionSpec = Field(default_factory=ExecutionSpec)
     analysis: AnalysisSpec = Field(default_factory=AnalysisSpec)
     timing: TimingSpec | None = None  # type: ignore[valid-type]
+    sensors: SensorsSpec | None = None
+    estimator: EstimatorSpec | None = None  # type: ignore[valid-type]
 
     def loop_timing(self) -> LoopTiming | None:
         """The delays of the loop (None: none)."""
         return None if self.timing is None else self.timing.build()
+
+    @model_validator(mode="after")
+    def _sensing(self) -> "StudyConfig":
+        estimating = self.estimator is not None and self.estimator.kind != "none"
+        if self.sensors is not None and not estimating:
+            raise ValueError("sensors: need an estimator (estimator.kind: complementary or "
+                             "kalman); without one the controllers see the true state")
+        if estimating and self.model.kind != "planar":
+            raise ValueError("estimator: only the planar model has a sensor model so far "
+                             "(model.kind: planar)")
+        return self
 
     @field_validator("name")
     @classmethod
