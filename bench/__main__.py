@@ -14,7 +14,7 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop, disk, horizons, mpc, spatial, studies, sweep
+from bench import closed_loop, disk, hardware, horizons, mpc, spatial, studies, sweep
 
 
 def _machine() -> dict:
@@ -63,7 +63,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--only", choices=["closed_loop", "mpc", "horizons", "spatial", "sweep",
-                                           "sweep_dask", "studies", "disk"], default=None)
+                                           "sweep_dask", "studies", "disk", "hardware"],
+                        default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
     report = {
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "mpc": mpc.run,
               "horizons": horizons.run,
               "spatial": spatial.run, "sweep": sweep.run, "sweep_dask": sweep.run_dask,
-              "studies": studies.run, "disk": disk.run}
+              "studies": studies.run, "disk": disk.run, "hardware": hardware.run}
     for name, suite in suites.items():
         if args.only in (None, name):
             report["benchmarks"].append(suite())

@@ -119,10 +119,19 @@ def test_requirements_matrix_counts(results):
 
 
 def test_every_metric_axis_has_a_unit():
+    from pathlib import Path
+
+    from workbench.sim.metrics import DRIVE_METRIC_NAMES
+    from workbench.study.loader import _swept_paths, load_study
+
+    swept = set()
+    for path in (Path(__file__).resolve().parents[2] / "studies").glob("*.yaml"):
+        swept |= set(_swept_paths(load_study(path).sweep))
     for name in ("max_pitch_deg", "pitch_overshoot_deg", "settling_time_s", "peak_torque_Nm",
                  "tracking_rms_rad_s", "solve_time_median_ms", "model.params.body_mass",
                  "model.params.com_height", "model.slope_deg", "scenarios.0.pitch_deg",
-                 "scenarios.push.weight_fraction"):
+                 "scenarios.push.weight_fraction", "estimation_rms_pitch_deg",
+                 *DRIVE_METRIC_NAMES, *sorted(swept)):
         assert re.search(r"\[[^\]]+\]$", label_for(name)), name
 
 

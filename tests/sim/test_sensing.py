@@ -110,10 +110,40 @@ def test_the_complementary_filter_has_its_analytic_frequency_response(frequency_
 
 def test_the_noise_is_seeded_and_has_its_density(planar):
     sensors = Sensors(Imu(rate_hz=1000.0, gyro_noise_density=1e-3, gyro_bias_rad_s=0.02))
-    a, b, c = (sensor_noise(sensors, 200_000, seed) for seed in (1, 1, 2))
+    a, b, c = (sensor_noise(sensors, 20_000, seed) for seed in (1, 1, 2))
     assert np.array_equal(a, b) and not np.array_equal(a, c)
-    assert np.mean(a[:, 0]) == pytest.approx(0.02, abs=1e-4)
-    assert np.std(a[:, 0]) == pytest.approx(1e-3 * math.sqrt(1000.0), rel=0.01)
+    # Mean: the bias, within 4 standard errors; deviation: N √f_s within 4 % (20 000 samples).
+    sigma = 1e-3 * math.sqrt(1000.0)
+    assert np.mean(a[:, 0]) == pytest.approx(0.02, abs=4 * sigma / math.sqrt(20_000))
+    assert np.std(a[:, 0]) == pytest.approx(sigma, rel=0.04)
+    assert abs(np.corrcoef(a[1:, 0], a[:-1, 0])[0, 1]) < 0.03  # white
+
+
+def test_the_generator_is_mrg32k3a_in_numpy_and_in_casadi_alike():
+    # Reference: the Rosetta Code task "Pseudo-random numbers/Combined recursive generator
+    # MRG32k3a" — seed 1234567 in both components' newest entry gives these integers
+    # ((p1 − p2) mod m1 + 1).
+    import casadi as ca
+
+    from workbench.numerics.random import mrg32k3a_step
+
+    m1 = 4294967087.0
+    state = np.array([0.0, 0.0, 1234567.0, 0.0, 0.0, 1234567.0])
+    got = []
+    for _ in range(5):
+        state, _ = mrg32k3a_step(state)
+        got.append(int((state[2] - state[5]) % m1) + 1)
+    assert got == [1459213977, 2827710106, 4245671317, 3877608661, 2595287583]
+    sym = ca.SX.sym("s", 6)
+    new, u = mrg32k3a_step(sym)
+    step = ca.Function("step", [sym], [new, u])
+    state_np = state_ca = np.array([12345.0] * 6)
+    for _ in range(1000):
+        state_np, u_np = mrg32k3a_step(state_np)
+        out = step(state_ca)
+        state_ca, u_ca = np.array(out[0]).ravel(), float(out[1])
+        assert u_ca == u_np and 0 < u_np < 1
+    assert np.array_equal(state_np, state_ca)
 
 
 class _PythonLoop(LqrController):

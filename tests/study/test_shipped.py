@@ -64,3 +64,28 @@ def test_planar_vs_3d_quantifies_the_planar_error(shipped_runs):
     turning = err.loc[:, err.columns > 0]
     assert (turning.diff(axis=0).iloc[1:] > 0).all().all() and (err.diff(axis=1).iloc[:, 1:] > 0).all().all()
     assert not table["fell"].any()
+
+
+def test_drive_trade_finds_the_hardware_limits_the_formulas_predict(shipped_runs):
+    # Facts the numbers must show, each from a formula:
+    # - holding the 10° slope takes (M_b + M_s) g R_s sin γ ≈ 14.3 N·m at the ball; the 150 W
+    #   motor at 15:1 peaks at |c| n η k_t i_max = 2.67 · 15 · 0.9 · 0.03 · 10 ≈ 10.8 N·m: it
+    #   cannot hold the slope, so all of those designs fall;
+    # - the 400 W motor at 30:1 needs volts for its back-EMF (k_t n |c| ≈ 5.6 V per rad/s of
+    #   drive rate): the lowest supply that recovers on the slope lies between 12 and 24 V.
+    import json
+    import math
+
+    folder = shipped_runs(next(p for p in STUDIES if p.stem == "drive_trade"))
+    table = pd.read_csv(folder / "cases.csv")
+    hold = (50 + 2.5) * 9.81 * 0.16 * math.sin(math.radians(10))
+    peak = (0.16 / 0.06) * 15 * 0.9 * 0.03 * 10
+    assert peak < hold
+    weak = table[(table["model.drive.torque_constant_Nm_A"] == 0.03)
+                 & (table["model.drive.gear_ratio"] == 15) & (table["model.slope_deg"] == 10)]
+    assert len(weak) > 0 and weak["fell"].all()
+    assert (table["peak_motor_current_A"] <= table["model.drive.current_limit_A"] + 1e-6).all()
+    limits = {d["parameter"]: d for d in json.loads((folder / "limits.json").read_text())}
+    voltage = limits["model.drive.supply_voltage_V"]
+    assert voltage["status"] == "found" and 12 < voltage["value"] < 24
+    assert limits["timing.computation_delay_s"]["value"] > 0.002  # the study's own delay is fine

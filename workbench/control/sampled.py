@@ -46,12 +46,29 @@ class SampledLoop:
         T [s].
     split : DelaySplit
         The delay as whole periods and remainder.
+    measurement_input : numpy.ndarray, shape (n, nx)
+        How an error e_k in the state the law reads at sample k moves ξ_{k+1}
+        (ξ_{k+1} = matrix ξ_k + measurement_input e_k).
     """
 
     matrix: np.ndarray
     block_names: tuple[str, ...]
     period_s: float
     split: DelaySplit
+    measurement_input: np.ndarray
+
+    def measurement_response(self, from_state: int, to_state: int,
+                             frequency_hz: np.ndarray) -> np.ndarray:
+        """T(e^{jωT}) from an error on measured state ``from_state`` to the true state
+        ``to_state`` (indices in the model's state order), at the samples [-]."""
+        n = self.matrix.shape[0]
+        out = []
+        for f in np.atleast_1d(frequency_hz):
+            z = np.exp(2j * math.pi * f * self.period_s)
+            response = np.linalg.solve(z * np.eye(n) - self.matrix,
+                                       self.measurement_input[:, from_state])
+            out.append(response[to_state])
+        return np.array(out)
 
     @property
     def poles(self) -> np.ndarray:
@@ -159,6 +176,16 @@ def sampled_closed_loop(model: Model, controller: Controller,
     M[n_plant:n_plant + nc, n_plant:n_plant + nc] = Cc
     for j in range(nb):
         M[n_plant + nc + j * nu:n_plant + nc + (j + 1) * nu] = slot(j + 1)
+    # A measurement error e changes u_k by Ux e and c_{k+1} by Cx e; u_k reaches the plant (or
+    # the delay line's newest slot) as the law's own command does.
+    N = np.zeros((n, nx))
+    if nb == 0:
+        N[:n_plant] = Gamma_late @ Ux
+    else:
+        N[n_plant + nc + (nb - 1) * nu:n_plant + nc + nb * nu] = Ux
+        if m == 0 and delta > 0:  # u_k itself acts over the period's late part
+            N[:n_plant] = Gamma_late @ Ux
+    N[n_plant:n_plant + nc] = Cx
     blocks = ("states",) + (("current_loop",) if lag else ()) + (("controller",) if nc else ()) \
         + (("delay_line",) if nb else ())
-    return SampledLoop(M, blocks, T, split)
+    return SampledLoop(M, blocks, T, split, N)

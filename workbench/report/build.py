@@ -12,6 +12,7 @@ from pathlib import Path
 from workbench.report.analysis_sections import analysis_sections
 from workbench.report.compare import comparison_section
 from workbench.report.document import Block
+from workbench.report.hardware import hardware_sections
 from workbench.report.results_data import StudyResults, load_results
 from workbench.report.sections import (cases_section, limits_section, pareto_section,
                                        requirements_section, responses_section, summary_section,
@@ -27,6 +28,7 @@ def study_blocks(res: StudyResults) -> list[Block]:
     return [
         *summary_section(res),
         *limits_section(res),
+        *hardware_sections(res),
         *comparison_section(res),
         *requirements_section(res),
         *analysis_sections(res),

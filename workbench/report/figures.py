@@ -21,7 +21,8 @@ from PIL import Image
 from workbench.report.document import Figure
 
 __all__ = ["Response", "label_for", "sweep_plot", "time_response_plot", "pareto_plot",
-           "solve_time_plot", "pole_zero_plot", "stability_map_plot", "pareto_front"]
+           "solve_time_plot", "pole_zero_plot", "stability_map_plot", "pareto_front",
+           "envelope_plot", "noise_gain_plot", "estimate_plot"]
 
 # Axis labels with units for metrics, swept parameters and scenario fields.
 _LABELS = {
@@ -47,6 +48,24 @@ _LABELS = {
     "torque_limit_Nm": "torque limit [N·m]",
     "yaw_rate_deg_s": "yaw rate [deg/s]",
     "ball_radius": "ball radius [m]",
+    "gear_ratio": "gear ratio [–]",
+    "supply_voltage_V": "supply voltage [V]",
+    "current_limit_A": "current limit [A]",
+    "torque_constant_Nm_A": "motor torque constant [N·m/A]",
+    "resistance_ohm": "motor resistance [Ω]",
+    "rotor_inertia_kgm2": "rotor inertia [kg·m²]",
+    "inductance_H": "motor inductance [H]",
+    "gear_efficiency": "gear efficiency [–]",
+    "rate_hz": "IMU rate [Hz]",
+    "sample_hz": "loop rate [Hz]",
+    "computation_delay_s": "computation delay [s]",
+    "transport_delay_s": "transport delay [s]",
+    "crossover_hz": "complementary-filter crossover [Hz]",
+    "peak_motor_current_A": "peak motor current [A]",
+    "peak_motor_speed_rad_s": "peak motor speed [rad/s]",
+    "voltage_limited_fraction": "time voltage-limited [–]",
+    "supply_energy_J": "supply energy [J]",
+    "estimation_rms_pitch_deg": "RMS tilt-estimate error [deg]",
 }
 
 
@@ -248,4 +267,58 @@ def stability_map_plot(frame: pd.DataFrame, x: str, y: str, *, name: str, captio
     ax.set_ylabel(label_for(y))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return Figure(name, _png(fig), caption)
+
+
+def envelope_plot(speed_rad_s: np.ndarray, lower_Nm: np.ndarray, upper_Nm: np.ndarray,
+                  points: dict[str, tuple[np.ndarray, np.ndarray]], *, name: str,
+                  caption: str) -> Figure:
+    """The drive's torque–speed envelope with the operating points of runs (speed and torque
+    at the drive's input, one colour per label)."""
+    fig = _new(7.5, 4.6)
+    ax = fig.subplots()
+    ax.fill_between(speed_rad_s, lower_Nm, upper_Nm, color="0.9", label="what the drive can apply")
+    ax.plot(speed_rad_s, upper_Nm, color="C3", lw=1.2, label="envelope (current and voltage)")
+    ax.plot(speed_rad_s, lower_Nm, color="C3", lw=1.2)
+    for i, (label, (speed, torque)) in enumerate(points.items()):
+        ax.plot(speed, torque, ".", ms=2.5, color=f"C{i % 10}", label=label)
+    ax.set_xlabel("drive rate (ball relative to body) [rad/s]")
+    ax.set_ylabel("torque at the input [N·m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best", markerscale=3)
+    return Figure(name, _png(fig), caption)
+
+
+def noise_gain_plot(curves: dict[str, tuple[np.ndarray, np.ndarray]], *, required_gain: float,
+                    name: str, caption: str) -> Figure:
+    """Noise-to-pitch gain against frequency (log–log), with the requirement's bound."""
+    fig = _new(7.5, 4.2)
+    ax = fig.subplots()
+    for i, (label, (f, gain)) in enumerate(curves.items()):
+        ax.loglog(f, gain, color=f"C{i % 10}", lw=1.2 if "measured" in label else 1.0,
+                  ls="-" if "measured" in label else "--", label=label)
+    ax.axhline(required_gain, color="C3", ls=":", lw=1.2,
+               label=f"requirement: |T| ≤ {required_gain:.2g}")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("|T| pitch-sensor noise → pitch [–]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="best")
+    return Figure(name, _png(fig), caption)
+
+
+def estimate_plot(t_s: np.ndarray, truth_deg: np.ndarray, estimates: dict[str, np.ndarray], *,
+                  name: str, caption: str) -> Figure:
+    """True tilt and the estimates the controllers acted on, and their errors."""
+    fig = _new(7.5, 5.0)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    top.plot(t_s, truth_deg, color="k", lw=1.4, label="true pitch")
+    for i, (label, estimate) in enumerate(estimates.items()):
+        top.plot(t_s, estimate, color=f"C{i % 10}", lw=1.0, label=label)
+        bottom.plot(t_s, estimate - truth_deg, color=f"C{i % 10}", lw=1.0, label=label)
+    top.set_ylabel("pitch [deg]")
+    bottom.set_ylabel("estimate − truth [deg]")
+    bottom.set_xlabel("time [s]")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
     return Figure(name, _png(fig), caption)

@@ -11,11 +11,13 @@ import pandas as pd
 import yaml
 
 from workbench.models import model_layout
+from workbench.study.build import build_model
+from workbench.study.schema import ModelSpec
 
 __all__ = ["StudyResults", "load_results", "truthy"]
 
 # Analyses that write their own JSON next to cases.csv (``analysis:`` in the study YAML).
-_EXTRA_FILES = ("linear.json", "robust.json")
+_EXTRA_FILES = ("linear.json", "robust.json", "noise.json")
 
 
 def truthy(series: pd.Series) -> pd.Series:
@@ -41,7 +43,9 @@ class StudyResults:
     @property
     def swept(self) -> list[str]:
         """Swept parameter columns of ``cases.csv`` (dotted config paths)."""
-        return [c for c in self.cases.columns if c.startswith(("model.", "controllers.", "scenarios."))]
+        return [c for c in self.cases.columns
+                if c.startswith(("model.", "controllers.", "scenarios.", "timing.", "sensors.",
+                                 "estimator."))]
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -50,7 +54,12 @@ class StudyResults:
 
     @property
     def torque_limit_Nm(self) -> float:
-        return float(self.config["model"].get("torque_limit_Nm", float("inf")))
+        """The flat drive limit at the input [N m]; with a motor, its envelope's standstill peak
+        at the study's own model (the bound the requirements judge the command by)."""
+        model = self.config["model"]
+        if model.get("drive"):
+            return float(build_model(ModelSpec.model_validate(model)).drive.torque_limit_Nm)
+        return float(model.get("torque_limit_Nm", float("inf")))
 
     def controller_kind(self, name: str) -> str:
         return str(self.config["controllers"][name]["kind"])

@@ -42,11 +42,14 @@ def summary_section(res: StudyResults) -> list[Block]:
         Heading("Model and controllers"),
         Bullets(tuple(
             [f"model: **{model['kind']}**, slope {model.get('slope_deg', 0)}°, friction "
-             f"`{model.get('friction', 'auto')}`, torque limit {model.get('torque_limit_Nm')} N·m; "
+             f"`{model.get('friction', 'auto')}`, "
+             + (f"motor drive (peak {res.torque_limit_Nm:.3g} N·m at the input, see Drive); "
+                if model.get("drive") else f"torque limit {model.get('torque_limit_Nm')} N·m; ")
              + ("parameters: Table 3.2 defaults" if not params else
                 "parameters changed from Table 3.2: " + ", ".join(f"`{k}` = {v}" for k, v in params.items()))]
             + [f"controller `{name}`: " + ", ".join(f"{k} = {v}" for k, v in spec.items() if v is not None)
                for name, spec in res.config["controllers"].items()]
+            + _loop_lines(res.config)
         )),
     ]
     if res.swept:
@@ -54,6 +57,23 @@ def summary_section(res: StudyResults) -> list[Block]:
         blocks.append(Paragraph("Swept: " + "; ".join(
             f"`{c}` ({len(v)} values, {v[0]:g} … {v[-1]:g})" for c, v in values.items()) + "."))
     return blocks
+
+
+def _loop_lines(config: dict) -> list[str]:
+    """What stands between the robot and the controller: delays, sensors, estimator."""
+    lines = []
+    timing = config.get("timing")
+    if timing:
+        lines.append("loop timing: computation delay "
+                     f"{1e3 * timing.get('computation_delay_s', 0.0):g} ms, transport delay "
+                     f"{1e3 * timing.get('transport_delay_s', 0.0):g} ms")
+    estimator = config.get("estimator")
+    if estimator and estimator.get("kind", "none") != "none":
+        imu = (config.get("sensors") or {}).get("imu") or {}
+        lines.append(f"estimator: {estimator['kind']}"
+                     + (f" ({estimator.get('form', 'steady_state')})" if estimator["kind"] == "kalman" else "")
+                     + f" on an IMU at {imu.get('rate_hz', 500):g} Hz and the drive encoders")
+    return lines
 
 
 def limits_section(res: StudyResults) -> list[Block]:

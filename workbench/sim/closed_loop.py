@@ -37,7 +37,8 @@ from workbench.params import MOTOR_VECTOR, PositiveFloat, check_bounds
 from workbench.sim.drive import (DriveKind, DriveLog, drive_kind, drive_vector, integrate_period,
                                  plant_period)
 from workbench.sim.estimators import Sensing, SensingPlan, estimator_step, quantize, sensing_plan
-from workbench.sim.sensors import measurement_function, sensor_noise
+from workbench.sim.sensors import (NOISE_STATE_SIZE, initial_noise_state, measurement_function,
+                                   noise_numbers, sensor_errors)
 from workbench.sim.protocol import CompiledLaw, Controller, StepInfo
 from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
 from workbench.sim.timing import NO_DELAY, DelaySplit, LoopTiming, plant_steps
@@ -412,16 +413,14 @@ def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DE
     return out
 
 
-def _noise_columns(plan: SensingPlan, n_periods: int) -> np.ndarray:
-    """The run's IMU errors, one column of 3 k entries per period (k samples per period)."""
-    k = plan.samples_per_period
-    errors = sensor_noise(plan.sensors, n_periods * k, plan.seed)
-    return errors.reshape(n_periods, 3 * k).T
-
-
 def _estimator_numbers(model: Model, plan: SensingPlan) -> np.ndarray:
-    """theta_est of :func:`drive_period`: (encoder quantum, flat torque limit, the plan's)."""
-    return np.concatenate([[plan.quantum_rad, model.drive.torque_limit_Nm], plan.theta])
+    """theta_est of :func:`drive_period` (see ``_ESTIMATOR_PREFIX``)."""
+    return np.concatenate([[plan.quantum_rad, model.drive.torque_limit_Nm],
+                           noise_numbers(plan.sensors), plan.theta])
+
+
+def _initial_sensing_state(plan: SensingPlan, x0: np.ndarray) -> np.ndarray:
+    return np.concatenate([plan.initial_state(x0), initial_noise_state(plan.seed)])
 
 
 def _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind, plans):
@@ -436,7 +435,7 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
     p_all = np.column_stack([_run_params(m, sig) for m, sig in zip(models, signals)])
     s0 = np.column_stack([
         np.concatenate([sig.x0, law.c0, [0.0], _initial_drive_state(m, c, split)]
-                       + ([] if plan is None else [plan.initial_state(sig.x0)]))
+                       + ([] if plan is None else [_initial_sensing_state(plan, sig.x0)]))
         for sig, law, m, c, plan in zip(signals, laws, models, controllers, plans)])
     refs = np.hstack([sig.reference[:-1].T for sig in signals])
     pushes = np.hstack([sig.push.T for sig in signals])
@@ -446,22 +445,23 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
                                   for m in models])
     args = [s0, refs, pushes, p_all, thetas, limits_all]
     if plan0 is not None:
-        args += [np.hstack([_noise_columns(plan, n_periods) for plan in plans]),
-                 np.column_stack([_estimator_numbers(m, plan) for m, plan in zip(models, plans)])]
+        args.append(np.column_stack([_estimator_numbers(m, plan) for m, plan in zip(models, plans)]))
     outputs = [np.array(v) for v in loop(*args)]
     S, U_cmd, U, RATES, LOG = outputs[:5]
     model = models[0]
     nx, nu, nc = model.nx, model.nu, laws[0].c0.size
+    fell_row = nx + nc
     out = []
     for k, sig in enumerate(signals):
         cols = slice(k * n_periods, (k + 1) * n_periods)
         states = S[:, cols]
-        fell, fall_time = _first_fall(states[nx + nc], sig.t)
+        fell, fall_time = _first_fall(states[fell_row], sig.t)
         x = np.vstack([sig.x0, states[:nx].T])
         estimate = None
         if plan0 is not None:
-            last = states[S.shape[0] - plan0.state_size:S.shape[0] - plan0.state_size + nx, -1]
-            estimate = np.vstack([outputs[5][:, cols].T, last])
+            start = S.shape[0] - plan0.state_size - NOISE_STATE_SIZE
+            # The estimate after each period is the one the law reads at the next sample.
+            estimate = np.vstack([sig.x0, states[start:start + nx].T])
         out.append(Trajectory(
             t=sig.t, x=x,
             u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
@@ -482,17 +482,16 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
     sensors and an estimator (``plan``): then the law acts on the estimate.
 
     State s = (x, c, fell, motor currents, delay line of the last ``split.buffered`` commands,
-    oldest first, estimator state); inputs ``(s, r, w, p, theta, limits)`` with limits = (fall
-    bound [rad], :func:`workbench.sim.drive.drive_vector`), and with a plan also ``noise`` (the
-    period's IMU errors, 3 per sample) and ``theta_est`` ((encoder quantum, flat torque limit,
-    the estimator's numbers)); outputs ``(s_next, u_cmd, u, drive_rate, log)`` and with a plan
-    ``x_hat``, the estimate the law used. Public so that analyses can linearize exactly what the
+    oldest first, estimator state, noise state); inputs ``(s, r, w, p, theta, limits)`` with
+    limits = (fall bound [rad], :func:`workbench.sim.drive.drive_vector`), and with a plan also
+    ``theta_est`` ((encoder quantum, flat torque limit, the sensors' noise numbers, the
+    estimator's numbers)); outputs ``(s_next, u_cmd, u, drive_rate, log)``. Public so that analyses can linearize exactly what the
     loop simulates.
     """
     nx, nu, nc = model.nx, model.nu, law.c0.size
     ne = nu if kind.inductive else 0
     nb = split.buffered
-    nest = 0 if plan is None else plan.state_size
+    nest = 0 if plan is None else plan.state_size + NOISE_STATE_SIZE
     nd = len(drive_vector_template(kind))
     s = ca.MX.sym("s", nx + nc + 1 + ne + nb * nu + nest)
     r = ca.MX.sym("r", len(model.reference_states))
@@ -505,7 +504,7 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
     e = s[at:at + ne] if ne else ca.MX(0, 1)
     line = s[at + ne:at + ne + nb * nu] if nb else ca.MX(0, 1)
     est = s[at + ne + nb * nu:] if nest else ca.MX(0, 1)
-    seen = x if plan is None else est[:nx]
+    seen = x if plan is None else est[:nx]  # the estimator's state first, then the noise's
     u_cmd, c_next = law.function(seen, c, r, theta)
     u_cmd = ca.if_else(fell, 0, u_cmd)
     commands = ca.vertcat(line, u_cmd)  # u_{k-nb}, ..., u_{k-1}, u_k
@@ -519,14 +518,13 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
                                                         p, limits[1:])
         est_new = est
     else:
-        noise = ca.MX.sym("noise", 3 * plan.samples_per_period)
-        theta_est = ca.MX.sym("theta_est", 2 + plan.theta.size)
-        inputs += [noise, theta_est]
-        on_step = _sampler(model, plan, noise, theta_est, w, p)
-        x_new, e_new, u_mean, log, est_new = integrate_period(
+        theta_est = ca.MX.sym("theta_est", _ESTIMATOR_PREFIX + plan.theta.size)
+        inputs += [theta_est]
+        on_step = _sampler(model, plan, theta_est, w, p)
+        x_new, e_new, u_mean, log, carry = integrate_period(
             model, kind, steps, x, e, early, late, w, p, limits[1:], on_step=on_step,
-            carry=(est, 0))
-        est_new = est_new[0]
+            carry=(est[:plan.state_size], 0, est[plan.state_size:]))
+        est_new = ca.vertcat(carry[0], carry[2])
     finite, upright = _finite_and_upright(model, x_new, limits[0])
     keep = ca.logic_or(fell, ca.logic_not(finite))
     parts = [ca.if_else(keep, x, x_new), ca.if_else(fell, c, c_next),
@@ -540,29 +538,33 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
     s_next = ca.vertcat(*parts)
     outputs = [s_next, u_cmd, ca.if_else(fell, 0, u_mean), model.drive_rate_p(x, p),
                ca.if_else(fell, 0, log)]
-    names_in = ["s", "r", "w", "p", "theta", "limits"] + (["noise", "theta_est"] if plan else [])
-    names_out = ["s_next", "u_cmd", "u", "drive_rate", "log"] + (["x_hat"] if plan else [])
-    if plan is not None:
-        outputs.append(seen)
+    names_in = ["s", "r", "w", "p", "theta", "limits"] + (["theta_est"] if plan else [])
+    names_out = ["s_next", "u_cmd", "u", "drive_rate", "log"]
     return ca.Function("drive_period", inputs, outputs, names_in, names_out)
 
 
-def _sampler(model: Model, plan: SensingPlan, noise, theta_est, w, p):
-    """The on-step hook that samples the sensors every IMU period and steps the estimator."""
+# theta_est = (encoder quantum, flat torque limit, noise_numbers (6), the plan's numbers).
+_ESTIMATOR_PREFIX = 8
+
+
+def _sampler(model: Model, plan: SensingPlan, theta_est, w, p):
+    """The on-step hook that samples the sensors every IMU period (drawing their noise from the
+    loop's generator) and steps the estimator."""
     measure = measurement_function(model, plan.sensors.imu)
     update = estimator_step(model, plan)
     h = plan.imu_period_s
     quantum, flat = theta_est[0], theta_est[1]
+    numbers = theta_est[2:_ESTIMATOR_PREFIX]
 
     def on_step(index, t_end, x, u_applied, command, carry):
-        est, taken = carry
+        est, taken, noise_state = carry
         if abs(t_end - (taken + 1) * h) > 1e-9 * h:
             return carry
         y = measure(x, u_applied, w, p)
-        errors = noise[3 * taken:3 * taken + 3]
+        errors, noise_state = sensor_errors(noise_state, numbers)
         y = ca.vertcat(y[:3] + errors, quantize(y[3], quantum))
         known = ca.fmin(ca.fmax(command, -flat), flat)
-        return update(est, y, known, p, theta_est[2:]), taken + 1
+        return update(est, y, known, p, theta_est[_ESTIMATOR_PREFIX:]), taken + 1, noise_state
 
     return on_step
 
@@ -615,7 +617,7 @@ def _build_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, opti
                          options, n_cases)
 
 
-_PER_PERIOD = ("r", "w", "noise")  # period inputs that change every period; the rest per case
+_PER_PERIOD = ("r", "w")  # period inputs that change every period; the rest per case
 
 
 def _build_mapped(period: ca.Function, model: Model, law: CompiledLaw, n_periods: int,
@@ -708,23 +710,22 @@ def _simulate_python(model, controller, scenario, options, split=NO_DELAY, plan=
 def sensed_plant_period(model: Model, n_sub: int, dt_s: float, split: DelaySplit,
                         kind: DriveKind, plan: SensingPlan) -> ca.Function:
     """One controller period of plant, drive, sensors and estimator (the Python loop's):
-    ``(x, e, est, u_early, u_late, w, p, d, noise, theta_est) -> (x_next, e_next, est_next,
-    u_mean, log)``; see :func:`drive_period` for the inputs."""
+    ``(x, e, est, u_early, u_late, w, p, d, theta_est) -> (x_next, e_next, est_next, u_mean,
+    log)``, est the estimator's then the noise's state; see :func:`drive_period`."""
     nu = model.nu
     x = ca.MX.sym("x", model.nx)
     e = ca.MX.sym("e", nu if kind.inductive else 0)
-    est = ca.MX.sym("est", plan.state_size)
+    est = ca.MX.sym("est", plan.state_size + NOISE_STATE_SIZE)
     u_early, u_late = ca.MX.sym("u_early", nu), ca.MX.sym("u_late", nu)
     w, p = ca.MX.sym("w", model.nw), ca.MX.sym("p", len(model.p))
     d = ca.MX.sym("d", len(drive_vector_template(kind)))
-    noise = ca.MX.sym("noise", 3 * plan.samples_per_period)
-    theta_est = ca.MX.sym("theta_est", 2 + plan.theta.size)
+    theta_est = ca.MX.sym("theta_est", _ESTIMATOR_PREFIX + plan.theta.size)
     x_next, e_next, u_mean, log, carry = integrate_period(
         model, kind, plant_steps(n_sub, dt_s, split.fraction_s), x, e, u_early, u_late, w, p, d,
-        on_step=_sampler(model, plan, noise, theta_est, w, p), carry=(est, 0))
-    return ca.Function("sensed_plant_period",
-                       [x, e, est, u_early, u_late, w, p, d, noise, theta_est],
-                       [x_next, e_next, carry[0], u_mean, log])
+        on_step=_sampler(model, plan, theta_est, w, p),
+        carry=(est[:plan.state_size], 0, est[plan.state_size:]))
+    return ca.Function("sensed_plant_period", [x, e, est, u_early, u_late, w, p, d, theta_est],
+                       [x_next, e_next, ca.vertcat(carry[0], carry[2]), u_mean, log])
 
 
 def _simulate_python_drive(model, controller, scenario, options, split, kind, plan=None):
@@ -746,11 +747,10 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind, pl
         sensed = _PLANTS.get((n_sub, options.dt_s, split, kind, plan.structure),
                              lambda: sensed_plant_period(model, n_sub, options.dt_s, split, kind,
                                                          plan), anchors=(model.f_w_p,))
-        noise = _noise_columns(plan, sig.t.size - 1)
         theta_est = _estimator_numbers(model, plan)
 
         def plant(x, e, est, early, late, w, k):
-            return sensed(x, e, est, early, late, w, p_run, d, noise[:, k], theta_est)
+            return sensed(x, e, est, early, late, w, p_run, d, theta_est)
     d = drive_vector(model.drive)
     n = sig.t.size - 1
     x = np.empty((n + 1, model.nx))
@@ -759,7 +759,7 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind, pl
     u = np.zeros((n, model.nu))
     log = np.zeros((n, 2 * model.nu + 2))
     estimate = None if plan is None else np.empty((n + 1, model.nx))
-    est = np.zeros(0) if plan is None else plan.initial_state(sig.x0)
+    est = np.zeros(0) if plan is None else _initial_sensing_state(plan, sig.x0)
     infos: list[StepInfo] = []
     bound = math.radians(options.fall_pitch_deg)
     tilt = _tilt_indices(model)

@@ -38,7 +38,8 @@ from scipy.linalg import solve_discrete_are
 from workbench.models.base import Model
 from workbench.numerics.rk4 import rk4
 from workbench.params import PositiveFloat, check_bounds
-from workbench.sim.sensors import Sensors, encoder_quantum_rad, measurement_function
+from workbench.sim.sensors import (Sensors, encoder_quantum_rad, measurement_function,
+                                   measurement_jacobians)
 
 __all__ = ["EstimatorConfig", "ESTIMATOR_KINDS", "KALMAN_FORMS", "KalmanDesign", "kalman_design",
            "complementary_step", "complementary_alpha", "Sensing", "SensingPlan", "sensing_plan",
@@ -154,11 +155,8 @@ def kalman_design(model: Model, sensors: Sensors, config: EstimatorConfig) -> Ka
     nx, nu = model.nx, model.nu
     A, B = model.linearize(trim.x, trim.u)
     Phi_x, Gamma_x = _zoh(A, B, h)
-    meas = measurement_function(model, sensors.imu)
-    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-    y = meas(x, u, ca.DM.zeros(model.nw), ca.DM(model.p))
-    jac = ca.Function("measurement_jacobians", [x, u], [ca.jacobian(y, x), ca.jacobian(y, u), y])
-    Cx, D, y_trim = (np.array(v) for v in jac(trim.x, trim.u))
+    jac = measurement_jacobians(model, sensors.imu)
+    Cx, D, y_trim = (np.array(v) for v in jac(trim.x, trim.u, model.p))
     nz = nx + 1
     Phi = np.eye(nz)
     Phi[:nx, :nx] = Phi_x
@@ -277,8 +275,11 @@ def sensing_plan(model: Model, sensing: Sensing, controller_dt_s: float, sim_dt_
         size = nx + 1
     elif config.form == "steady_state":
         d = kalman_design(model, sensors, config)
-        theta = np.concatenate([m.ravel(order="F") for m in (d.Phi, d.Gamma, d.C, d.D, d.M)]
-                               + [d.x_trim, d.u_trim, d.y_trim, [q]])
+        # One affine update per sample: z⁺ = (I − M C)(Φ z + Γ du) + M (y − y_trim − D du).
+        I_MC = np.eye(nx + 1) - d.M @ d.C
+        A_f, B_f = I_MC @ d.Phi, I_MC @ d.Gamma - d.M @ d.D
+        theta = np.concatenate([m.ravel(order="F") for m in (A_f, B_f, d.M)]
+                               + [d.x_trim, d.u_trim, d.y_trim])
         size = nx + 1
     else:
         d = kalman_design(model, sensors, config)
@@ -320,19 +321,16 @@ def estimator_step(model: Model, plan: SensingPlan) -> ca.Function:
         out = ca.vertcat(*new, relative)
     elif plan.form == "steady_state":
         nz, ny = nx + 1, 4
-        sizes = [(nz, nz), (nz, nu), (ny, nz), (ny, nu), (nz, ny)]
         mats, at_ = [], 0
-        for rows, cols in sizes:
+        for rows, cols in ((nz, nz), (nz, nu), (nz, ny)):
             mats.append(ca.reshape(theta[at_:at_ + rows * cols], rows, cols))
             at_ += rows * cols
-        Phi, Gamma, C, D, M = mats
+        A_f, B_f, M = mats
         x_trim = theta[at_:at_ + nx]
         u_trim = theta[at_ + nx:at_ + nx + nu]
         y_trim = theta[at_ + nx + nu:at_ + nx + nu + ny]
         z = ca.vertcat(x_hat - x_trim, est[nx])
-        du = u - u_trim
-        z_prior = Phi @ z + Gamma @ du
-        z_post = z_prior + M @ ((y - y_trim) - C @ z_prior - D @ du)
+        z_post = A_f @ z + B_f @ (u - u_trim) + M @ (y - y_trim)
         out = ca.vertcat(z_post[:nx] + x_trim, z_post[nx])
     else:
         nz = nx + 1

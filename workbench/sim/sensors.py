@@ -10,14 +10,15 @@ IMU, mounted on the body axis ``mount_height_m`` above the ball centre, sampled 
       f_x = R_s θ̈ cos(ψ − γ) + h ψ̈ − g sin ψ,
       f_z = R_s θ̈ sin(ψ − γ) − h ψ̇² + g cos ψ,
 
-  each + bias + white noise. At rest, −atan2(f_x, f_z)… = ψ: the tilt an accelerometer reads.
+  each + bias + white noise. At rest f_x = −g sin ψ and f_z = g cos ψ, so atan2(−f_x, f_z) = ψ: the tilt an
+  accelerometer reads.
 
 White noise of density N [unit/√Hz] sampled at f_s has standard deviation N √f_s per sample; a
 bias is a constant plus a random walk of density B [unit/√s] (standard deviation B √Δt per
-sample). The encoders measure each drive's angle relative to the body (the ball's relative
+sample), drawn inside the closed loop from a seeded MRG32k3a generator
+(:mod:`workbench.numerics.random`). The encoders measure each drive's angle relative to the body (the ball's relative
 rotation θ − ψ planar), quantized to ``counts_per_rev`` per turn of the motor shaft (of the
-wheel when the drive has no motor). Noise is drawn from a seeded generator, so the same seed
-gives the same run.
+wheel when the drive has no motor). The same seed gives the same run.
 """
 
 from __future__ import annotations
@@ -31,9 +32,13 @@ import casadi as ca
 import numpy as np
 
 from workbench.models.base import Model
+from workbench.numerics.memo import Memo
+from workbench.numerics.random import STATE_SIZE, normals, seed_state
 from workbench.params import PositiveFloat, check_bounds
 
-__all__ = ["Imu", "Encoder", "Sensors", "measurement_function", "sensor_noise",
+__all__ = ["Imu", "Encoder", "Sensors", "measurement_function", "measurement_jacobians",
+           "sensor_noise", "sensor_errors", "noise_numbers", "initial_noise_state",
+           "NOISE_STATE_SIZE",
            "encoder_quantum_rad", "MEASUREMENTS"]
 
 MEASUREMENTS = ("gyro_rad_s", "accel_x_m_s2", "accel_z_m_s2", "encoder_rad")
@@ -144,9 +149,13 @@ def _planar_kinematics(model: Model, x, xdot):
     return theta, psi, theta_dot, psi_dot, theta_dd, psi_dd
 
 
+_MEASUREMENTS = Memo("measurement functions")
+
+
 def measurement_function(model: Model, imu: Imu) -> ca.Function:
     """``(x, u, w, p) -> y``: the noise-free measurements (:data:`MEASUREMENTS` order) at state x
-    with input u and push w applied (the accelerometer needs the accelerations).
+    with input u and push w applied (the accelerometer needs the accelerations). Memoized per
+    model structure and mounting height.
 
     Raises
     ------
@@ -155,6 +164,26 @@ def measurement_function(model: Model, imu: Imu) -> ca.Function:
     """
     if model.name != "planar":
         raise ValueError("sensors: only the planar model has a sensor model so far")
+    return _MEASUREMENTS.get(("y", imu.mount_height_m), lambda: _measurements(model, imu),
+                             anchors=(model.f_w_p,))
+
+
+def measurement_jacobians(model: Model, imu: Imu) -> ca.Function:
+    """``(x, u, p) -> (∂y/∂x, ∂y/∂u, y)`` without a push (memoized like
+    :func:`measurement_function`)."""
+    def build():
+        measure = measurement_function(model, imu)
+        x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
+        p = ca.SX.sym("p", len(model.p))
+        y = measure(x, u, ca.SX.zeros(model.nw), p)
+        return ca.Function("measurement_jacobians", [x, u, p],
+                           [ca.jacobian(y, x), ca.jacobian(y, u), y])
+
+    measurement_function(model, imu)  # the same checks
+    return _MEASUREMENTS.get(("jacobians", imu.mount_height_m), build, anchors=(model.f_w_p,))
+
+
+def _measurements(model: Model, imu: Imu) -> ca.Function:
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     w = ca.SX.sym("w", model.nw)
@@ -176,15 +205,50 @@ def encoder_quantum_rad(model: Model, encoder: Encoder) -> float:
     return 2 * math.pi / (encoder.counts_per_rev * gear * gearing)
 
 
-def sensor_noise(sensors: Sensors, n_samples: int, seed: int) -> np.ndarray:
-    """Additive errors of every IMU sample (bias + bias walk + white noise), shape
-    (n_samples, 3): gyro [rad/s], accelerometer x and z [m/s²]."""
+NOISE_STATE_SIZE = STATE_SIZE + 2  # the generator's state and the two bias walks
+
+
+def noise_numbers(sensors: Sensors) -> np.ndarray:
+    """(gyro σ, accelerometer σ, gyro bias, accelerometer bias, gyro walk step, accelerometer
+    walk step) per sample, the numbers :func:`sensor_errors` takes."""
     imu = sensors.imu
-    rng = np.random.default_rng(seed)
-    dt = imu.period_s
-    white = rng.standard_normal((n_samples, 3)) * [imu.gyro_sigma, imu.accel_sigma, imu.accel_sigma]
-    walk = np.cumsum(rng.standard_normal((n_samples, 2)), axis=0) * math.sqrt(dt) \
-        * [imu.gyro_bias_walk, imu.accel_bias_walk]
-    bias = np.column_stack([imu.gyro_bias_rad_s + walk[:, 0], imu.accel_bias_m_s2 + walk[:, 1],
-                            np.zeros(n_samples)])
-    return white + bias
+    root = math.sqrt(imu.period_s)
+    return np.array([imu.gyro_sigma, imu.accel_sigma, imu.gyro_bias_rad_s, imu.accel_bias_m_s2,
+                     imu.gyro_bias_walk * root, imu.accel_bias_walk * root])
+
+
+def initial_noise_state(seed: int) -> np.ndarray:
+    """The noise state at the start of a run: the seeded generator, bias walks at zero."""
+    return np.concatenate([seed_state(seed), [0.0, 0.0]])
+
+
+def sensor_errors(noise_state, numbers):
+    """One IMU sample's additive errors (gyro [rad/s], accelerometer x and z [m/s²]) and the new
+    noise state, from the in-loop generator (:mod:`workbench.numerics.random`); NumPy or CasADi.
+
+    The bias is the constant plus a random walk; the white noise is drawn after the walk's
+    step (five normal deviates per sample).
+    """
+    if isinstance(noise_state, (ca.SX, ca.MX)):
+        rng, walk = noise_state[:STATE_SIZE], noise_state[STATE_SIZE:]
+    else:
+        rng, walk = noise_state[:STATE_SIZE], noise_state[STATE_SIZE:]
+    rng, (n1, n2, n3, n4, n5) = normals(rng, 5)
+    walk_g = walk[0] + numbers[4] * n4
+    walk_a = walk[1] + numbers[5] * n5
+    errors = [numbers[2] + walk_g + numbers[0] * n1, numbers[3] + walk_a + numbers[1] * n2,
+              numbers[1] * n3]
+    if isinstance(noise_state, (ca.SX, ca.MX)):
+        return ca.vertcat(*errors), ca.vertcat(rng, walk_g, walk_a)
+    return np.array(errors, float), np.concatenate([rng, [walk_g, walk_a]])
+
+
+def sensor_noise(sensors: Sensors, n_samples: int, seed: int) -> np.ndarray:
+    """The additive errors of ``n_samples`` IMU samples, shape (n, 3), exactly as the closed
+    loop draws them from this seed (for tests and plots; the loop draws its own)."""
+    state = initial_noise_state(seed)
+    numbers = noise_numbers(sensors)
+    out = np.empty((n_samples, 3))
+    for k in range(n_samples):
+        out[k], state = sensor_errors(state, numbers)
+    return out

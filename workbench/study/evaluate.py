@@ -155,6 +155,7 @@ class StoredTrajectory:
 
     ``solve_time_s`` holds per-step solve times of optimizing controllers (None for compiled
     loops, which time no step on its own). A record of solve times only has ``t`` None.
+    ``x_estimate`` is the estimate the controller acted on (None without an estimator).
     """
 
     t: np.ndarray | None
@@ -163,6 +164,7 @@ class StoredTrajectory:
     u_cmd: np.ndarray | None
     theta_dot_ref: np.ndarray | None
     solve_time_s: np.ndarray | None = None
+    x_estimate: np.ndarray | None = None
 
     @classmethod
     def of(cls, traj: Trajectory, rate_Hz: float | None = None) -> "StoredTrajectory":
@@ -174,9 +176,10 @@ class StoredTrajectory:
             dt = float(traj.t[1] - traj.t[0])
             every = max(1, int(math.floor(1.0 / (rate_Hz * dt) + 1e-9)))
         pick = slice(None, None, every)
+        estimate = None if traj.x_estimate is None else traj.x_estimate[pick].astype(np.float32)
         return cls(traj.t[pick].astype(np.float32), traj.x[pick].astype(np.float32),
                    traj.u[pick].astype(np.float32), traj.u_cmd[pick].astype(np.float32),
-                   traj.theta_dot_ref[pick].astype(np.float32), times)
+                   traj.theta_dot_ref[pick].astype(np.float32), times, estimate)
 
     @classmethod
     def solve_times_of(cls, traj: Trajectory) -> "StoredTrajectory | None":
@@ -195,6 +198,8 @@ class StoredTrajectory:
                                          "u_cmd": self.u_cmd, "theta_dot_ref": self.theta_dot_ref}
         if self.solve_time_s is not None:
             out["solve_time_s"] = self.solve_time_s
+        if self.x_estimate is not None:
+            out["x_estimate"] = self.x_estimate
         return out
 
 

@@ -14,10 +14,11 @@ import numpy as np
 
 from workbench.control.analysis import analyze_linear, ball_angle_output, complex_pairs
 from workbench.control.lqr import design_lqr
-from workbench.study.build import build_model, lqr_design, weights
+from workbench.control.noise_response import simulated_noise_response
+from workbench.study.build import build_model, lqr_design, requirements_for, sim_options, weights
 from workbench.study.schema import LqrSpec, NmpcSpec, StudyConfig, TunedLqrSpec
 
-__all__ = ["linear_analysis"]
+__all__ = ["linear_analysis", "noise_analysis"]
 
 
 def linear_analysis(config: StudyConfig) -> dict:
@@ -76,4 +77,33 @@ def linear_analysis(config: StudyConfig) -> dict:
             "slowest_pole_s": float(np.max(poles.real)),
             "damping_min": float(min((-p.real / abs(p) for p in poles if abs(p) > 0), default=math.nan)),
         }
+    return out
+
+
+def noise_analysis(config: StudyConfig) -> dict:
+    """``analysis: {noise: ...}``: the noise requirement measured on the nonlinear loop at the
+    study's nominal point, for every ``lqr`` and ``lqr_tuned`` controller (``noise.json``).
+
+    Per controller: the :class:`~workbench.control.noise_response.NoiseResponse` as a dict, or
+    ``error``.
+    """
+    spec = config.analysis.noise
+    model = build_model(config.model)
+    out = {"sample_hz": spec.sample_hz, "noise_deg_rms": spec.noise_deg_rms,
+           "duration_s": spec.duration_s, "controllers": {}}
+    for name, controller in config.controllers.items():
+        if not isinstance(controller, (LqrSpec, TunedLqrSpec)):
+            continue
+        try:
+            if model.name != "planar":
+                raise ValueError("measured on the planar model only")
+            design = lqr_design(controller, model)
+            response = simulated_noise_response(
+                model, design, requirements_for(controller), sample_hz=spec.sample_hz,
+                noise_deg_rms=spec.noise_deg_rms, duration_s=spec.duration_s, seed=spec.seed,
+                options=sim_options(config.execution.sim))
+        except ValueError as err:
+            out["controllers"][name] = {"error": str(err).splitlines()[0]}
+            continue
+        out["controllers"][name] = response.as_dict()
     return out

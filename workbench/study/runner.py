@@ -15,7 +15,7 @@ from workbench.study.cases import Case, expand, group_key
 from workbench.study.evaluate import ChunkResult, TrajectoryKeep
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits
-from workbench.study.linear_analysis import linear_analysis
+from workbench.study.linear_analysis import linear_analysis, noise_analysis
 from workbench.study.lock import run_lock
 from workbench.study.results import ResultStore, atomic_write_text
 from workbench.study.retention import (check_disk_budget, estimate_disk, failure_case_ids,
@@ -164,6 +164,11 @@ def run_study(
             atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(config), indent=2) + "\n")
         elif run_cases:
             (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
+        if run_cases and config.analysis.noise is not None:
+            atomic_write_text(store.dir / "noise.json",
+                              json.dumps(noise_analysis(config), indent=2) + "\n")
+        elif run_cases:
+            (store.dir / "noise.json").unlink(missing_ok=True)
         if run_cases and config.analysis.robust is not None:
             atomic_write_text(store.dir / "robust.json",
                               json.dumps(robust_record(config), indent=2, allow_nan=False) + "\n")

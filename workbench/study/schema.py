@@ -497,15 +497,30 @@ class RobustSpec(Strict):
         return value
 
 
-class AnalysisSpec(Strict):
-    """Extra analyses written next to ``cases.csv`` (``linear.json``, ``robust.json``), and
-    ``recoverable``: per case, whether any torque sequence within the drive's limits brings the
-    robot from the scenario's initial state back to balance (columns ``physical_recovery_scale``,
-    ``physically_recoverable``; see ``workbench.control.recoverable``)."""
+class NoiseSpec(Strict):
+    """The pitch-sensor noise requirement measured on the nonlinear loop (``noise.json``; see
+    ``workbench.control.noise_response``): the loop at ``sample_hz`` with white pitch noise of
+    ``noise_deg_rms`` for ``duration_s``."""
+
+    sample_hz: PositiveFloat = 1000.0
+    noise_deg_rms: PositiveFloat = 0.05
+    duration_s: Annotated[float, Field(gt=1, le=600, allow_inf_nan=False)] = 40.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class AnalysisSpec(OptionalSections):
+    """Extra analyses written next to ``cases.csv`` (``linear.json``, ``robust.json``,
+    ``noise.json``), and ``recoverable``: per case, whether any torque sequence within the
+    drive's limits brings the robot from the scenario's initial state back to balance (columns
+    ``physical_recovery_scale``, ``physically_recoverable``; see
+    ``workbench.control.recoverable``)."""
+
+    _SECTIONS = ("noise",)
 
     linear: bool = False
     robust: RobustSpec | None = None
     recoverable: bool = False
+    noise: NoiseSpec | None = None
 
 
 class StudyConfig(OptionalSections):
