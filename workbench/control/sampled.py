@@ -22,13 +22,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm
 
 from workbench.models.base import Model
+from workbench.numerics.hold import hold_integrals
 from workbench.sim.protocol import Controller
 from workbench.sim.timing import NO_DELAY, DelaySplit, LoopTiming
 
-__all__ = ["SampledLoop", "sampled_closed_loop", "hold_integrals"]
+__all__ = ["SampledLoop", "sampled_closed_loop"]
 
 
 @dataclass(frozen=True)
@@ -85,15 +85,6 @@ class SampledLoop:
         """−ln(spectral radius)/T [1/s]: > 0 stable (inf for a deadbeat loop)."""
         radius = self.spectral_radius
         return math.inf if radius == 0 else -math.log(radius) / self.period_s
-
-
-def hold_integrals(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """(e^{At}, ∫_0^t e^{As} ds B) by one matrix exponential of [[A, B], [0, 0]] t."""
-    n, m = B.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A, B
-    full = expm(block * t)
-    return full[:n, :n], full[:n, n:]
 
 
 def _law_jacobians(controller: Controller, model: Model, x_at: np.ndarray):

@@ -393,24 +393,29 @@ def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DE
     limits_all = np.array([[m.drive.torque_limit_Nm for m in models], [fall_bound] * n_cases])
     S, U_cmd, U, RATES = loop(s0, refs, pushes, p_all, thetas, limits_all)
     S, U_cmd, U, RATES = np.array(S), np.array(U_cmd), np.array(U), np.array(RATES)
-    model = models[0]
+    return [_unpacked(models[k], sig, slice(k * n_periods, (k + 1) * n_periods), S, U_cmd, U,
+                      RATES, p_all[:, k], dt_c, S.shape[0] - 1)
+            for k, sig in enumerate(signals)]
+
+
+def _unpacked(model: Model, sig: ScenarioSignals, cols: slice, S, U_cmd, U, RATES,
+              p: np.ndarray, dt_c: float, fell_row: int, **extra) -> Trajectory:
+    """One case's Trajectory from the columns ``cols`` of a batch's loop outputs."""
     nx, nu = model.nx, model.nu
-    out = []
-    for k, sig in enumerate(signals):
-        cols = slice(k * n_periods, (k + 1) * n_periods)
-        states = S[:, cols]
-        fell, fall_time = _first_fall(states[-1], sig.t)
-        x = np.vstack([sig.x0, states[:nx].T])
-        out.append(Trajectory(
-            t=sig.t, x=x,
-            u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
-            reference=sig.reference, reference_names=model.reference_states, push=sig.push,
-            drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(models[k], x[-1:], p_all[:, k])]),
-            tilt_names=model.tilt_states,
-            fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
-            torque_limit_Nm=models[k].drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
-        ))
-    return out
+    n_periods = cols.stop - cols.start
+    states = S[:, cols]
+    fell, fall_time = _first_fall(states[fell_row], sig.t)
+    x = np.vstack([sig.x0, states[:nx].T])
+    return Trajectory(
+        t=sig.t, x=x,
+        u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
+        reference=sig.reference, reference_names=model.reference_states, push=sig.push,
+        drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(model, x[-1:], p)]),
+        tilt_names=model.tilt_states,
+        fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
+        torque_limit_Nm=model.drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
+        **extra,
+    )
 
 
 def _estimator_numbers(model: Model, plan: SensingPlan) -> np.ndarray:
@@ -450,29 +455,18 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
     S, U_cmd, U, RATES, LOG = outputs[:5]
     model = models[0]
     nx, nu, nc = model.nx, model.nu, laws[0].c0.size
-    fell_row = nx + nc
     out = []
     for k, sig in enumerate(signals):
         cols = slice(k * n_periods, (k + 1) * n_periods)
-        states = S[:, cols]
-        fell, fall_time = _first_fall(states[fell_row], sig.t)
-        x = np.vstack([sig.x0, states[:nx].T])
         estimate = None
         if plan0 is not None:
             start = S.shape[0] - plan0.state_size - NOISE_STATE_SIZE
             # The estimate after each period is the one the law reads at the next sample.
-            estimate = np.vstack([sig.x0, states[start:start + nx].T])
-        out.append(Trajectory(
-            t=sig.t, x=x,
-            u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
-            reference=sig.reference, reference_names=model.reference_states, push=sig.push,
-            drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(models[k], x[-1:], p_all[:, k])]),
-            tilt_names=model.tilt_states,
-            fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
-            torque_limit_Nm=models[k].drive.torque_limit_Nm, window=sig.window, scenario=sig.name,
+            estimate = np.vstack([sig.x0, S[start:start + nx, cols].T])
+        out.append(_unpacked(
+            models[k], sig, cols, S, U_cmd, U, RATES, p_all[:, k], dt_c, nx + nc,
             drive_log=DriveLog.from_columns(LOG[:, cols].T, nu) if kind.motor else None,
-            x_estimate=estimate,
-        ))
+            x_estimate=estimate))
     return out
 
 

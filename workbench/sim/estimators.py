@@ -36,6 +36,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from workbench.models.base import Model
+from workbench.numerics.hold import hold_integrals
 from workbench.numerics.rk4 import rk4
 from workbench.params import PositiveFloat, check_bounds
 from workbench.sim.sensors import (Sensors, encoder_quantum_rad, measurement_function,
@@ -154,7 +155,7 @@ def kalman_design(model: Model, sensors: Sensors, config: EstimatorConfig) -> Ka
     h = sensors.imu.period_s
     nx, nu = model.nx, model.nu
     A, B = model.linearize(trim.x, trim.u)
-    Phi_x, Gamma_x = _zoh(A, B, h)
+    Phi_x, Gamma_x = hold_integrals(A, B, h)
     jac = measurement_jacobians(model, sensors.imu)
     Cx, D, y_trim = (np.array(v) for v in jac(trim.x, trim.u, model.p))
     nz = nx + 1
@@ -174,16 +175,6 @@ def kalman_design(model: Model, sensors: Sensors, config: EstimatorConfig) -> Ka
     M = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)
     return KalmanDesign(Phi, Gamma, G, C, D, QN, RN, M, P, np.asarray(trim.x, float),
                         np.asarray(trim.u, float), y_trim.ravel())
-
-
-def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
-
-    n, m = B.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A, B
-    full = expm(block * h)
-    return full[:n, :n], full[:n, n:]
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData, stage_linearization
+from workbench.control.mpc.problem import (MpcProblem, Plan, SolveResult, StepData,
+                                          drive_rate_linearization, stage_linearization)
 from workbench.control.mpc.qp import SLACK_CURVATURE, BufferedCall, kkt_problem, one_blas_thread
 from workbench.numerics.jit import function_options
 from workbench.numerics.memo import Memo
@@ -28,6 +29,7 @@ class _Pieces:
     condense: ca.Function
     qp: ca.Function
     n_con: int
+    drive_rate: ca.Function | None = None  # the drive rates and their Jacobian, per stage
 
 
 _PIECES = Memo("condensed RTI pieces")
@@ -76,12 +78,14 @@ def _condenser(lin: ca.Function, N: int, n: int, nu: int) -> ca.Function:
 def _build(problem: MpcProblem) -> _Pieces:
     model, N, n, nu = problem.model, problem.N, problem.n, problem.nu
     lin = stage_linearization(model, problem.config.dt_s, problem.integral, problem.design.C_int)
-    n_con = 2 * N * len(problem.tilt_indices) + (N * nu if problem.rate_limited else 0)
+    n_con = 2 * N * len(problem.tilt_indices) + (N * nu if problem.rate_limited else 0) \
+        + (N * nu if problem.envelope is not None else 0)
     qp = ca.conic("mpc_qp", "daqp", {
         "h": ca.Sparsity.dense(N * nu + 1, N * nu + 1),
         "a": ca.Sparsity.dense(n_con, N * nu + 1),
     }, {"error_on_fail": False})
-    return _Pieces(condense=_condenser(lin, N, n, nu), qp=qp, n_con=n_con)
+    rate = (drive_rate_linearization(model, n).map(N) if problem.envelope is not None else None)
+    return _Pieces(condense=_condenser(lin, N, n, nu), qp=qp, n_con=n_con, drive_rate=rate)
 
 
 class CondensedRti:
@@ -95,6 +99,7 @@ class CondensedRti:
         self._problem = problem
         self._n_con = pieces.n_con
         self._condense = BufferedCall(pieces.condense)
+        self._drive_rate = pieces.drive_rate
         self._qp = BufferedCall(pieces.qp)
         self._Rbar = np.kron(np.eye(problem.N), problem.design.R)
         self._q_diag = problem.q_diag
@@ -144,12 +149,18 @@ class CondensedRti:
             rows = 2 * N * len(pb.tilt_indices)
             u_flat = U.ravel(order="F")
             if pb.rate_limited:
-                A[rows:, :-1] = np.kron(np.eye(N) - np.eye(N, k=-1), np.eye(nu))
+                A[rows:rows + N * nu, :-1] = np.kron(np.eye(N) - np.eye(N, k=-1), np.eye(nu))
                 step = cfg.torque_rate_limit_Nm_s * cfg.dt_s
                 prev = np.concatenate([data.u_prev, u_flat[:-nu]])
                 du_nom = u_flat - prev
                 lba = np.concatenate([lba, -step - du_nom])
                 uba = np.concatenate([uba, step - du_nom])
+            if pb.envelope is not None:
+                A_env, lo, hi = self._envelope_rows(X, U, c, G, data)
+                top = A.shape[0] - N * nu
+                A[top:, :-1] = A_env
+                lba = np.concatenate([lba, lo])
+                uba = np.concatenate([uba, hi])
             lbx = np.concatenate([-lim - u_flat, [0.0]])
             ubx = np.concatenate([lim - u_flat, [np.inf if pb.soft else 0.0]])
             w, _, lam_a, lam_x = (r.copy() for r in self._qp(Hs, gs, A, lba, uba, lbx, ubx))
@@ -163,6 +174,28 @@ class CondensedRti:
             if not np.all(np.isfinite(X)):
                 return SolveResult(False, "non-finite prediction", 0)
         return SolveResult(True, "ok", cfg.sqp_iterations, Plan(X, U))
+
+    def _envelope_rows(self, X, U, c, G, data: StepData):
+        """The motor's voltage rows in δu, the drive rate linearized at each stage's planned
+        state: |U + δu + s (ω(X_k) + D_k d_k)| ≤ b with d_0 = x̂ − X_0 and
+        d_k = c_{k−1} + Γ_k δu for k ≥ 1."""
+        pb = self._problem
+        N, n, nu = pb.N, pb.n, pb.nu
+        env = pb.envelope
+        omega, D = self._drive_rate(X[:, :N], pb.model.p)
+        omega = np.array(omega).reshape(nu, N)
+        D = np.array(D).reshape(nu, N, n)  # D[:, k] is ∂ω/∂x at stage k (mapped: side by side)
+        A = np.zeros((N * nu, N * nu))
+        nominal = omega.copy()
+        nominal[:, 0] += D[:, 0] @ (data.xhat - X[:, 0])
+        for k in range(1, N):
+            Gk = G[(k - 1) * n:k * n]
+            A[k * nu:(k + 1) * nu] = env.speed_gain[:, None] * (D[:, k] @ Gk)
+            nominal[:, k] += D[:, k] @ c[:, k - 1]
+        A += np.eye(N * nu)
+        level = (U + env.speed_gain[:, None] * nominal).ravel(order="F")
+        bound = np.tile(env.bound_Nm, N)
+        return A, -bound - level, bound - level
 
     def _cost(self, c, G, X, U, data: StepData):
         """H, g of Σ_{k=1}^{N-1} ‖e_k‖²_Q + ‖e_N‖²_P + Σ ‖u_k − u_trim‖²_R in δu (halved)."""

@@ -28,7 +28,7 @@ from workbench.control.feedback import reference_matrix
 from workbench.control.lqr import design_lqr
 from workbench.control.mpc.backends import BACKENDS
 from workbench.control.mpc.config import MpcConfig
-from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData
+from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData, drive_envelope
 from workbench.control.mpc.qp import warm_up
 from workbench.models.base import Model, TrimPoint, heading_transform
 from workbench.sim.protocol import Controller, StepInfo
@@ -222,5 +222,6 @@ def build_mpc(
         model=model, design=design, config=cfg,
         torque_limit_Nm=cfg.torque_limit(model.drive.torque_limit_Nm),
         tilt_indices=tuple(model.index(name) for name in model.tilt_states),
+        envelope=drive_envelope(model),
     )
     return MpcController(problem)

@@ -49,6 +49,10 @@ def _build(problem: MpcProblem) -> _Pieces:
     Q = ca.SX.sym("Q", n, n)
     R = ca.SX.sym("R", nu, nu)
     P = ca.SX.sym("P", n, n)
+    # The motor's voltage rows, scaled by their bound (numbers of the case: NLP parameters).
+    envelope = problem.envelope is not None
+    gain = ca.SX.sym("speed_gain", nu if envelope else 0)
+    bound = ca.SX.sym("bound", nu if envelope else 0)
     lim = problem.tilt_limit_rad
     J = cfg.tilt_penalty * s + SLACK_CURVATURE * s**2
     g, lbg, ubg = [X[:, 0] - x0], [0.0] * n, [0.0] * n
@@ -69,10 +73,16 @@ def _build(problem: MpcProblem) -> _Pieces:
             step = cfg.torque_rate_limit_Nm_s * cfg.dt_s
             lbg += [-step] * nu
             ubg += [step] * nu
+        if envelope:
+            omega = problem.model.drive_rate_p(X[:problem.model.nx, k], p)
+            g.append((U[:, k] + gain * omega) / bound)
+            lbg += [-1.0] * nu
+            ubg += [1.0] * nu
     eN = X[:, N] - XR[:, N]
     J += ca.bilin(P, eN, eN)
     w = ca.vertcat(ca.vec(X), ca.vec(U), s)
-    params = ca.vertcat(x0, ca.vec(XR), UR, ca.vec(REF), p, u_prev, ca.vec(Q), ca.vec(R), ca.vec(P))
+    params = ca.vertcat(x0, ca.vec(XR), UR, ca.vec(REF), p, u_prev, ca.vec(Q), ca.vec(R), ca.vec(P),
+                        gain, bound)
     nlp = {"x": w, "f": J, "g": ca.vertcat(*g), "p": params}
     common = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-9, "ipopt.max_iter": 200,
               "ipopt.sb": "yes", "error_on_fail": False}
@@ -95,7 +105,7 @@ class IpoptNlp:
         self._problem = problem
         n = problem.n
         # Multiplier layout: g = [x0 (n), stage 0, ..., stage N-1], each stage the continuity
-        # (n), the tilt rows and the rate rows; w = [X (n each), U (nu each), s].
+        # (n), the tilt rows, the rate rows and the voltage rows; w = [X (n each), U (nu each), s].
         self._stage_g = (len(self._pieces.lbg) - n) // problem.N
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -128,7 +138,9 @@ class IpoptNlp:
         params = np.concatenate([data.xhat, data.XR.ravel(order="F"), d.trim.u,
                                  data.REF.ravel(order="F"), pb.model.p, data.u_prev,
                                  d.Q.ravel(order="F"), d.R.ravel(order="F"),
-                                 data.P.ravel(order="F")])
+                                 data.P.ravel(order="F")]
+                                + ([] if pb.envelope is None else
+                                   [pb.envelope.speed_gain, pb.envelope.bound_Nm]))
         if data.cold:
             solver, warm = pc.cold_solver, {}
         else:

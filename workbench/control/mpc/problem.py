@@ -7,6 +7,12 @@ Optimal-control problem (direct multiple shooting, RK4 over each step of ``dt_s`
     s.t. x_0 = x̂,  x_{k+1} = F(x_k, u_k)                       (multiple-shooting continuity)
          |u_k| ≤ torque_limit_Nm,  |u_k − u_{k−1}| ≤ rate · dt    (optional rate limit)
          |ψ_k| ≤ tilt_limit + s,  s ≥ 0                          (soft tilt bound, exact L∞ penalty)
+         |u_k,i + κ_i c_i² ω_i(x_k)| ≤ |c_i| β_i                  (a motor's voltage limit)
+
+The last rows exist when the model's drive has a motor (:class:`DriveEnvelope`): with the supply
+voltage V, the wheel torque τ = u/c and speed c ω (c the model's input gearing), the back-EMF
+bound n η k_t (±V − k_t n c ω)/R on τ is this row, linear in u and in the drive rate ω(x) —
+exact in the IPOPT back end, ω linearized per stage at the current plan in the RTI back end.
 
 The state is the plant state plus, with integral action, z = ∫(θ − θ_ref) dt (predicted exactly
 like the LQR's augmented state). F is RK4 on the model's smooth-friction form (``f_smooth_p``).
@@ -27,8 +33,43 @@ from workbench.control.mpc.config import MpcConfig
 from workbench.models.base import Model
 from workbench.numerics.rk4 import rk4, rk4_sensitivity
 
-__all__ = ["MpcProblem", "Plan", "SolveResult", "StepData", "stage_function",
-           "stage_linearization"]
+__all__ = ["MpcProblem", "DriveEnvelope", "Plan", "SolveResult", "StepData", "stage_function",
+           "stage_linearization", "drive_envelope", "drive_rate_linearization"]
+
+
+@dataclass(frozen=True)
+class DriveEnvelope:
+    """The voltage rows of a motor drive: |u_i + speed_gain_i ω_i(x)| ≤ bound_i.
+
+    Attributes
+    ----------
+    speed_gain : numpy.ndarray, shape (nu,)
+        κ c² = n η k_t · k_t n / R · c² [N m s/rad] (torque lost per rad/s of drive rate).
+    bound_Nm : numpy.ndarray, shape (nu,)
+        |c| n η k_t V / R: the stall torque at the input [N m].
+    """
+
+    speed_gain: np.ndarray
+    bound_Nm: np.ndarray
+
+
+def drive_envelope(model: Model) -> DriveEnvelope | None:
+    """The voltage rows of the model's motor drive (None without a motor)."""
+    motor = model.drive.motor
+    if motor is None:
+        return None
+    c = model.input_gearing()
+    per_speed = motor.torque_per_amp_Nm_A * motor.torque_constant_Nm_A * motor.gear_ratio \
+        / motor.resistance_ohm
+    return DriveEnvelope(per_speed * c ** 2, np.abs(c) * motor.stall_torque_Nm)
+
+
+def drive_rate_linearization(model: Model, n: int) -> ca.Function:
+    """(x, p) -> (ω, ∂ω/∂x) of the model's drive rates, x the (augmented, size n) MPC state."""
+    x = ca.SX.sym("x", n)
+    p = ca.SX.sym("p", len(model.p))
+    omega = model.drive_rate_p(x[:model.nx], p)
+    return ca.Function("drive_rate_lin", [x, p], [omega, ca.jacobian(omega, x)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,6 +88,8 @@ class MpcProblem:
         The resolved bound the plan keeps [N m].
     tilt_indices : tuple of int
         State rows of the tilt angles that carry the soft bound.
+    envelope : DriveEnvelope or None
+        The motor's voltage rows (None: the flat bound only).
     """
 
     model: Model
@@ -54,6 +97,7 @@ class MpcProblem:
     config: MpcConfig
     torque_limit_Nm: float
     tilt_indices: tuple[int, ...]
+    envelope: DriveEnvelope | None = None
 
     # Read several times in every step: computed once (the record is frozen).
     @functools.cached_property
@@ -101,7 +145,7 @@ class MpcProblem:
         """What the compiled pieces depend on, by value (weights, gains and parameters are
         inputs, not part of it)."""
         return (self.config.dt_s, self.N, self.integral, self.design.C_int.tobytes(),
-                self.rate_limited)
+                self.rate_limited, self.envelope is not None)
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,9 @@ class SparseRti:
     converges = False  # one solve is one SQP step: a cold start iterates it
 
     def __init__(self, problem: MpcProblem):
+        if problem.envelope is not None:
+            raise ValueError("mpc.backend: rti_sparse does not take a motor's voltage limit yet "
+                             "(use rti or ipopt with model.drive)")
         pieces = _PIECES.get(("rti_sparse",) + problem.structure + (problem.tilt_indices,),
                              lambda: _build(problem), anchors=(problem.model.f_smooth_p,))
         self._problem = problem
