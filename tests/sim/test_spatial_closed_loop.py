@@ -85,3 +85,25 @@ def test_mpc_turn_at_speed_with_per_wheel_limits(model):
     assert not traj.fell and m.failed_steps == 0
     assert np.max(np.abs(traj.u_cmd)) <= 10 + 1e-9
     assert math.degrees(traj.state("psi_z")[-1]) == pytest.approx(180.0, abs=1.0)
+
+
+def test_three_motor_drives_on_the_3d_robot(model, lqr):
+    # Each wheel torque goes through its own motor (c = 1: the inputs are wheel torques); a
+    # diagonal pulse loads all three. With a small current limit the motors cap it, and the run
+    # with a generous motor matches the flat-limit run where nothing saturates.
+    from workbench.params import Motor
+    from workbench.sim.drive import with_motor
+    from workbench.sim.metrics import drive_metrics
+
+    scenario = VelocityPulse(rate_rad_s=1, direction_deg=30, hold_s=2, after_s=2)
+    big = with_motor(model, Motor(torque_constant_Nm_A=0.1, resistance_ohm=0.05,
+                                  current_limit_A=1000, supply_voltage_V=1000, gear_ratio=10))
+    flat = simulate(model, lqr, scenario, SimOptions())
+    geared = simulate(big, LqrController(big, lqr.design), scenario, SimOptions())
+    assert np.max(np.abs(geared.x - flat.x)) < 1e-9  # no reflected inertia, nothing binds
+    small = with_motor(model, Motor(torque_constant_Nm_A=0.05, resistance_ohm=0.3,
+                                    current_limit_A=4, supply_voltage_V=24, gear_ratio=20))
+    run = simulate(small, LqrController(small, lqr.design), scenario, SimOptions())
+    d = drive_metrics(run)
+    assert run.drive_log.current_peak_A.shape[1] == 3
+    assert d.peak_motor_current_A == pytest.approx(4.0, rel=1e-9) and d.supply_energy_J > 0
