@@ -110,13 +110,15 @@ def test_the_complementary_filter_has_its_analytic_frequency_response(frequency_
 
 def test_the_noise_is_seeded_and_has_its_density(planar):
     sensors = Sensors(Imu(rate_hz=1000.0, gyro_noise_density=1e-3, gyro_bias_rad_s=0.02))
-    a, b, c = (sensor_noise(sensors, 20_000, seed) for seed in (1, 1, 2))
-    assert np.array_equal(a, b) and not np.array_equal(a, c)
-    # Mean: the bias, within 4 standard errors; deviation: N √f_s within 4 % (20 000 samples).
+    n = 8_000
+    a, b = (sensor_noise(sensors, n, 1) for _ in range(2))
+    assert np.array_equal(a, b) and not np.array_equal(a[:50], sensor_noise(sensors, 50, 2))
+    # Mean: the bias, within 4 standard errors; deviation: N √f_s within 4 standard errors of
+    # a standard deviation (≈ σ/√(2n) each); no lag-1 correlation beyond 4/√n (white).
     sigma = 1e-3 * math.sqrt(1000.0)
-    assert np.mean(a[:, 0]) == pytest.approx(0.02, abs=4 * sigma / math.sqrt(20_000))
-    assert np.std(a[:, 0]) == pytest.approx(sigma, rel=0.04)
-    assert abs(np.corrcoef(a[1:, 0], a[:-1, 0])[0, 1]) < 0.03  # white
+    assert np.mean(a[:, 0]) == pytest.approx(0.02, abs=4 * sigma / math.sqrt(n))
+    assert np.std(a[:, 0]) == pytest.approx(sigma, abs=4 * sigma / math.sqrt(2 * n))
+    assert abs(np.corrcoef(a[1:, 0], a[:-1, 0])[0, 1]) < 4 / math.sqrt(n)
 
 
 def test_the_generator_is_mrg32k3a_in_numpy_and_in_casadi_alike():

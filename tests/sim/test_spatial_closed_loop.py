@@ -95,7 +95,7 @@ def test_three_motor_drives_on_the_3d_robot(model, lqr):
     from workbench.sim.drive import with_motor
     from workbench.sim.metrics import drive_metrics
 
-    scenario = VelocityPulse(rate_rad_s=1, direction_deg=30, hold_s=2, after_s=2)
+    scenario = VelocityPulse(rate_rad_s=1, direction_deg=30, start_s=0.2, hold_s=1, after_s=0.5)
     big = with_motor(model, Motor(torque_constant_Nm_A=0.1, resistance_ohm=0.05,
                                   current_limit_A=1000, supply_voltage_V=1000, gear_ratio=10))
     flat = simulate(model, lqr, scenario, SimOptions())

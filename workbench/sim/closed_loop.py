@@ -302,7 +302,7 @@ def simulate_batch(
     timing : LoopTiming, optional
         Delays between the sample and the torque, the same for every case (default: none).
     sensing : Sensing or sequence of Sensing, optional
-        One for every case, or one per case (each with its own noise seed).
+        One for all cases, or one per case (each with its own noise seed).
     """
     options = SimOptions() if options is None else options
     models = [model] * len(controllers) if isinstance(model, Model) else list(model)

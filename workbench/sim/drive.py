@@ -73,12 +73,7 @@ class DriveKind:
     """The compiled structure a drive needs: a motor or not, with electrical dynamics or not."""
 
     motor: bool
-    inductive: bool
-
-    @property
-    def states(self) -> bool:
-        """Whether the drive has states (the motor currents)."""
-        return self.inductive
+    inductive: bool  # the motor currents are states
 
 
 def drive_kind(drive: Drive) -> DriveKind:

@@ -34,7 +34,7 @@ import numpy as np
 from workbench.models.base import Model
 from workbench.numerics.memo import Memo
 from workbench.numerics.random import STATE_SIZE, normals, seed_state
-from workbench.params import PositiveFloat, check_bounds
+from workbench.params import PositiveFloat, check_bounds, real_number
 
 __all__ = ["Imu", "Encoder", "Sensors", "measurement_function", "measurement_jacobians",
            "sensor_noise", "sensor_errors", "noise_numbers", "initial_noise_state",
@@ -80,10 +80,8 @@ class Imu:
 
     def __post_init__(self) -> None:
         check_bounds(self, "sensors.imu")
-        for name in ("gyro_bias_rad_s", "accel_bias_m_s2"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"sensors.imu.{name}: must be a finite number, got {value!r}")
+        for name in ("gyro_bias_rad_s", "accel_bias_m_s2"):  # any sign, but a real number
+            real_number("sensors.imu", name, getattr(self, name))
 
     @property
     def period_s(self) -> float:
@@ -229,10 +227,7 @@ def sensor_errors(noise_state, numbers):
     The bias is the constant plus a random walk; the white noise is drawn after the walk's
     step (five normal deviates per sample).
     """
-    if isinstance(noise_state, (ca.SX, ca.MX)):
-        rng, walk = noise_state[:STATE_SIZE], noise_state[STATE_SIZE:]
-    else:
-        rng, walk = noise_state[:STATE_SIZE], noise_state[STATE_SIZE:]
+    rng, walk = noise_state[:STATE_SIZE], noise_state[STATE_SIZE:]
     rng, (n1, n2, n3, n4, n5) = normals(rng, 5)
     walk_g = walk[0] + numbers[4] * n4
     walk_a = walk[1] + numbers[5] * n5
