@@ -9,23 +9,14 @@ import numpy as np
 import pytest
 
 from workbench.control.analysis import ball_angle_output
-from workbench.control.bryson import bryson_weights
 from workbench.control.feedback import LqrController
-from workbench.control.lqr import augment_integral, design_lqr
+from workbench.control.lqr import augment_integral
 from workbench.control.sampled import sampled_closed_loop
-from workbench.models import planar_model
 from workbench.params import Motor
 from workbench.sim.closed_loop import SimOptions, drive_period, simulate
 from workbench.sim.drive import drive_kind, drive_vector, with_motor
 from workbench.sim.scenarios import InitialTilt
 from workbench.sim.timing import LoopTiming, plant_steps
-
-
-@pytest.fixture(scope="module")
-def planar():
-    model = planar_model()
-    Q, R = bryson_weights(model, None, integral=True)
-    return model, design_lqr(model, Q=Q, R=R, integral=True)
 
 
 def test_a_delay_splits_into_whole_periods_and_an_exact_remainder():

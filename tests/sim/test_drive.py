@@ -6,10 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from workbench.control.bryson import bryson_weights
 from workbench.control.feedback import LqrController
-from workbench.control.lqr import design_lqr
-from workbench.models import planar_model, spatial_model
+from workbench.models import spatial_model
 from workbench.params import Drive, Motor
 from workbench.sim.closed_loop import SimOptions, simulate
 from workbench.sim.drive import (DriveKind, current_update, drive_vector, input_torque_bounds,
@@ -90,13 +88,6 @@ def test_inside_the_voltage_bound_the_current_loop_is_a_first_order_lag_of_its_b
     np.testing.assert_allclose(i, 5.0 * (1 - np.exp(-2 * math.pi * 200.0 * t)), atol=1e-12)
     # ... and it never passes the current limit, even when the voltage would allow more.
     assert np.max(_step_response(m.vector(), h, 500, 1e3)) <= 30.0 + 1e-9
-
-
-@pytest.fixture(scope="module")
-def planar():
-    model = planar_model()
-    Q, R = bryson_weights(model, None, integral=True)
-    return model, design_lqr(model, Q=Q, R=R, integral=True)
 
 
 def test_the_plant_applies_the_envelope_at_the_motor_speed(planar):

@@ -8,9 +8,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from workbench.control.bryson import bryson_weights
 from workbench.control.feedback import LqrController
-from workbench.control.lqr import design_lqr
 from workbench.models import planar_model
 from workbench.sim.closed_loop import SimOptions, simulate
 from workbench.sim.estimators import (EstimatorConfig, Sensing, complementary_alpha,
@@ -20,13 +18,6 @@ from workbench.sim.scenarios import InitialTilt, VelocityPulse
 from workbench.sim.sensors import Imu, Sensors, measurement_function, sensor_noise
 
 PULSE = VelocityPulse(rate_rad_s=1.0, hold_s=1.5, start_s=0.5, after_s=1.5)
-
-
-@pytest.fixture(scope="module")
-def planar():
-    model = planar_model()
-    Q, R = bryson_weights(model, None, integral=True)
-    return model, design_lqr(model, Q=Q, R=R, integral=True)
 
 
 def test_the_accelerometer_reads_the_mount_points_acceleration_minus_gravity():

@@ -652,6 +652,19 @@ def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.array(mapped(x.T, p)).T.reshape(x.shape[0], model.nu)
 
 
+def _controller_step(controller: Controller, t: float, seen: np.ndarray, ref: np.ndarray,
+                     nu: int) -> tuple[np.ndarray, StepInfo]:
+    """One call of a Python-loop controller; a controller that raises is a recorded failure
+    (zero torque, its message in the step's status)."""
+    start = time.perf_counter()
+    try:
+        cmd, info = controller.step(t, seen, ref)
+        return np.asarray(cmd, float).reshape(nu), info
+    except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
+        return np.zeros(nu), StepInfo(False, f"controller raised {type(err).__name__}: {err}",
+                                      time.perf_counter() - start, 0, "zero")
+
+
 def _simulate_python(model, controller, scenario, options, split=NO_DELAY, plan=None):
     kind = drive_kind(model.drive)
     if not _ideal(kind, split, plan):
@@ -676,14 +689,8 @@ def _simulate_python(model, controller, scenario, options, split=NO_DELAY, plan=
         if fell:
             x[k + 1] = x[k]
             continue
-        start = time.perf_counter()
-        try:
-            cmd, info = controller.step(float(sig.t[k]), x[k], sig.reference[k])
-            cmd = np.asarray(cmd, float).reshape(model.nu)
-        except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
-            cmd = np.zeros(model.nu)
-            info = StepInfo(False, f"controller raised {type(err).__name__}: {err}",
-                            time.perf_counter() - start, 0, "zero")
+        cmd, info = _controller_step(controller, float(sig.t[k]), x[k], sig.reference[k],
+                                     model.nu)
         infos.append(info)
         u_cmd[k] = cmd
         u[k] = np.clip(np.nan_to_num(cmd, nan=0.0), -limit, limit)
@@ -772,14 +779,8 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind, pl
             x[k + 1] = x[k]
             continue
         seen = x[k] if plan is None else est[:model.nx]
-        start = time.perf_counter()
-        try:
-            cmd, info = controller.step(float(sig.t[k]), seen, sig.reference[k])
-            cmd = np.asarray(cmd, float).reshape(model.nu)
-        except Exception as err:  # noqa: BLE001 - a crashing controller is a recorded failure
-            cmd = np.zeros(model.nu)
-            info = StepInfo(False, f"controller raised {type(err).__name__}: {err}",
-                            time.perf_counter() - start, 0, "zero")
+        cmd, info = _controller_step(controller, float(sig.t[k]), seen, sig.reference[k],
+                                     model.nu)
         infos.append(info)
         u_cmd[k] = cmd
         commands = line + [np.nan_to_num(cmd, nan=0.0)]
