@@ -356,22 +356,14 @@ MOTOR_VECTOR = ("torque_constant_Nm_A", "resistance_ohm", "current_limit_A", "su
                 "gear_ratio", "gear_efficiency", "inductance_H", "current_loop_bandwidth_Hz")
 
 
-def _fmin(a, b):
-    return a if a <= b else b
-
-
-def _fmax(a, b):
-    return a if a >= b else b
-
-
 def current_bounds(values, motor_speed_rad_s, fmin=None, fmax=None):
     """(lower, upper) current [A] within the current limit and the voltage left after the
     back-EMF at a motor speed, for the numbers of :meth:`Motor.vector` (floats, numpy or
     CasADi; pass ``casadi.fmin``/``fmax`` for symbolic use). Beyond the speed where back-EMF
     alone drives more than the limit, both bounds are the voltage-limited value nearest to it.
     """
-    fmin = fmin or (np.minimum if _is_array(motor_speed_rad_s) else _fmin)
-    fmax = fmax or (np.maximum if _is_array(motor_speed_rad_s) else _fmax)
+    fmin = fmin or np.minimum
+    fmax = fmax or np.maximum
     k_t, R, i_max, V = values[0], values[1], values[2], values[3]
     v_lo = (-V - k_t * motor_speed_rad_s) / R
     v_hi = (V - k_t * motor_speed_rad_s) / R
@@ -385,10 +377,6 @@ def _torque_bounds(values, wheel_speed):
     scale = values[4] * values[5] * values[0]
     lo, hi = current_bounds(values, n * wheel_speed)
     return scale * lo, scale * hi
-
-
-def _is_array(value) -> bool:
-    return isinstance(value, np.ndarray)
 
 
 @dataclass(frozen=True)

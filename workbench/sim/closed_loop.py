@@ -33,9 +33,9 @@ from workbench.models.base import Model
 from workbench.numerics.jit import COMPILE_MODES, CompileMode, function_options
 from workbench.numerics.memo import Memo
 from workbench.numerics.rk4 import rk4
-from workbench.params import MOTOR_VECTOR, PositiveFloat, check_bounds
-from workbench.sim.drive import (DriveKind, DriveLog, drive_kind, drive_vector, integrate_period,
-                                 plant_period)
+from workbench.params import PositiveFloat, check_bounds
+from workbench.sim.drive import (DriveKind, DriveLog, drive_kind, drive_vector, drive_vector_size,
+                                 integrate_period, plant_period)
 from workbench.sim.estimators import Sensing, SensingPlan, estimator_step, quantize, sensing_plan
 from workbench.sim.sensors import (NOISE_STATE_SIZE, initial_noise_state, measurement_function,
                                    noise_numbers, sensor_errors)
@@ -486,7 +486,7 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
     ne = nu if kind.inductive else 0
     nb = split.buffered
     nest = 0 if plan is None else plan.state_size + NOISE_STATE_SIZE
-    nd = len(drive_vector_template(kind))
+    nd = drive_vector_size(kind)
     s = ca.MX.sym("s", nx + nc + 1 + ne + nb * nu + nest)
     r = ca.MX.sym("r", len(model.reference_states))
     w = ca.MX.sym("w", model.nw)
@@ -561,11 +561,6 @@ def _sampler(model: Model, plan: SensingPlan, theta_est, w, p):
         return update(est, y, known, p, theta_est[_ESTIMATOR_PREFIX:]), taken + 1, noise_state
 
     return on_step
-
-
-def drive_vector_template(kind: DriveKind) -> tuple:
-    """The names of a drive vector of this kind (its length is the loop's)."""
-    return MOTOR_VECTOR if kind.motor else ("torque_limit_Nm",)
 
 
 def drive_loop(model: Model, law: CompiledLaw, n_periods: int, n_sub: int, options: SimOptions,
@@ -719,7 +714,7 @@ def sensed_plant_period(model: Model, n_sub: int, dt_s: float, split: DelaySplit
     est = ca.MX.sym("est", plan.state_size + NOISE_STATE_SIZE)
     u_early, u_late = ca.MX.sym("u_early", nu), ca.MX.sym("u_late", nu)
     w, p = ca.MX.sym("w", model.nw), ca.MX.sym("p", len(model.p))
-    d = ca.MX.sym("d", len(drive_vector_template(kind)))
+    d = ca.MX.sym("d", drive_vector_size(kind))
     theta_est = ca.MX.sym("theta_est", _ESTIMATOR_PREFIX + plan.theta.size)
     x_next, e_next, u_mean, log, carry = integrate_period(
         model, kind, plant_steps(n_sub, dt_s, split.fraction_s), x, e, u_early, u_late, w, p, d,

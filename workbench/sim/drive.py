@@ -35,7 +35,7 @@ from workbench.numerics.rk4 import rk4
 from workbench.params import MOTOR_VECTOR, Drive, Motor, current_bounds
 from workbench.sim.timing import plant_steps
 
-__all__ = ["DriveLog", "DriveKind", "drive_kind", "drive_vector", "plant_period", "current_update",
+__all__ = ["DriveLog", "DriveKind", "drive_kind", "drive_vector", "drive_vector_size", "plant_period", "current_update",
            "with_motor", "input_torque_bounds", "integrate_period"]
 
 
@@ -80,6 +80,11 @@ def drive_kind(drive: Drive) -> DriveKind:
     """The structure of a drive (part of a compiled loop's key)."""
     motor = drive.motor
     return DriveKind(motor is not None, motor is not None and motor.inductance_H > 0)
+
+
+def drive_vector_size(kind: DriveKind) -> int:
+    """Length of :func:`drive_vector` for a drive of this kind."""
+    return len(MOTOR_VECTOR) if kind.motor else 1
 
 
 def drive_vector(drive: Drive) -> np.ndarray:
@@ -203,7 +208,7 @@ def plant_period(model: Model, n_sub: int, dt_s: float, fraction_s: float,
     u_late = ca.MX.sym("u_late", nu)
     w = ca.MX.sym("w", model.nw)
     p = ca.MX.sym("p", len(model.p))
-    d = ca.MX.sym("d", len(MOTOR_VECTOR) if kind.motor else 1)
+    d = ca.MX.sym("d", drive_vector_size(kind))
     x_next, e_next, u_mean, log, _ = integrate_period(
         model, kind, plant_steps(n_sub, dt_s, fraction_s), x, e, u_early, u_late, w, p, d)
     return ca.Function("plant_period", [x, e, u_early, u_late, w, p, d],
@@ -253,7 +258,7 @@ def _drive_step(model: Model, kind: DriveKind) -> ca.Function:
     u_cmd = ca.SX.sym("u", nu)
     w = ca.SX.sym("w", model.nw)
     p = ca.SX.sym("p", len(model.p))
-    d = ca.SX.sym("d", len(MOTOR_VECTOR) if kind.motor else 1)
+    d = ca.SX.sym("d", drive_vector_size(kind))
     h = ca.SX.sym("h")
     zeros = ca.SX.zeros(nu)
     if not kind.motor:

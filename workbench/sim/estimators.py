@@ -262,7 +262,7 @@ def sensing_plan(model: Model, sensing: Sensing, controller_dt_s: float, sim_dt_
     nx = model.nx
     q = encoder_quantum_rad(model, sensors.encoder)
     if config.kind == "complementary":
-        theta = np.array([complementary_alpha(config.crossover_hz, h), h, q])
+        theta = np.array([complementary_alpha(config.crossover_hz, h), h])
         size = nx + 1
     elif config.form == "steady_state":
         d = kalman_design(model, sensors, config)
@@ -276,7 +276,7 @@ def sensing_plan(model: Model, sensing: Sensing, controller_dt_s: float, sim_dt_
         d = kalman_design(model, sensors, config)
         QN, RN = d.QN, d.RN
         Qz = d.G @ QN @ d.G.T
-        theta = np.concatenate([Qz.ravel(order="F"), np.diag(RN), [h, q], d.P.ravel(order="F")])
+        theta = np.concatenate([Qz.ravel(order="F"), np.diag(RN), d.P.ravel(order="F")])
         size = nx + 1 + (nx + 1) ** 2
     return SensingPlan(config.kind, config.form, k, h, size, theta, sensors, q, sensing.seed,
                        model.state_names)

@@ -13,11 +13,10 @@ import hashlib
 import json
 
 from workbench.sim.estimators import Sensing
-from workbench.sim.sensors import Sensors
 from workbench.study.loader import apply_overrides
 from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, ModelSpec,
                                     ScenarioSpec, SensorsSpec, SimSpec, Strict, StudyConfig,
-                                    TimingSpec)
+                                    TimingSpec, build_sensing)
 from workbench.study.sweep import sweep_points
 
 __all__ = ["Case", "expand", "case_id", "group_key"]
@@ -85,10 +84,7 @@ class Case(Strict):
 
     def sensing(self) -> Sensing | None:
         """The case's sensors, estimator and noise seed (None: the true state)."""
-        if self.estimator is None or self.estimator.kind == "none":
-            return None
-        sensors = self.sensors.build() if self.sensors is not None else Sensors()
-        return Sensing(sensors, self.estimator.build(), self.noise_seed)
+        return build_sensing(self.sensors, self.estimator, self.noise_seed)
 
     def hash_payload(self) -> dict:
         """What the case id is the hash of: every spec that determines the result, as JSON."""

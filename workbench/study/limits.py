@@ -48,8 +48,6 @@ from workbench.control.lqr import spectral_margin
 from workbench.control.sampled import sampled_closed_loop
 from workbench.control.tuner import assess_designs
 from workbench.sim.closed_loop import simulate_batch
-from workbench.sim.estimators import Sensing
-from workbench.sim.sensors import Sensors
 from workbench.sim.metrics import metrics
 from workbench.study.build import (DesignedController, build_model, design_controller,
                                    requirements_for, sim_options)
@@ -130,7 +128,7 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
         return margin > 0, margin
     options = sim_options(config.execution.sim)
     timing = config.loop_timing()
-    sensing = _study_sensing(config)
+    sensing = config.sensing()
     if criterion == "meets_requirements":
         if built.design is None:
             raise CriterionNotApplicable("meets_requirements judges LQR designs (the tuner's table)")
@@ -144,14 +142,6 @@ def evaluate_criterion(ctx: _Context, value: float) -> tuple[bool, float | None]
         if m.fell or (criterion == "settles" and not math.isfinite(m.settling_time_s)):
             return False, None
     return True, None
-
-
-def _study_sensing(config: StudyConfig) -> Sensing | None:
-    """The study's sensing for limit runs (noise from the sensors' own seed)."""
-    if config.estimator is None or config.estimator.kind == "none":
-        return None
-    sensors = config.sensors.build() if config.sensors is not None else Sensors()
-    return Sensing(sensors, config.estimator.build(), sensors.seed)
 
 
 def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
@@ -211,7 +201,7 @@ def find_limit(config: StudyConfig, limit: LimitSpec, controller: str) -> dict:
         record["status"] = "holds_everywhere" if flags[0] else "fails_everywhere"
         record["message"] = (f"{limit.criterion} {'holds' if flags[0] else 'fails'} over the whole range "
                              f"[{lo:g}, {hi:g}] at {limit.scan_points} scan points")
-    if limit.criterion == "linear_stable" and _study_sensing(config) is not None:
+    if limit.criterion == "linear_stable" and config.sensing() is not None:
         record["message"] = ((record["message"] + " ") if record["message"] else "") + (
             "The linear criterion judges the loop on the true state: the estimator is not part "
             "of it yet (the nonlinear criteria run through it).")

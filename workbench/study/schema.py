@@ -25,7 +25,7 @@ from workbench.models.friction import FRICTION_MODES, FrictionModel, resolve_fri
 from workbench.params import BallbotParams, Drive, Motor, param_names
 from workbench.sim.closed_loop import SimOptions
 from workbench.sim.scenarios import SCENARIO_KINDS
-from workbench.sim.estimators import EstimatorConfig
+from workbench.sim.estimators import EstimatorConfig, Sensing
 from workbench.sim.sensors import Encoder, Imu, Sensors
 from workbench.sim.timing import LoopTiming
 
@@ -164,6 +164,16 @@ class SensorsSpec(Strict):
     def build(self) -> Sensors:
         """The Sensors record."""
         return Sensors(self.imu.build(), self.encoder.build(), self.seed)
+
+
+def build_sensing(sensors: "SensorsSpec | None", estimator, seed: int | None = None
+                  ) -> Sensing | None:
+    """The Sensing of a sensors and an estimator section (None with no estimator or
+    ``kind: none``: the controllers see the true state); ``seed`` None: the sensors' own."""
+    if estimator is None or estimator.kind == "none":
+        return None
+    built = sensors.build() if sensors is not None else Sensors()
+    return Sensing(built, estimator.build(), built.seed if seed is None else seed)
 
 
 EstimatorSpec = _dataclass_spec(EstimatorConfig, "EstimatorSpec")
@@ -544,6 +554,11 @@ class StudyConfig(OptionalSections):
     def loop_timing(self) -> LoopTiming | None:
         """The delays of the loop (None: none)."""
         return None if self.timing is None else self.timing.build()
+
+    def sensing(self) -> Sensing | None:
+        """The study's sensors and estimator, noise from the sensors' own seed (None: the
+        controllers see the true state)."""
+        return build_sensing(self.sensors, self.estimator)
 
     @model_validator(mode="after")
     def _sensing(self) -> "StudyConfig":
