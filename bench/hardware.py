@@ -50,24 +50,33 @@ def _per_case(n: int, variant: str) -> tuple[float, int]:
     return wall / n, summary.failed
 
 
-def _row(per_case_s: float, baseline_s: float) -> dict:
-    ms = 1e3 * per_case_s
-    return {"median_ms": ms, "min_ms": ms, "max_ms": ms, "repeats": 1,
-            "ratio_to_baseline": per_case_s / baseline_s}
+def _row(per_case_s: list[float], baseline_s: float) -> dict:
+    ms = sorted(1e3 * v for v in per_case_s)
+    median = float(ms[len(ms) // 2])
+    return {"median_ms": median, "min_ms": ms[0], "max_ms": ms[-1], "repeats": len(ms),
+            "ratio_to_baseline": median / (1e3 * baseline_s)}
 
 
-def run(n_cases: int = 1_000) -> dict:
-    """Time per case of the ideal, drive+delay and full hardware sweeps (compile included)."""
-    ideal, _ = _per_case(n_cases, "ideal")
-    drive, _ = _per_case(n_cases, "drive")
-    full, failed = _per_case(n_cases, "full")
+def run(n_cases: int = 1_000, rounds: int = 3) -> dict:
+    """Time per case of the ideal, drive+delay and full hardware sweeps (compile included),
+    ``rounds`` times interleaved (the machine's drift then hits every variant alike); ratios of
+    the medians."""
+    times: dict[str, list[float]] = {"ideal": [], "drive": [], "full": []}
+    failed = 0
+    for _ in range(rounds):
+        for variant in times:
+            per_case, failures = _per_case(n_cases, variant)
+            times[variant].append(per_case)
+            failed = max(failed, failures)
+    ideal = sorted(times["ideal"])[rounds // 2]
     return {
         "benchmark": "hardware_loop",
         "baseline": "ideal loop (time per case)",
-        "description": f"{n_cases}-case sweep, 1 worker: ideal loop; motor + 2 ms delay; motor + "
-                       "delay + IMU 500 Hz + encoders + steady-state Kalman filter",
-        "results": {"ideal": _row(ideal, ideal), "drive_delay": _row(drive, ideal),
-                    "drive_delay_sensors_kalman": _row(full, ideal)},
+        "description": f"{n_cases}-case sweep, 1 worker, {rounds} interleaved rounds: ideal loop; "
+                       "motor + 2 ms delay; motor + delay + IMU 500 Hz + encoders + steady-state "
+                       "Kalman filter",
+        "results": {"ideal": _row(times["ideal"], ideal), "drive_delay": _row(times["drive"], ideal),
+                    "drive_delay_sensors_kalman": _row(times["full"], ideal)},
         "failed_cases": failed,
         "target_ratio": 2.0,
     }

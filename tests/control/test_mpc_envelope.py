@@ -47,12 +47,13 @@ def _excess(model, env, traj):
     return float(np.max(np.abs(traj.u_cmd[:n, 0] + env.speed_gain[0] * omega) - env.bound_Nm[0]))
 
 
-def test_planning_within_the_envelope_keeps_it_upright_where_the_flat_plan_falls(driven):
+@pytest.mark.parametrize("backend", ["rti", "rti_sparse"])
+def test_planning_within_the_envelope_keeps_it_upright_where_the_flat_plan_falls(driven, backend):
     # A 1.9 rad/s step near the 12 V motor's no-load rate: the flat plan asks for torque the
     # back-EMF leaves no voltage for, and falls; the envelope plan keeps its commands on the
-    # voltage bound and stays upright.
+    # voltage bound and stays upright (condensed rows in δu, or stage-wise rows in δx and δu).
     model, Q, R = driven
-    aware = build_mpc(model, Q=Q, R=R, integral=True, config=MpcConfig(backend="rti"))
+    aware = build_mpc(model, Q=Q, R=R, integral=True, config=MpcConfig(backend=backend))
     flat = MpcController(dataclasses.replace(aware.problem, envelope=None))
     scenario = VelocityPulse(rate_rad_s=1.9, hold_s=2.0, start_s=0.5, after_s=2.0)
     env = aware.problem.envelope
@@ -62,6 +63,19 @@ def test_planning_within_the_envelope_keeps_it_upright_where_the_flat_plan_falls
     assert _excess(model, env, runs["aware"]) <= 1e-6
     assert _excess(model, env, runs["flat"]) > 50.0
     assert metrics(runs["aware"]).failed_steps == 0
+
+
+def test_the_two_rti_back_ends_plan_the_same_steps_within_the_envelope(driven):
+    # The same SQP step, condensed or stage-wise: the same commands, also on the voltage bound,
+    # to the tolerance the two QP solvers (DAQP's active set, HPIPM's interior point) agree on
+    # without a motor (test_mpc: 1e-3 N·m).
+    model, Q, R = driven
+    scenario = VelocityPulse(rate_rad_s=1.9, hold_s=1.0, start_s=0.2, after_s=0.5)
+    runs = [simulate(model, build_mpc(model, Q=Q, R=R, integral=True,
+                                      config=MpcConfig(backend=b)), scenario, SimOptions())
+            for b in ("rti", "rti_sparse")]
+    np.testing.assert_allclose(runs[0].u_cmd, runs[1].u_cmd, atol=1e-3)
+    assert np.max(np.abs(runs[0].u_cmd - runs[1].u_cmd)) > 0  # two solvers, not one twice
 
 
 def test_ipopt_keeps_the_voltage_row_exactly(driven):
@@ -77,9 +91,3 @@ def test_ipopt_keeps_the_voltage_row_exactly(driven):
     omega = float(model.drive_rate_p(x, model.p))
     assert info.success
     assert abs(u[0] + env.speed_gain[0] * omega) <= env.bound_Nm[0] + 1e-5
-
-
-def test_the_sparse_back_end_says_it_does_not_take_a_motor_yet(driven):
-    model, Q, R = driven
-    with pytest.raises(ValueError, match="rti_sparse does not take a motor"):
-        build_mpc(model, Q=Q, R=R, integral=True, config=MpcConfig(backend="rti_sparse"))

@@ -191,3 +191,20 @@ def test_sensing_refuses_rates_it_cannot_run(planar):
         simulate(model, LqrController(model, design, 100.0), PULSE, sensing=sensing)
     with pytest.raises(ValueError, match="sensors.imu.rate_hz"):
         Imu(rate_hz=0.0)
+
+
+def test_a_quiet_source_draws_nothing_and_leaves_only_its_bias():
+    from workbench.sim.sensors import noise_sources
+    quiet = Sensors(Imu(gyro_noise_density=0.0, accel_noise_density=0.0, gyro_bias_rad_s=0.01,
+                        accel_bias_m_s2=-0.2))
+    assert noise_sources(quiet) == (False, False, False, False)
+    errors = sensor_noise(quiet, 20, 5)
+    np.testing.assert_array_equal(errors, np.tile([0.01, -0.2, 0.0], (20, 1)))
+    # A bias walk alone: the gyro error wanders from its constant, the white channels stay 0.
+    walking = Sensors(Imu(gyro_noise_density=0.0, accel_noise_density=0.0, gyro_bias_walk=1e-3))
+    assert noise_sources(walking) == (False, False, True, False)
+    walk = sensor_noise(walking, 200, 5)
+    assert np.all(walk[:, 1:] == 0) and np.std(np.diff(walk[:, 0])) > 0
+    # Its steps have the density's standard deviation B √Δt (Δt = 1/500 s), within 4 s.e.
+    step = 1e-3 * math.sqrt(1 / 500)
+    assert np.std(np.diff(walk[:, 0])) == pytest.approx(step, rel=4 / math.sqrt(2 * 199))

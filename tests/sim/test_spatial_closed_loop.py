@@ -5,28 +5,23 @@ import math
 import numpy as np
 import pytest
 
-from workbench import spatial_model
-from workbench.control.bryson import BrysonMaxima, bryson_weights
+from workbench.control.bryson import bryson_weights
 from workbench.control.feedback import LqrController
-from workbench.control.lqr import design_lqr, riccati_residual
+from workbench.control.lqr import riccati_residual
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.sim.closed_loop import SimOptions, simulate
 from workbench.sim.metrics import metrics
 from workbench.sim.scenarios import Push, TurnAtSpeed, VelocityPulse
+from tests.conftest import SPATIAL_SOFT as SOFT
 
-SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
-                    theta_int_rad_times_s=30)
+@pytest.fixture(scope="module")
+def model(spatial):
+    return spatial[0]
 
 
 @pytest.fixture(scope="module")
-def model():
-    return spatial_model()
-
-
-@pytest.fixture(scope="module")
-def lqr(model):
-    Q, R = bryson_weights(model, SOFT, integral=True)
-    design = design_lqr(model, Q=Q, R=R, integral=True)
+def lqr(spatial):
+    model, design = spatial
     assert riccati_residual(design) < 1e-9 and design.stable
     assert design.state_names[-3:] == ("theta_x_int", "theta_y_int", "psi_z_int")
     return LqrController(model, design)

@@ -181,7 +181,8 @@ def test_an_estimator_study_is_reproducible_and_records_a_diverging_filter(tmp_p
 
 @pytest.mark.parametrize("body,message", [
     ("sensors: {imu: {rate_hz: 500}}\n", "sensors: need an estimator"),
-    ("model: {kind: spatial}\nestimator: {kind: kalman}\n", "only the planar model"),
+    ("model: {kind: spatial}\nsensors: {imu: {rate_hz: 0}}\nestimator: {kind: kalman}\n",
+     "sensors.imu.rate_hz"),
     ("sensors: {imu: {rate_hz: -5}}\nestimator: {kind: kalman}\n", "sensors.imu.rate_hz"),
     ("estimator: {kind: magic}\n", "estimator.kind"),
 ])
@@ -189,6 +190,26 @@ def test_bad_sensing_is_refused_naming_the_key(tmp_path, body, message):
     path = _study(tmp_path, "name: s\ncontrollers: {lqr: {kind: lqr}}\n" + body)
     with pytest.raises(StudyError, match=message):
         load_study(path)
+
+
+def test_a_3d_study_runs_through_its_sensors_and_kalman_filter(tmp_path):
+    path = _study(tmp_path, """
+name: sensed3d
+model: {kind: spatial}
+controllers: {lqr: {kind: lqr}}
+scenarios: [{kind: push, direction_deg: 45, start_s: 0.2, duration_s: 2}]
+sensors: {imu: {rate_hz: 500, gyro_bias_rad_s: 0.002}}
+estimator: {kind: kalman}
+sweep: {grid: {sensors.encoder.counts_per_rev: [64, 4096]}}
+""")
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    folder = tmp_path / "out" / "sensed3d"
+    table = pd.read_csv(folder / "cases.csv")
+    assert table["error"].isna().all() and not table["fell"].any()
+    assert (table["estimation_rms_pitch_deg"] < 1.0).all()
+    assert len(set(table["estimation_rms_pitch_deg"])) == 2  # the encoders do enter
+    # The report draws roll and pitch against their estimates.
+    assert (folder / "figures" / "estimate_push_0_05w_roll.png").exists()
 
 
 def test_an_imu_rate_the_loop_cannot_run_is_the_cases_error(tmp_path):

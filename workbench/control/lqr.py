@@ -20,6 +20,7 @@ from scipy.signal import cont2discrete
 
 from workbench.control.analysis import ball_angle_output
 from workbench.models.base import Model, TrimPoint
+from workbench.numerics.trims import static_trim
 
 __all__ = [
     "LqrDesign",
@@ -206,7 +207,7 @@ def design_lqr(
         For weights of the wrong shape, Q not symmetric positive semi-definite, R not positive
         definite, a non-positive sample rate, or a Riccati equation without stabilizing solution.
     """
-    trim = model.trim() if trim is None else trim
+    trim = static_trim(model) if trim is None else trim
     if not trim.success:
         raise ValueError(f"cannot design at the trim point: {trim.message}")
     A, B = model.linearize(trim.x, trim.u)
@@ -278,7 +279,7 @@ def spectral_margin(model: Model, design: StateFeedback) -> float:
 
     The gain may come from another model (a fixed gain judged on a changed robot).
     """
-    trim = model.trim()
+    trim = static_trim(model)
     if not trim.success:
         return -math.inf
     A, B = model.linearize(trim.x, trim.u)

@@ -36,7 +36,7 @@ from workbench.models.friction import FrictionModel
 from workbench.models.lagrange import euler_lagrange, power_force
 from workbench.params import BallbotParams, Drive
 
-__all__ = ["spatial_model", "wheel_geometry", "torque_map", "wheel_torques", "equivalent_torques",
+__all__ = ["spatial_model", "body_kinematics", "body_point_specific_force", "wheel_geometry", "torque_map", "wheel_torques", "equivalent_torques",
            "SPATIAL_LAYOUT", "SPATIAL_STATE_NAMES"]
 
 _Q = ("theta_x", "theta_y", "psi_x", "psi_y", "psi_z")
@@ -107,6 +107,51 @@ def wheel_torques(params: BallbotParams, equivalent: np.ndarray) -> np.ndarray:
     return np.linalg.solve(torque_map(params), np.asarray(equivalent, float))
 
 
+def body_kinematics(q, qd, ball_radius, slope):
+    """Ball centre, attitude and angular velocities of a configuration q = (θx, θy, ψx, ψy, ψz)
+    moving at q̇ (CasADi SX, symbols q and qd).
+
+    Returns
+    -------
+    ball : casadi.SX (3)
+        Ball centre in world coordinates [m].
+    R : casadi.SX (3 × 3)
+        Body-to-world rotation Rz(ψz) Ry(ψy) Rx(ψx).
+    omega_ball : casadi.SX (3)
+        Ball angular velocity, world frame (no spin about the floor normal) [rad/s].
+    omega_body : casadi.SX (3)
+        Body angular velocity in body coordinates (what a body-fixed gyro reads) [rad/s].
+    """
+    th_x, th_y, ps_x, ps_y, ps_z = (q[i] for i in range(5))
+
+    def rate(expr):
+        return ca.jtimes(expr, q, qd)
+
+    e_down = ca.vertcat(ca.cos(slope), 0, -ca.sin(slope))  # floor's downhill direction
+    e_y = ca.vertcat(0, 1, 0)
+    ball = ball_radius * (th_y * e_down - th_x * e_y)
+    omega_ball = rate(th_x) * e_down + rate(th_y) * e_y
+    R = _rz(ps_z) @ _ry(ps_y) @ _rx(ps_x)
+    # Z-Y-X Euler angles' rates mapped to body coordinates.
+    omega_body = ca.vertcat(
+        rate(ps_x) - ca.sin(ps_y) * rate(ps_z),
+        ca.cos(ps_x) * rate(ps_y) + ca.sin(ps_x) * ca.cos(ps_y) * rate(ps_z),
+        -ca.sin(ps_x) * rate(ps_y) + ca.cos(ps_x) * ca.cos(ps_y) * rate(ps_z),
+    )
+    return ball, R, omega_ball, omega_body
+
+
+def body_point_specific_force(q, qd, qdd, ball_radius, slope, gravity, height):
+    """Specific force (acceleration minus gravity) of the body point ``height`` [m] above the
+    ball centre along the body axis, in body coordinates [m/s²] — what an accelerometer there
+    reads. q and qd CasADi symbols, qdd their accelerations (any expression)."""
+    ball, R, _, _ = body_kinematics(q, qd, ball_radius, slope)
+    point = ball + R @ ca.vertcat(0, 0, height)
+    velocity = ca.jtimes(point, q, qd)
+    acceleration = ca.jtimes(velocity, q, qd) + ca.jtimes(velocity, qd, qdd)
+    return R.T @ (acceleration + ca.vertcat(0, 0, gravity))
+
+
 def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
                   drive: Drive | None = None) -> Model:
     """Build the 3-D ballbot model (10 states, three wheel torques).
@@ -141,23 +186,12 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
     if not np.isfinite(slope):
         raise ValueError(f"slope: must be finite, got {slope!r}")
     p, P, q, qd, u, w = model_symbols(SPATIAL_LAYOUT)
-    th_x, th_y, ps_x, ps_y, ps_z = (q[i] for i in range(5))
     Rs, L, g, gamma, rw = P["ball_radius"], P["com_height"], P["gravity"], P["slope"], P["wheel_radius"]
 
     def rate(expr):
         return ca.jtimes(expr, q, qd)
 
-    e_down = ca.vertcat(ca.cos(gamma), 0, -ca.sin(gamma))  # floor's downhill direction
-    e_y = ca.vertcat(0, 1, 0)
-    ball = Rs * (th_y * e_down - th_x * e_y)
-    omega_ball = rate(th_x) * e_down + rate(th_y) * e_y  # world frame, no spin about the normal
-    R = _rz(ps_z) @ _ry(ps_y) @ _rx(ps_x)
-    # Body angular velocity in body coordinates for Z-Y-X Euler angles.
-    omega_body = ca.vertcat(
-        rate(ps_x) - ca.sin(ps_y) * rate(ps_z),
-        ca.cos(ps_x) * rate(ps_y) + ca.sin(ps_x) * ca.cos(ps_y) * rate(ps_z),
-        -ca.sin(ps_x) * rate(ps_y) + ca.cos(ps_x) * ca.cos(ps_y) * rate(ps_z),
-    )
+    ball, R, omega_ball, omega_body = body_kinematics(q, qd, Rs, gamma)
     body = ball + R @ ca.vertcat(0, 0, L)
     omega_rel = R.T @ omega_ball - omega_body  # ball relative to body, body frame
     contacts, _, axles = wheel_geometry(P["wheel_zenith_deg"] * math.pi / 180,

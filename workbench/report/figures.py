@@ -307,15 +307,16 @@ def noise_gain_plot(curves: dict[str, tuple[np.ndarray, np.ndarray]], *, require
 
 
 def estimate_plot(t_s: np.ndarray, truth_deg: np.ndarray, estimates: dict[str, np.ndarray], *,
-                  name: str, caption: str) -> Figure:
-    """True tilt and the estimates the controllers acted on, and their errors."""
+                  name: str, caption: str, angle: str = "pitch") -> Figure:
+    """True tilt (``angle``: its name) and the estimates the controllers acted on, and their
+    errors [deg]."""
     fig = _new(7.5, 5.0)
     top, bottom = fig.subplots(2, 1, sharex=True)
-    top.plot(t_s, truth_deg, color="k", lw=1.4, label="true pitch")
+    top.plot(t_s, truth_deg, color="k", lw=1.4, label=f"true {angle}")
     for i, (label, estimate) in enumerate(estimates.items()):
         top.plot(t_s, estimate, color=f"C{i % 10}", lw=1.0, label=label)
         bottom.plot(t_s, estimate - truth_deg, color=f"C{i % 10}", lw=1.0, label=label)
-    top.set_ylabel("pitch [deg]")
+    top.set_ylabel(f"{angle} [deg]")
     bottom.set_ylabel("estimate − truth [deg]")
     bottom.set_xlabel("time [s]")
     for ax in (top, bottom):

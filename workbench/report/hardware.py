@@ -183,20 +183,26 @@ def estimation_section(res: StudyResults) -> list[Block]:
     ]
     chosen = nominal_cases(res)
     names = res.state_names
+    # Planar: the pitch; 3-D: pitch (ψy) and roll (ψx), one figure each.
+    tilts = ((("psi", "pitch"),) if "psi" in names else (("psi_y", "pitch"), ("psi_x", "roll")))
     for scenario, group in list(chosen.groupby("scenario", sort=False))[:3]:
-        truth, estimates, t = None, {}, None
-        for row in group.itertuples():
-            data = res.trajectory(row.case_id)
-            if data is None or "x_estimate" not in data:
-                continue
-            t = np.asarray(data["t"], float)
-            truth = np.degrees(np.asarray(data["x"], float)[:, names.index("psi")])
-            estimates[row.controller] = np.degrees(np.asarray(data["x_estimate"], float)[:, names.index("psi")])
-        if truth is not None:
-            slug = "".join(ch if ch.isalnum() else "_" for ch in str(scenario)).lower()[:60]
-            blocks.append(estimate_plot(t, truth, estimates, name=f"estimate_{slug}.png",
-                                        caption=f"{scenario}: true pitch and the estimates the "
-                                                "controllers acted on (first controller's truth)"))
+        for state, label in tilts:
+            truth, estimates, t = None, {}, None
+            for row in group.itertuples():
+                data = res.trajectory(row.case_id)
+                if data is None or "x_estimate" not in data:
+                    continue
+                t = np.asarray(data["t"], float)
+                column = names.index(state)
+                truth = np.degrees(np.asarray(data["x"], float)[:, column])
+                estimates[row.controller] = np.degrees(np.asarray(data["x_estimate"], float)[:, column])
+            if truth is not None:
+                slug = "".join(ch if ch.isalnum() else "_" for ch in str(scenario)).lower()[:60]
+                suffix = "" if state == "psi" else f"_{label}"
+                blocks.append(estimate_plot(
+                    t, truth, estimates, name=f"estimate_{slug}{suffix}.png", angle=label,
+                    caption=f"{scenario}: true {label} and the estimates the controllers acted on "
+                            "(first controller's truth)"))
     return blocks
 
 

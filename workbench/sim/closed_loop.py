@@ -30,15 +30,17 @@ import casadi as ca
 import numpy as np
 
 from workbench.models.base import Model
+from workbench.numerics.buffers import call_dense
 from workbench.numerics.jit import COMPILE_MODES, CompileMode, function_options
 from workbench.numerics.memo import Memo
 from workbench.numerics.rk4 import rk4
+from workbench.numerics.trims import static_trim
 from workbench.params import PositiveFloat, check_bounds
 from workbench.sim.drive import (DriveKind, DriveLog, drive_kind, drive_vector, drive_vector_size,
                                  integrate_period, plant_period)
 from workbench.sim.estimators import Sensing, SensingPlan, estimator_step, quantize, sensing_plan
-from workbench.sim.sensors import (NOISE_STATE_SIZE, initial_noise_state, measurement_function,
-                                   noise_numbers, sensor_errors)
+from workbench.sim.sensors import (initial_noise_state, measurement_function, noise_numbers,
+                                   noise_state_size, sensor_errors)
 from workbench.sim.protocol import CompiledLaw, Controller, StepInfo
 from workbench.sim.scenarios import ReferenceColumns, Scenario, ScenarioSignals
 from workbench.sim.timing import NO_DELAY, DelaySplit, LoopTiming, plant_steps
@@ -223,7 +225,7 @@ def _loop_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float) -> ca.
 
 def _signals_for(model: Model, controller: Controller, scenario: Scenario) -> ScenarioSignals:
     trim = controller.trim
-    x_trim = trim.x if trim is not None else model.trim().x
+    x_trim = trim.x if trim is not None else static_trim(model).x
     return scenario.signals(model, controller.dt_s, x_trim)
 
 
@@ -357,7 +359,7 @@ def _ideal(kind: DriveKind, split: DelaySplit, plan: SensingPlan | None = None) 
 
 def _trim_input(model: Model, controller: Controller) -> np.ndarray:
     """The input held before the run starts (what fills a delay line)."""
-    trim = controller.trim if controller.trim is not None else model.trim()
+    trim = controller.trim if controller.trim is not None else static_trim(model)
     return np.asarray(trim.u, float).reshape(model.nu)
 
 
@@ -391,8 +393,7 @@ def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DE
     thetas = np.column_stack([law.theta for law in laws])
     fall_bound = math.radians(options.fall_pitch_deg)
     limits_all = np.array([[m.drive.torque_limit_Nm for m in models], [fall_bound] * n_cases])
-    S, U_cmd, U, RATES = loop(s0, refs, pushes, p_all, thetas, limits_all)
-    S, U_cmd, U, RATES = np.array(S), np.array(U_cmd), np.array(U), np.array(RATES)
+    S, U_cmd, U, RATES = call_dense(loop, [s0, refs, pushes, p_all, thetas, limits_all])
     return [_unpacked(models[k], sig, slice(k * n_periods, (k + 1) * n_periods), S, U_cmd, U,
                       RATES, p_all[:, k], dt_c, S.shape[0] - 1)
             for k, sig in enumerate(signals)]
@@ -424,8 +425,11 @@ def _estimator_numbers(model: Model, plan: SensingPlan) -> np.ndarray:
                            noise_numbers(plan.sensors), plan.theta])
 
 
-def _initial_sensing_state(plan: SensingPlan, x0: np.ndarray) -> np.ndarray:
-    return np.concatenate([plan.initial_state(x0), initial_noise_state(plan.seed)])
+def _initial_sensing_state(model: Model, plan: SensingPlan, x0: np.ndarray,
+                           p: np.ndarray) -> np.ndarray:
+    rates = np.array(model.drive_rate_p(x0, p)).ravel()
+    return np.concatenate([plan.initial_state(x0),
+                           initial_noise_state(plan.seed, plan.layout, plan.encoder_start(x0), rates)])
 
 
 def _simulate_compiled_drive(models, controllers, laws, scenario, options, split, kind, plans):
@@ -440,8 +444,8 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
     p_all = np.column_stack([_run_params(m, sig) for m, sig in zip(models, signals)])
     s0 = np.column_stack([
         np.concatenate([sig.x0, law.c0, [0.0], _initial_drive_state(m, c, split)]
-                       + ([] if plan is None else [_initial_sensing_state(plan, sig.x0)]))
-        for sig, law, m, c, plan in zip(signals, laws, models, controllers, plans)])
+                       + ([] if plan is None else [_initial_sensing_state(m, plan, sig.x0, p)]))
+        for sig, law, m, c, plan, p in zip(signals, laws, models, controllers, plans, p_all.T)])
     refs = np.hstack([sig.reference[:-1].T for sig in signals])
     pushes = np.hstack([sig.push.T for sig in signals])
     thetas = np.column_stack([law.theta for law in laws])
@@ -451,7 +455,7 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
     args = [s0, refs, pushes, p_all, thetas, limits_all]
     if plan0 is not None:
         args.append(np.column_stack([_estimator_numbers(m, plan) for m, plan in zip(models, plans)]))
-    outputs = [np.array(v) for v in loop(*args)]
+    outputs = call_dense(loop, args)
     S, U_cmd, U, RATES, LOG = outputs[:5]
     model = models[0]
     nx, nu, nc = model.nx, model.nu, laws[0].c0.size
@@ -460,7 +464,7 @@ def _simulate_compiled_drive(models, controllers, laws, scenario, options, split
         cols = slice(k * n_periods, (k + 1) * n_periods)
         estimate = None
         if plan0 is not None:
-            start = S.shape[0] - plan0.state_size - NOISE_STATE_SIZE
+            start = S.shape[0] - plan0.state_size - noise_state_size(plan0.layout)
             # The estimate after each period is the one the law reads at the next sample.
             estimate = np.vstack([sig.x0, S[start:start + nx, cols].T])
         out.append(_unpacked(
@@ -485,7 +489,7 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
     nx, nu, nc = model.nx, model.nu, law.c0.size
     ne = nu if kind.inductive else 0
     nb = split.buffered
-    nest = 0 if plan is None else plan.state_size + NOISE_STATE_SIZE
+    nest = 0 if plan is None else plan.state_size + noise_state_size(plan.layout)
     nd = drive_vector_size(kind)
     s = ca.MX.sym("s", nx + nc + 1 + ne + nb * nu + nest)
     r = ca.MX.sym("r", len(model.reference_states))
@@ -514,7 +518,7 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
     else:
         theta_est = ca.MX.sym("theta_est", _ESTIMATOR_PREFIX + plan.theta.size)
         inputs += [theta_est]
-        on_step = _sampler(model, plan, theta_est, w, p)
+        on_step = _sampler(model, plan, theta_est, w, p, steps)
         x_new, e_new, u_mean, log, carry = integrate_period(
             model, kind, steps, x, e, early, late, w, p, limits[1:], on_step=on_step,
             carry=(est[:plan.state_size], 0, est[plan.state_size:]))
@@ -541,22 +545,36 @@ def drive_period(model: Model, law: CompiledLaw, n_sub: int, dt_s: float, split:
 _ESTIMATOR_PREFIX = 8
 
 
-def _sampler(model: Model, plan: SensingPlan, theta_est, w, p):
+def _sampler(model: Model, plan: SensingPlan, theta_est, w, p, steps):
     """The on-step hook that samples the sensors every IMU period (drawing their noise from the
-    loop's generator) and steps the estimator."""
+    loop's generator) and steps the estimator; with integrated encoders (3-D) it also
+    integrates the wheel rates over every plant step (trapezoidal rule)."""
     measure = measurement_function(model, plan.sensors.imu)
     update = estimator_step(model, plan)
+    layout = plan.layout
     h = plan.imu_period_s
     quantum, flat = theta_est[0], theta_est[1]
     numbers = theta_est[2:_ESTIMATOR_PREFIX]
+    n_imu, ne = layout.n_imu, len(layout.encoders)
+    kept = noise_state_size(layout) - (2 * ne if layout.integrated_encoders else 0)
 
     def on_step(index, t_end, x, u_applied, command, carry):
         est, taken, noise_state = carry
+        if layout.integrated_encoders:
+            angles, rates = noise_state[kept:kept + ne], noise_state[kept + ne:]
+            new_rates = model.drive_rate_p(x, p)
+            angles = angles + steps[index][0] / 2 * (rates + new_rates)
+            noise_state = ca.vertcat(noise_state[:kept], angles, new_rates)
         if abs(t_end - (taken + 1) * h) > 1e-9 * h:
-            return carry
+            return est, taken, noise_state
         y = measure(x, u_applied, w, p)
-        errors, noise_state = sensor_errors(noise_state, numbers)
-        y = ca.vertcat(y[:3] + errors, quantize(y[3], quantum))
+        errors, generator = sensor_errors(noise_state, numbers, layout, plan.noise_sources)
+        if layout.integrated_encoders:
+            y = ca.vertcat(y + errors, quantize(angles, quantum))
+            noise_state = ca.vertcat(generator, noise_state[kept:])
+        else:
+            y = ca.vertcat(y[:n_imu] + errors, quantize(y[n_imu:], quantum))
+            noise_state = generator
         known = ca.fmin(ca.fmax(command, -flat), flat)
         return update(est, y, known, p, theta_est[_ESTIMATOR_PREFIX:]), taken + 1, noise_state
 
@@ -711,14 +729,15 @@ def sensed_plant_period(model: Model, n_sub: int, dt_s: float, split: DelaySplit
     nu = model.nu
     x = ca.MX.sym("x", model.nx)
     e = ca.MX.sym("e", nu if kind.inductive else 0)
-    est = ca.MX.sym("est", plan.state_size + NOISE_STATE_SIZE)
+    est = ca.MX.sym("est", plan.state_size + noise_state_size(plan.layout))
     u_early, u_late = ca.MX.sym("u_early", nu), ca.MX.sym("u_late", nu)
     w, p = ca.MX.sym("w", model.nw), ca.MX.sym("p", len(model.p))
     d = ca.MX.sym("d", drive_vector_size(kind))
     theta_est = ca.MX.sym("theta_est", _ESTIMATOR_PREFIX + plan.theta.size)
+    steps = plant_steps(n_sub, dt_s, split.fraction_s)
     x_next, e_next, u_mean, log, carry = integrate_period(
-        model, kind, plant_steps(n_sub, dt_s, split.fraction_s), x, e, u_early, u_late, w, p, d,
-        on_step=_sampler(model, plan, theta_est, w, p),
+        model, kind, steps, x, e, u_early, u_late, w, p, d,
+        on_step=_sampler(model, plan, theta_est, w, p, steps),
         carry=(est[:plan.state_size], 0, est[plan.state_size:]))
     return ca.Function("sensed_plant_period", [x, e, est, u_early, u_late, w, p, d, theta_est],
                        [x_next, e_next, ca.vertcat(carry[0], carry[2]), u_mean, log])
@@ -755,7 +774,7 @@ def _simulate_python_drive(model, controller, scenario, options, split, kind, pl
     u = np.zeros((n, model.nu))
     log = np.zeros((n, 2 * model.nu + 2))
     estimate = None if plan is None else np.empty((n + 1, model.nx))
-    est = np.zeros(0) if plan is None else _initial_sensing_state(plan, sig.x0)
+    est = np.zeros(0) if plan is None else _initial_sensing_state(model, plan, sig.x0, p_run)
     infos: list[StepInfo] = []
     bound = math.radians(options.fall_pitch_deg)
     tilt = _tilt_indices(model)

@@ -50,7 +50,8 @@ With sensors and an estimator (:class:`SensingMetrics`, from the estimate the co
 on):
 
 ``estimation_rms_pitch_deg``
-    RMS over the controller samples of the tilt estimate's error ψ̂ − ψ [deg] (up to a fall).
+    RMS over the controller samples of the tilt estimate's error ψ̂ − ψ [deg] (up to a fall);
+    3-D: of the length of the (roll, pitch) error.
 ``estimator_diverged``
     The estimate stopped being finite, or its tilt was off by more than the fall bound's 45°.
 """
@@ -132,9 +133,12 @@ def sensing_metrics(traj: Trajectory) -> SensingMetrics | None:
     true state)."""
     if traj.x_estimate is None:
         return None
-    true, est = tilt_of(traj, traj.x), tilt_of(traj, traj.x_estimate)
     last = traj.x.shape[0] if not traj.fell else int(np.searchsorted(traj.t, traj.fall_time_s))
-    error = np.degrees(est[:max(last, 1)] - true[:max(last, 1)])
+    columns = [traj.state_names.index(name) for name in traj.tilt_names]
+    # The tilt error vector's length (3-D: roll and pitch errors together).
+    difference = traj.x_estimate[:max(last, 1), columns] - traj.x[:max(last, 1), columns]
+    error = np.degrees(difference[:, 0] if len(columns) == 1
+                       else np.sqrt(np.sum(difference ** 2, axis=1)))
     finite = np.all(np.isfinite(traj.x_estimate[:max(last, 1)]))
     diverged = (not finite) or bool(np.nanmax(np.abs(error)) > DIVERGED_DEG)
     rms = float(np.sqrt(np.mean(error ** 2))) if finite else math.inf

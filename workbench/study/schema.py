@@ -154,7 +154,7 @@ EncoderSpec.__doc__ = "Drive encoders: counts per turn of the motor shaft (of th
 
 
 class SensorsSpec(Strict):
-    """What the robot measures (planar model): an IMU and the drive encoders; ``seed`` of the
+    """What the robot measures (planar or 3-D): an IMU and the drive encoders; ``seed`` of the
     noise (every controller at one sweep point and scenario sees the same noise)."""
 
     imu: ImuSpec = Field(default_factory=ImuSpec)  # type: ignore[valid-type]
@@ -566,9 +566,6 @@ class StudyConfig(OptionalSections):
         if self.sensors is not None and not estimating:
             raise ValueError("sensors: need an estimator (estimator.kind: complementary or "
                              "kalman); without one the controllers see the true state")
-        if estimating and self.model.kind != "planar":
-            raise ValueError("estimator: only the planar model has a sensor model so far "
-                             "(model.kind: planar)")
         return self
 
     @field_validator("name")

@@ -8,13 +8,16 @@ The real-time iteration linearizes the multiple-shooting NLP along the previous 
          δx_{k+1} = A_k δx_k + B_k δu_k + d_k,        d_k = F(x̄_k, ū_k) − x̄_{k+1}
          −lim ≤ ū_k + δu_k ≤ lim
          |ψ̄_k + δψ_k| ≤ tilt_lim + σ,  σ ≥ 0          (k = 1..N, every tilt state)
+         |ū_k + δu_k + s ⊙ (ω(x̄_k) + D_k δx_k)| ≤ b     (k < N, with a motor: its voltage rows)
 
 The single exact-penalty slack σ (the same L∞ slack as the condensed back end and IPOPT's NLP)
 would couple all stages, so it is carried as one more state with σ_{k+1} = σ_k: the problem
 keeps the stage structure x_{k+1} = A x_k + B u_k that Riccati-based solvers need, and the
 solve time grows linearly with N. Variables are ordered [x_0, u_0, x_1, u_1, ..., x_N] with
-x_k = (δx_k, σ_k), constraint rows stage by stage (dynamics of k+1, then the tilt rows of k),
-which is the layout CasADi's HPIPM interface reads.
+x_k = (δx_k, σ_k), constraint rows stage by stage (dynamics of k+1, then the tilt rows of k,
+then the voltage rows of k), which is the layout CasADi's HPIPM interface reads. The voltage rows
+are the motor's drive rate ω linearized at the planned state (D_k = ∂ω/∂x): with δx_k a
+variable of the stage, they are stage-wise rows, not the condensed back end's rows in δu.
 
 :class:`OcpQpLayout` holds the sparsity and, for every block, where its entries sit among the
 matrix nonzeros, so filling the QP at run time is a handful of vectorized numpy scatters.
@@ -61,6 +64,10 @@ class OcpQpLayout:
         Constraint rows of the state part of each dynamics block (N, n).
     tilt_rows : numpy.ndarray of int
         Constraint rows of the tilt bounds (N, n_tilt, 2): [ψ − σ ≤ ·, ψ + σ ≥ ·] at stages 1..N.
+    env_rows : numpy.ndarray of int
+        Constraint rows of the voltage bounds (N, nu) at stages 0..N−1 (empty without them).
+    a_env : numpy.ndarray of int
+        Nonzero positions of their δx coefficients s ⊙ D_k (N, nu, n); their δu entries are 1.
     """
 
     N: int
@@ -84,6 +91,8 @@ class OcpQpLayout:
     slack_cols: np.ndarray
     dyn_rows: np.ndarray
     tilt_rows: np.ndarray
+    env_rows: np.ndarray
+    a_env: np.ndarray
 
     @property
     def n_var(self) -> int:
@@ -167,8 +176,10 @@ def _positions(rows: list[int], cols: list[int], shape: tuple[int, int]):
     return sparsity, order
 
 
-def ocp_qp_layout(N: int, n: int, nu: int, tilt_indices: list[int]) -> OcpQpLayout:
-    """Build the layout for horizon N, state size n (without slack), nu inputs, given tilt rows.
+def ocp_qp_layout(N: int, n: int, nu: int, tilt_indices: list[int],
+                  voltage_rows: bool = False) -> OcpQpLayout:
+    """Build the layout for horizon N, state size n (without slack), nu inputs, given tilt rows,
+    and (``voltage_rows``) one voltage row per input at each stage k < N.
 
     Raises
     ------
@@ -219,6 +230,8 @@ def ocp_qp_layout(N: int, n: int, nu: int, tilt_indices: list[int]) -> OcpQpLayo
     dyn_rows = np.zeros((N, n), dtype=int)
     tilt_rows = np.zeros((N, max(nt, 1), 2), dtype=int)[:, :nt]
     blocks_A, blocks_B = [], []
+    env_rows = np.zeros((N, nu if voltage_rows else 0), dtype=int)
+    blocks_env = []
     row = 0
 
     def add_entries(rows_idx, cols_idx, value=np.nan):
@@ -250,16 +263,27 @@ def ocp_qp_layout(N: int, n: int, nu: int, tilt_indices: list[int]) -> OcpQpLayo
         row += ns
         if k > 0:
             row = add_tilt_rows(k, row)
+        if voltage_rows:
+            rows_env = np.arange(row, row + nu)
+            env_rows[k] = rows_env
+            blocks_env.append(add_entries(rows_env, x_cols[k]))
+            for i in range(nu):
+                add_entries([rows_env[i]], [u_cols[k][i]], 1.0)
+            row += nu
     row = add_tilt_rows(N, row)
     n_con = row
+    nv = nu if voltage_rows else 0
     a_sparsity, a_order = _positions(a_rows, a_cols, (n_con, n_var))
     a_constant = np.zeros(len(a_rows))
     a_constant[a_order] = np.nan_to_num(np.asarray(a_vals), nan=0.0)
     return OcpQpLayout(
         N=N, n=n, nu=nu, tilt_indices=tuple(tilt_indices),
         h_sparsity=h_sparsity, a_sparsity=a_sparsity,
-        nx=[ns] * (N + 1), nu_stage=[nu] * N + [0], ng=[0] + [2 * nt] * N,
+        nx=[ns] * (N + 1), nu_stage=[nu] * N + [0],
+        ng=[nv] + [2 * nt + nv] * (N - 1) + [2 * nt],
         h_Q=h_order[hq], h_R=h_order[hr], h_P=h_order[hp], h_slack=int(h_order[hs]),
         a_A=a_order[np.stack(blocks_A)], a_B=a_order[np.stack(blocks_B)], a_constant=a_constant,
         x_cols=x_cols, u_cols=u_cols, slack_cols=slack_cols, dyn_rows=dyn_rows, tilt_rows=tilt_rows,
+        env_rows=env_rows,
+        a_env=(a_order[np.stack(blocks_env)] if blocks_env else np.zeros((N, 0, n), dtype=int)),
     )

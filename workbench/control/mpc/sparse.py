@@ -4,7 +4,8 @@ The same SQP step as :mod:`workbench.control.mpc.condensed`, but the QP keeps it
 (states and inputs as variables, :mod:`workbench.control.mpc.ocp_qp`) and is solved by HPIPM's
 Riccati-based interior point method (ships with CasADi): solve time grows linearly with N where
 the condensed QP grows about cubically, and the unstable model's growth over a long horizon never
-enters one dense matrix. Slower than ``rti`` at short horizons; no torque-rate limit.
+enters one dense matrix. Slower than ``rti`` at short horizons; no torque-rate limit. With a motor drive the voltage rows
+are stage-wise rows in (δx_k, δu_k), the drive rate linearized at each stage's planned state.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import casadi as ca
 import numpy as np
 
 from workbench.control.mpc.ocp_qp import OcpQpLayout, ocp_qp_layout
-from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData, stage_linearization
+from workbench.control.mpc.problem import (MpcProblem, Plan, SolveResult, StepData,
+                                           drive_rate_linearization, stage_linearization)
 from workbench.control.mpc.qp import SLACK_CURVATURE, BufferedCall, kkt_problem, one_blas_thread
 from workbench.numerics.jit import function_options
 from workbench.numerics.memo import Memo
@@ -29,6 +31,7 @@ class _Pieces:
     qp: ca.Function
     qp_careful: ca.Function
     layout: OcpQpLayout
+    drive_rate: ca.Function | None
 
 
 _PIECES = Memo("sparse RTI pieces")
@@ -69,13 +72,15 @@ def _build(problem: MpcProblem) -> _Pieces:
     N, n, nu = problem.N, problem.n, problem.nu
     lin = stage_linearization(problem.model, problem.config.dt_s, problem.integral,
                               problem.design.C_int)
-    layout = ocp_qp_layout(N, n, nu, list(problem.tilt_indices))
+    layout = ocp_qp_layout(N, n, nu, list(problem.tilt_indices), problem.envelope is not None)
+    rate = (drive_rate_linearization(problem.model, n).map(N) if problem.envelope is not None
+            else None)
     # speed_abs stops on the absolute complementarity gap without computing residuals each
     # iteration: fast, and every answer is KKT-checked anyway. Where that check fails (a QP whose
     # soft tilt bound is violated from the first stage, e.g. a start beyond the bound), the QP is
     # solved again in HPIPM's balance mode, which checks its residuals.
     return _Pieces(linearize=_linearizer(lin, N), qp=_hpipm(layout, "speed_abs", 50),
-                   qp_careful=_hpipm(layout, "balance", 200), layout=layout)
+                   qp_careful=_hpipm(layout, "balance", 200), layout=layout, drive_rate=rate)
 
 
 class SparseRti:
@@ -84,16 +89,15 @@ class SparseRti:
     converges = False  # one solve is one SQP step: a cold start iterates it
 
     def __init__(self, problem: MpcProblem):
-        if problem.envelope is not None:
-            raise ValueError("mpc.backend: rti_sparse does not take a motor's voltage limit yet "
-                             "(use rti or ipopt with model.drive)")
-        pieces = _PIECES.get(("rti_sparse",) + problem.structure + (problem.tilt_indices,),
+        pieces = _PIECES.get(("rti_sparse",) + problem.structure
+                             + (problem.tilt_indices, problem.envelope is not None),
                              lambda: _build(problem), anchors=(problem.model.f_smooth_p,))
         self._problem = problem
         self._layout = pieces.layout
         self._linearize = BufferedCall(pieces.linearize)
         self._qp = BufferedCall(pieces.qp)
         self._qp_careful = BufferedCall(pieces.qp_careful)
+        self._drive_rate = pieces.drive_rate
         layout, design = pieces.layout, problem.design
         self._q_diag = problem.q_diag
         self._h = np.zeros(layout.h_sparsity.nnz())
@@ -147,6 +151,8 @@ class SparseRti:
                 uba[L.tilt_rows[:, j, 0]] = tilt_lim - psi
                 lba[L.tilt_rows[:, j, 1]] = -tilt_lim - psi
                 uba[L.tilt_rows[:, j, 1]] = np.inf
+            if pb.envelope is not None:
+                self._voltage_rows(a, lba, uba, X, U)
             Hm, Am = L.csc(h, L.h_sparsity), L.csc(a, L.a_sparsity)
             for qp in (self._qp, self._qp_careful):
                 w, _, lam_a, lam_x = (r.copy() for r in qp(h, g, a, lba, uba, lbx, ubx))
@@ -161,3 +167,16 @@ class SparseRti:
             if not np.all(np.isfinite(X)):
                 return SolveResult(False, "non-finite prediction", 0)
         return SolveResult(True, "ok", cfg.sqp_iterations, Plan(X, U))
+
+    def _voltage_rows(self, a, lba, uba, X, U):
+        """Fill the motor's voltage rows: s ⊙ D_k δx_k + δu_k within ±b − (ū_k + s ⊙ ω(x̄_k))."""
+        pb, L = self._problem, self._layout
+        N, n, nu = pb.N, pb.n, pb.nu
+        env = pb.envelope
+        omega, D = self._drive_rate(X[:, :N], pb.model.p)
+        omega = np.array(omega).reshape(nu, N)
+        D = np.array(D).reshape(nu, N, n)  # mapped: the stages' (nu × n) blocks side by side
+        a[L.a_env] = env.speed_gain[None, :, None] * D.transpose(1, 0, 2)
+        level = (U + env.speed_gain[:, None] * omega).T  # (N, nu)
+        lba[L.env_rows] = -env.bound_Nm[None, :] - level
+        uba[L.env_rows] = env.bound_Nm[None, :] - level

@@ -1,0 +1,48 @@
+"""Calling Functions through NumPy buffers gives the ordinary call's numbers; the memoized trim
+is the model's own and cannot be changed by a caller."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from workbench.models import planar_model
+from workbench.numerics.buffers import call_dense
+from workbench.numerics.trims import static_trim
+
+
+def test_a_buffered_call_equals_the_ordinary_call_bit_for_bit():
+    x = ca.MX.sym("x", 3, 2)
+    y = ca.MX.sym("y", 2)
+    f = ca.Function("f", [x, y], [ca.sin(x) @ y, ca.repmat(ca.vec(x), 1, 4), ca.sum1(y)])
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(3, 2)), rng.normal(size=2)
+    got = call_dense(f, [a, b])
+    want = [np.array(v) for v in f(a, b)]
+    assert [g.shape for g in got] == [(3, 1), (6, 4), (1, 1)]
+    for g, w in zip(got, want):
+        assert np.array_equal(g, w)
+    # A C-ordered or transposed view in: the same numbers (the layout is CasADi's, not NumPy's).
+    assert np.array_equal(call_dense(f, [np.ascontiguousarray(a.T).T, b])[0], want[0])
+    with pytest.raises(ValueError, match="input 'i1' has 3 numbers"):
+        call_dense(f, [a, np.zeros(3)])
+
+
+def test_a_sparse_output_falls_back_to_the_ordinary_call():
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.diag(x)])  # structurally sparse 2×2
+    assert not f.sparsity_out(0).is_dense()
+    np.testing.assert_array_equal(call_dense(f, [[1.0, 2.0]])[0], [[1.0, 0.0], [0.0, 2.0]])
+
+
+def test_the_static_trim_is_memoized_per_model_and_read_only():
+    model = planar_model().with_values(slope=0.05)
+    first, again = static_trim(model), static_trim(model)
+    assert first is again
+    fresh = model.trim()
+    np.testing.assert_array_equal(first.x, fresh.x)
+    np.testing.assert_array_equal(first.u, fresh.u)
+    with pytest.raises(ValueError, match="read-only"):
+        first.x[0] = 1.0
+    # Another model object (other parameters) gets its own trim.
+    other = model.with_values(slope=0.0)
+    assert static_trim(other).x[1] != pytest.approx(first.x[1])
