@@ -56,7 +56,7 @@ class NoiseResponse:
     sample_hz : float
         Rate of the measured loop [Hz].
     torque_rms_Nm : float
-        RMS of the torque the noise causes [N m].
+        RMS of the torque the noise causes [N m] (3-D: of the wheel that sees most of it).
     """
 
     frequency_hz: np.ndarray
@@ -164,5 +164,5 @@ def simulated_noise_response(model: Model, design: StateFeedback,
         requirement_hz=req.noise_frequency_hz, required_attenuation=req.noise_attenuation,
         simulated_attenuation=_attenuation(measured), sampled_attenuation=_attenuation(sampled),
         continuous_attenuation=_attenuation(continuous), sample_hz=sample_hz,
-        torque_rms_Nm=float(np.std(run.u_cmd[:, 0])),
+        torque_rms_Nm=float(np.max(np.std(run.u_cmd, axis=0))),
     )

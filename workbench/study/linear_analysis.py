@@ -95,8 +95,6 @@ def noise_analysis(config: StudyConfig) -> dict:
         if not isinstance(controller, (LqrSpec, TunedLqrSpec)):
             continue
         try:
-            if model.name != "planar":
-                raise ValueError("measured on the planar model only")
             design = lqr_design(controller, model)
             response = simulated_noise_response(
                 model, design, requirements_for(controller), sample_hz=spec.sample_hz,
