@@ -14,7 +14,7 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop, disk, hardware, horizons, mpc, spatial, studies, sweep
+from bench import closed_loop, disk, embedded, hardware, horizons, mpc, spatial, studies, sweep
 
 
 def _machine() -> dict:
@@ -55,7 +55,8 @@ def _markdown(report: dict) -> str:
                          f"{row['repeats']} | {row['ratio_to_baseline']:.3f}{extra} |")
         extras = {k: v for k, v in bench.items()
                   if k not in ("benchmark", "baseline", "description", "results")}
-        lines += [""] + [f"- {k}: {v:.3g}" for k, v in extras.items()] + [""]
+        lines += [""] + [f"- {k}: {v:.3g}" if isinstance(v, (int, float)) else f"- {k}: {v}"
+                         for k, v in extras.items()] + [""]
     return "\n".join(lines)
 
 
@@ -63,7 +64,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--only", choices=["closed_loop", "mpc", "horizons", "spatial", "sweep",
-                                           "sweep_dask", "studies", "disk", "hardware"],
+                                           "sweep_dask", "studies", "disk", "hardware", "embedded"],
                         default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
@@ -75,7 +76,8 @@ def main(argv=None) -> int:
     suites = {"closed_loop": lambda: closed_loop.run(args.repeats), "mpc": mpc.run,
               "horizons": horizons.run,
               "spatial": spatial.run, "sweep": sweep.run, "sweep_dask": sweep.run_dask,
-              "studies": studies.run, "disk": disk.run, "hardware": hardware.run}
+              "studies": studies.run, "disk": disk.run, "hardware": hardware.run,
+              "embedded": embedded.run}
     for name, suite in suites.items():
         if args.only in (None, name):
             report["benchmarks"].append(suite())

@@ -1,7 +1,7 @@
 """The layer rule and the absence of import cycles, checked on the source (an AST walk).
 
 Layers, bottom to top (docs/architecture.md): params → models → numerics → sim → control →
-robust → study → report → cli. A module may import only from its own layer or below, and no
+robust → study → export → report → cli. A module may import only from its own layer or below, and no
 chain of imports between modules may come back to where it started. Every ``import`` counts,
 inside functions and ``TYPE_CHECKING`` blocks too: a deferred back-import is still a back-import.
 """
@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-LAYERS = ("params", "models", "numerics", "sim", "control", "robust", "study", "report", "cli")
+LAYERS = ("params", "models", "numerics", "sim", "control", "robust", "study", "export",
+          "report", "cli")
 ROOT = Path(__file__).resolve().parents[1] / "workbench"
 
 

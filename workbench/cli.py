@@ -174,6 +174,58 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from workbench.export.library import BuildError
+    from workbench.export.sil import export_controller
+
+    config = _load(args.study)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} is a file, not a folder")
+    try:
+        library = export_controller(config, args.controller, out,
+                                    precision="float32" if args.float32 else "double",
+                                    build=not args.no_build)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    except BuildError as err:
+        print(f"workbench: the sources are in {out}, but the build failed: {err}", file=sys.stderr)
+        return 1
+    built = "" if args.no_build else ", built libcontroller.so and libcontroller.a"
+    print(f"{config.name}/{args.controller}: C controller ({library.precision}; {library.nx} "
+          f"states, {library.nr} references, {library.nu} torques, every "
+          f"{library.dt_s:g} s) -> {out}{built}")
+    return 0
+
+
+def _cmd_sil(args: argparse.Namespace) -> int:
+    from workbench.export.library import BuildError
+    from workbench.export.sil import software_in_the_loop
+
+    config = _load(args.study)
+    try:
+        report = software_in_the_loop(config, args.controller, Path(args.export))
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    except BuildError as err:
+        print(f"workbench: could not build the library: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(report.as_dict(), indent=2))
+        return 0
+    print(f"{config.name}/{args.controller} ({report.precision}): max_torque_difference_Nm = "
+          f"{report.max_torque_difference_Nm:.3g}, step_time_median_us = "
+          f"{report.step_time_median_us:.3g}, step_time_max_us = {report.step_time_max_us:.3g}, "
+          f"fallback_steps = {report.fallback_steps}")
+    for run in report.runs:
+        print(f"  {run.scenario}: torque difference {run.max_torque_difference_Nm:.3g} N·m over "
+              f"{run.steps} steps ({run.saturated_steps} saturated); max pitch "
+              f"{run.python.max_pitch_deg:.6g}° (Python) / {run.library.max_pitch_deg:.6g}° "
+              f"(library), settling {run.python.settling_time_s:.6g} s / "
+              f"{run.library.settling_time_s:.6g} s, fell {run.python.fell} / {run.library.fell}")
+    return 0
+
+
 def _cmd_schema(args: argparse.Namespace) -> int:
     from workbench.study.schema import StudyConfig
 
@@ -370,6 +422,21 @@ def _parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--fresh", action="store_true", help="discard earlier results")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
     reproduce.set_defaults(handler=_cmd_reproduce)
+    export = commands.add_parser("export", help="write a study controller as a standalone C "
+                                 "library (LQR laws) and build it")
+    export.add_argument("study", help="study YAML file")
+    export.add_argument("--controller", required=True, help="controller name in the study")
+    export.add_argument("--out", required=True, metavar="DIR", help="folder for the C sources")
+    export.add_argument("--float32", action="store_true", help="single precision (float)")
+    export.add_argument("--no-build", action="store_true", help="write the sources only")
+    export.set_defaults(handler=_cmd_export)
+    sil = commands.add_parser("sil", help="software in the loop: the study's scenarios with the "
+                              "Python controller and with its exported library")
+    sil.add_argument("study", help="study YAML file")
+    sil.add_argument("--controller", required=True, help="controller name in the study")
+    sil.add_argument("--export", required=True, metavar="DIR", help="a `workbench export` folder")
+    sil.add_argument("--json", action="store_true", help="print one JSON object")
+    sil.set_defaults(handler=_cmd_sil)
     validate = commands.add_parser("validate", help="check a study file")
     validate.add_argument("study")
     validate.set_defaults(handler=_cmd_validate)

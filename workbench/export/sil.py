@@ -1,0 +1,188 @@
+"""Software in the loop: a study's scenarios with the Python controller and with its exported C
+library, at the study's nominal point.
+
+Both runs go through the same (Python) closed loop — plant, drive, delays and sensing of the
+study — so the only difference is the controller: the workbench's :class:`LqrController` or the
+built library called through ``ctypes``. In double precision the torques agree to rounding
+(≈ 1e-13 N·m); in ``float32`` the report shows the deviation and what it does to the metrics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.control.feedback import LqrController
+from workbench.export.library import LibraryController, build_library, write_library
+from workbench.export.lqr_c import CLibrary, lqr_c_library
+from workbench.models.base import Model
+from workbench.sim.closed_loop import simulate
+from workbench.sim.metrics import Metrics, metrics
+from workbench.study.build import build_model, design_controller, sim_options
+from workbench.study.results import config_hash
+from workbench.study.schema import StudyConfig
+
+__all__ = ["export_controller", "software_in_the_loop", "SilReport", "SilRun", "EXPORT_RECORD"]
+
+EXPORT_RECORD = "export.json"
+
+
+def _nominal_lqr(config: StudyConfig, controller_name: str) -> tuple[Model, LqrController]:
+    if controller_name not in config.controllers:
+        raise ValueError(f"--controller: {controller_name!r} is not one of the study's "
+                         f"controllers ({', '.join(config.controllers)})")
+    model = build_model(config.model)
+    built = design_controller(config.controllers[controller_name], model)
+    if not isinstance(built.controller, LqrController):
+        raise ValueError(f"--controller: {controller_name!r} is a "
+                         f"{config.controllers[controller_name].kind} controller; only LQR "
+                         "laws (lqr, tuned_lqr, per_plane_lqr) are exported so far")
+    return model, built.controller
+
+
+def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, *,
+                      precision: str = "double", build: bool = True) -> CLibrary:
+    """Write (and, with ``build``, make) the C library of a study's controller at its nominal
+    point, with an ``export.json`` record of what it is.
+
+    Raises
+    ------
+    ValueError
+        For an unknown controller or one that is not an LQR law.
+    workbench.export.library.BuildError
+        When ``build`` and the compiler fails.
+    """
+    model, controller = _nominal_lqr(config, controller_name)
+    source = (f"Study `{config.name}` (config {config_hash(config.model_dump(mode='json'))}), "
+              f"controller `{controller_name}`, at the study's nominal point.")
+    library = lqr_c_library(model, controller, precision=precision, name=controller_name,
+                            source=source)
+    folder = write_library(library.files, Path(out_dir))
+    record = {"study": config.name, "controller": controller_name, "precision": precision,
+              "config_hash": config_hash(config.model_dump(mode="json")),
+              "dt_s": library.dt_s, "nx": library.nx, "nu": library.nu, "nr": library.nr}
+    (folder / EXPORT_RECORD).write_text(json.dumps(record, indent=2) + "\n")
+    if build:
+        build_library(folder)
+    return library
+
+
+@dataclass(frozen=True)
+class SilRun:
+    """One scenario, both ways.
+
+    Attributes
+    ----------
+    scenario : str
+    max_torque_difference_Nm : float
+        max over the run of |torque of the library − torque of the Python law|, both after the
+        drive's flat limit (the commands the plant receives) [N m].
+    python, library : Metrics
+        Closed-loop metrics of the two runs.
+    steps : int
+    saturated_steps : int
+        Library steps that clipped a torque.
+    """
+
+    scenario: str
+    max_torque_difference_Nm: float
+    python: Metrics
+    library: Metrics
+    steps: int
+    saturated_steps: int
+
+
+@dataclass(frozen=True)
+class SilReport:
+    """Software-in-the-loop result of one exported controller.
+
+    Attributes
+    ----------
+    controller, precision : str
+    max_torque_difference_Nm : float
+        Over every scenario [N m].
+    step_time_median_us, step_time_max_us : float
+        The library's own step time, measured inside it with the monotonic clock [µs].
+    fallback_steps : int
+        Steps that fell back to another law (0 for an LQR law: it has none).
+    runs : tuple of SilRun
+    """
+
+    controller: str
+    precision: str
+    max_torque_difference_Nm: float
+    step_time_median_us: float
+    step_time_max_us: float
+    fallback_steps: int
+    runs: tuple[SilRun, ...]
+
+    def as_dict(self) -> dict:
+        """JSON-ready (metrics as dicts; non-finite numbers as strings)."""
+        def clean(value):
+            if isinstance(value, float) and not math.isfinite(value):
+                return str(value)
+            if isinstance(value, dict):
+                return {k: clean(v) for k, v in value.items()}
+            if isinstance(value, (list, tuple)):
+                return [clean(v) for v in value]
+            return value
+        return clean(dataclasses.asdict(self))
+
+
+class _PythonLoop(LqrController):
+    """The workbench's law, called from the Python loop like the library."""
+
+    def compiled_law(self):
+        return None
+
+
+def software_in_the_loop(config: StudyConfig, controller_name: str, folder: Path) -> SilReport:
+    """Run the study's scenarios at its nominal point with the Python law and with the library
+    exported in ``folder`` (see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        If ``folder`` holds no export of this study's controller (or of another configuration).
+    """
+    folder = Path(folder)
+    record_path = folder / EXPORT_RECORD
+    if not record_path.exists():
+        raise ValueError(f"--export: {folder} holds no exported controller (no {EXPORT_RECORD}); "
+                         "make one with `workbench export`")
+    record = json.loads(record_path.read_text())
+    expected = config_hash(config.model_dump(mode="json"))
+    if record.get("controller") != controller_name or record.get("config_hash") != expected:
+        raise ValueError(f"--export: {folder} holds controller {record.get('controller')!r} of "
+                         f"study {record.get('study')!r} (config {str(record.get('config_hash'))[:12]}), "
+                         f"not {controller_name!r} of this study (config {expected[:12]}); export it "
+                         "again")
+    model, controller = _nominal_lqr(config, controller_name)
+    if not (folder / "libcontroller.so").exists():
+        build_library(folder)
+    python = _PythonLoop(model, controller.design, 1.0 / controller.dt_s)
+    library = LibraryController(folder, controller.dt_s, controller.trim)
+    options = sim_options(config.execution.sim)
+    timing, sensing = config.loop_timing(), config.sensing()
+    limit = model.drive.torque_limit_Nm
+    runs, times = [], []
+    for spec in config.scenarios:
+        scenario = spec.build()
+        ours = simulate(model, python, scenario, options, timing, sensing)
+        theirs = simulate(model, library, scenario, options, timing, sensing)
+        n = min(len(ours.u_cmd), len(theirs.u_cmd))
+        difference = np.abs(np.clip(ours.u_cmd[:n], -limit, limit) - theirs.u_cmd[:n])
+        runs.append(SilRun(theirs.scenario, float(np.max(difference)) if n else 0.0,
+                           metrics(ours), metrics(theirs), len(library.statuses),
+                           sum(1 for s in library.statuses if s & 1)))
+        times += library.step_times_s
+    micro = np.array(times) * 1e6
+    return SilReport(controller_name, record["precision"],
+                     max((r.max_torque_difference_Nm for r in runs), default=0.0),
+                     float(np.median(micro)) if micro.size else math.nan,
+                     float(np.max(micro)) if micro.size else math.nan, 0, tuple(runs))
