@@ -162,14 +162,14 @@ def _load(path: str):
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from workbench.study.cases import expand
+    from workbench.study.cases import iter_cases
 
     config = _load(args.study)
     try:
-        cases = expand(config)
+        n_cases = sum(1 for _ in iter_cases(config))  # every case made once, none kept
     except ValueError as err:
         raise UsageError(f"{args.study}: {str(err).splitlines()[0]}") from None
-    print(f"{args.study}: valid study {config.name!r} with {len(cases)} cases, "
+    print(f"{args.study}: valid study {config.name!r} with {n_cases} cases, "
           f"{len(config.limits)} limits")
     return 0
 
@@ -234,7 +234,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
-    from workbench.study.cases import expand
+    from workbench.study.cases import count_cases, iter_cases
     from workbench.study.retention import estimate_disk
     from workbench.study.runner import estimate_seconds, run_study
 
@@ -244,12 +244,13 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     workers = args.workers if args.workers is not None else config.execution.workers
     if args.dry_run:
-        cases = expand(config) if run_cases else []
-        print(f"{config.name}: {len(cases)} cases, {len(config.limits)} limits; "
-              f"estimated {estimate_seconds(cases, workers):.0f} s for the cases on {workers} worker(s) "
+        n_cases = count_cases(config) if run_cases else 0
+        seconds = estimate_seconds(iter_cases(config), workers) if n_cases else 0.0
+        print(f"{config.name}: {n_cases} cases, {len(config.limits)} limits; "
+              f"estimated {seconds:.0f} s for the cases on {workers} worker(s) "
               "(limits not included)")
-        if cases:
-            disk = estimate_disk(config, cases)
+        if n_cases:
+            disk = estimate_disk(config, iter_cases(config))
             print(f"disk: at most {disk.total_MB:.3g} MB ({disk.tables_bytes / 1e6:.3g} MB tables, "
                   f"{disk.kept_trajectories} trajectories, {disk.trajectories_bytes / 1e6:.3g} MB; "
                   f"execution.trajectories: {config.execution.trajectories}); budget "

@@ -17,9 +17,9 @@ from workbench.study.loader import apply_overrides
 from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, ModelSpec,
                                     ScenarioSpec, SensorsSpec, SimSpec, Strict, StudyConfig,
                                     TimingSpec, build_sensing)
-from workbench.study.sweep import sweep_points
+from workbench.study.sweep import count_sweep_points, iter_sweep_points
 
-__all__ = ["Case", "expand", "case_id", "group_key"]
+__all__ = ["Case", "expand", "iter_cases", "count_cases", "case_id", "group_key"]
 
 
 def case_id(payload: dict) -> str:
@@ -139,9 +139,21 @@ def _noise_seed(sensors, point: dict, scenario_index: int | None) -> int:
 
 def expand(config: StudyConfig) -> list[Case]:
     """All cases of a study, in a deterministic order (points, then controllers, then scenarios)."""
-    cases: list[Case] = []
+    return list(iter_cases(config))
+
+
+def count_cases(config: StudyConfig) -> int:
+    """How many cases :func:`iter_cases` yields, without making them."""
+    per_point = len(config.controllers) * max(len(config.scenarios), 1)
+    return count_sweep_points(config.sweep) * per_point
+
+
+def iter_cases(config: StudyConfig):
+    """The cases of :func:`expand` one at a time (a large sweep is never held in memory: each
+    point's study is built when the point is reached)."""
+    index = 0
     nominal_dump = config.model.model_dump(mode="json")
-    for point in sweep_points(config.sweep):
+    for point in iter_sweep_points(config.sweep):
         at_point = apply_overrides(config, point) if point else config
         scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
         # The hash payload of every case at this point, from one dump of each spec.
@@ -161,16 +173,16 @@ def expand(config: StudyConfig) -> list[Case]:
                                    None if s is None else scenario_dumps[s], sim_dump,
                                    nominal_dump if nominal else None, recovery, timing_dump,
                                    sensing_dump)
-                cases.append(Case(
-                    case_id=case_id(payload), index=len(cases), point=dict(point),
+                yield Case(
+                    case_id=case_id(payload), index=index, point=dict(point),
                     controller_name=name, scenario_index=s, model=at_point.model,
                     controller=spec, scenario=scenario, sim=at_point.execution.sim,
                     design_model=design_model, physical_recovery=recovery,
                     timing=at_point.timing, sensors=at_point.sensors,
                     estimator=at_point.estimator,
                     noise_seed=_noise_seed(at_point.sensors, point, s),
-                ))
-    return cases
+                )
+                index += 1
 
 
 # Fields of a controller spec that only change its weights: cases differing in these alone

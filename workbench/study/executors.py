@@ -12,7 +12,7 @@ import contextlib
 import multiprocessing
 import os
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
 
 from workbench.study.cases import Case
 from workbench.study.evaluate import KEEP_ALL, ChunkResult, TrajectoryKeep, run_chunk, run_wire_chunk
@@ -43,7 +43,7 @@ def _one_blas_thread_per_worker() -> Iterator[None]:
 
 
 def execute(
-    tasks: list[list[Case]],
+    tasks: Iterable[list[Case]],
     *,
     executor: str = "local",
     workers: int = 1,
@@ -53,6 +53,9 @@ def execute(
     on_result: Callable[[ChunkResult], None],
 ) -> None:
     """Run every task (a chunk of cases) and hand each result to ``on_result`` as it finishes.
+
+    ``tasks`` may be a generator: it is consumed as workers free up (at most two tasks per
+    worker in flight), so a large sweep is never expanded, serialized or queued whole.
 
     Parameters
     ----------
@@ -65,8 +68,6 @@ def execute(
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor: {executor!r} is not one of {', '.join(EXECUTORS)}")
-    if not tasks:
-        return
     # One process uses both cores through the batch's threads; several processes get one each.
     threads = 2 if executor == "local" and workers <= 1 else 1
     kwargs = {"trajectories": trajectories, "pad_to": pad_to, "threads": threads}
@@ -74,15 +75,28 @@ def execute(
         for task in tasks:
             on_result(run_chunk(task, **kwargs))
         return
-    wire = [[case.to_wire() for case in task] for task in tasks]
+    wire = ([case.to_wire() for case in task] for task in tasks)
     if executor == "local":
         context = multiprocessing.get_context("spawn")
         with _one_blas_thread_per_worker(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = [pool.submit(run_wire_chunk, task, **kwargs) for task in wire]
-            for future in as_completed(futures):
-                on_result(future.result())
+            _bounded(lambda task: pool.submit(run_wire_chunk, task, **kwargs), wire, 2 * workers,
+                     on_result)
         return
     _execute_dask(wire, workers, scheduler, kwargs, on_result)
+
+
+def _bounded(submit: Callable, tasks: Iterable, window: int,
+             on_result: Callable[[ChunkResult], None]) -> None:
+    """Submit tasks keeping at most ``window`` unfinished; hand results on as they finish."""
+    pending: set = set()
+    for task in tasks:
+        pending.add(submit(task))
+        if len(pending) >= window:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                on_result(future.result())
+    for future in as_completed(pending):
+        on_result(future.result())
 
 
 def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | None, kwargs: dict,
@@ -98,8 +112,16 @@ def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | Non
     else:
         client = Client(scheduler)
     try:
-        futures = [client.submit(run_wire_chunk, task, pure=False, **kwargs) for task in tasks]
-        for future in dask_completed(futures):
+        window = 2 * max(workers, len(client.nthreads()) if scheduler is not None else workers)
+        pending = dask_completed()
+        in_flight = 0
+        for task in tasks:
+            pending.add(client.submit(run_wire_chunk, task, pure=False, **kwargs))
+            in_flight += 1
+            if in_flight >= window:
+                on_result(next(pending).result())
+                in_flight -= 1
+        for future in pending:
             on_result(future.result())
     finally:
         client.close()

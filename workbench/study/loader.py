@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from pydantic import ValidationError
 
 from workbench.study.paths import PathError, set_path
 from workbench.study.schema import StudyConfig
-from workbench.study.sweep import sweep_points
+from workbench.study.sweep import iter_sweep_points
 
 __all__ = ["StudyError", "load_study", "validate_study_dict", "apply_overrides",
            "MAX_SWEEP_POINTS", "MAX_ALIAS_EXPANSION"]
@@ -241,7 +242,7 @@ def _swept_paths(sweep) -> list[str]:
     return paths
 
 
-def _check_points(config: StudyConfig, points: list[dict], source: str, root) -> None:
+def _check_points(config: StudyConfig, points: Iterable[dict], source: str, root) -> None:
     """Every point of a sweep whose values combine (two or more paths, or sampled values)."""
     sweep = config.sweep
     if sweep is None or (len(_swept_paths(sweep)) < 2 and sweep.random is None and sweep.lhs is None):
@@ -270,7 +271,7 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
         raise StudyError([f"{source}:{_node_line(root, ['sweep']) or 1} sweep: {size} points is more "
                           f"than the {MAX_SWEEP_POINTS} allowed"])
     try:
-        points = sweep_points(config.sweep)
+        next(iter_sweep_points(config.sweep))  # a path in two components fails at once
     except ValueError as err:
         raise StudyError([f"{source}:{_node_line(root, ['sweep']) or 1} sweep: {err}"]) from None
     if config.sweep is not None:
@@ -296,7 +297,7 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
                 break
     if lines:
         raise StudyError(lines)
-    _check_points(config, points, source, root)
+    _check_points(config, iter_sweep_points(config.sweep), source, root)
 
 
 SWEEPABLE_SECTIONS = ("model", "controllers", "scenarios", "timing", "sensors", "estimator")

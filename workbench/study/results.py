@@ -20,10 +20,11 @@ Layout of ``results/<study>/``::
 from __future__ import annotations
 
 import contextlib
+import csv as _csv
 import functools
 import hashlib
-import io
 import json
+import math
 import os
 import platform
 import subprocess
@@ -79,6 +80,81 @@ def _replacing(path: Path, prefix: str | None = None, suffix: str = ".tmp"):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+class _DropTable(Exception):
+    """Raised inside :func:`_replacing` to discard the temporary CSV (``tables`` without CSV)."""
+
+
+def _column_kind(values) -> str:
+    """pandas' reading of a CSV column: bool, int, float or str (empty cells are missing)."""
+    present = [v for v in values if v != ""]
+    if not present:
+        return "float"
+    if all(v in ("True", "False") for v in present):
+        return "bool"
+    try:
+        numbers = [float(v) for v in present]
+    except ValueError:
+        return "str"
+    integral = len(present) == len(values) and all(
+        v.lstrip("-").isdigit() for v in present) and all(math.isfinite(x) for x in numbers)
+    return "int" if integral else "float"
+
+
+def _csv_to_parquet(source: Path, target: Path, rows_per_group: int = 20_000) -> None:
+    """``cases.csv`` as Parquet, streaming: column types from one pass over the text (as pandas
+    would read the whole file), then row groups of ``rows_per_group`` rows."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    with open(source, newline="", encoding="utf-8") as handle:
+        reader = _csv.reader(handle)
+        header = next(reader)
+        kinds = ["?"] * len(header)
+        samples: list[list[str]] = [[] for _ in header]
+        for row in reader:
+            for j, value in enumerate(row):
+                samples[j].append(value)
+            if len(samples[0]) >= rows_per_group:
+                kinds = [_merge_kind(k, _column_kind(v)) for k, v in zip(kinds, samples)]
+                samples = [[] for _ in header]
+        if samples[0] or all(k == "?" for k in kinds):
+            kinds = [_merge_kind(k, _column_kind(v)) for k, v in zip(kinds, samples)]
+    arrow = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}
+    schema = pa.schema([(name, arrow[kind]) for name, kind in zip(header, kinds)])
+    with _replacing(target, suffix=".parquet") as tmp:
+        with pq.ParquetWriter(tmp, schema) as writer:
+            for frame in pd.read_csv(source, dtype=str, keep_default_na=False,
+                                     chunksize=rows_per_group):
+                arrays = [_arrow_column(frame[name], kind, arrow[kind])
+                          for name, kind in zip(header, kinds)]
+                writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+
+
+def _merge_kind(a: str, b: str) -> str:
+    if a == "?":
+        return b
+    if a == b:
+        return a
+    if {a, b} <= {"int", "float"}:
+        return "float"
+    return "str"
+
+
+def _arrow_column(values: pd.Series, kind: str, arrow_type):
+    import pyarrow as pa
+
+    missing = values == ""
+    if kind == "bool":
+        data = [None if m else v == "True" for v, m in zip(values, missing)]
+    elif kind == "int":
+        data = values.astype("int64")
+    elif kind == "float":
+        data = np.array([math.nan if m else float(v) for v, m in zip(values, missing)], float)
+    else:
+        data = [None if m else v for v, m in zip(values, missing)]
+    return pa.array(data, type=arrow_type)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -328,33 +404,81 @@ class ResultStore:
                 ids.update(n.split("/", 1)[0] for n in archive.namelist() if n.endswith("/x.npy"))
         return ids
 
-    def assemble_cases(self, order: list[str], *, csv: bool = True,
-                       parquet: bool = False) -> pd.DataFrame:
-        """Gather chunk rows into ``cases.csv`` (and/or ``cases.parquet``) in expansion order
-        (one row per case id); :meth:`gather_trajectories` does the trajectories."""
-        frames = [pd.read_csv(f, dtype={"case_id": str}) for f in sorted(self.chunks.glob("chunk-*.csv"))]
-        table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["case_id"])
-        table = table.drop_duplicates("case_id", keep="last").set_index("case_id")
-        missing = [cid for cid in order if cid not in table.index]
-        if missing:
-            raise RuntimeError(f"{len(missing)} cases have no result (first: {missing[0]})")
-        table = table.loc[order].reset_index()
-        table = table.drop(columns=["index"], errors="ignore")
-        if csv:
-            atomic_write_text(self.dir / "cases.csv", table.to_csv(index=False))
-        else:
-            (self.dir / "cases.csv").unlink(missing_ok=True)
-        if parquet:
-            buffer = io.BytesIO()
-            # Columns of only missing values (a metric no case has) have no type of their own.
-            table.to_parquet(buffer, index=False)
-            atomic_write_bytes(self.dir / "cases.parquet", buffer.getvalue())
-        else:
-            (self.dir / "cases.parquet").unlink(missing_ok=True)
-        return table
+    def assemble_cases(self, n_cases: int, *, csv: bool = True, parquet: bool = False) -> None:
+        """Gather the chunk rows into ``cases.csv`` (and/or ``cases.parquet``) in expansion order,
+        one row per case, streaming: memory does not grow with the number of cases.
 
-    def gather_trajectories(self, order: list[str]) -> None:
-        """Stream the kept trajectories of the cases in ``order`` into ``trajectories.npz``
+        The chunk files are read twice: once for their headers and row indices (which file
+        holds each case's row — the last one in file order, should a case appear twice), then
+        merged in index order with only the files whose rows are being written open (about one
+        per group of cases that shared a loop). Values are copied as the chunks wrote them.
+        :meth:`gather_trajectories` does the trajectories.
+
+        Raises
+        ------
+        RuntimeError
+            When a case has no row.
+        """
+        files = sorted(self.chunks.glob("chunk-*.csv"))
+        columns: list[str] = []
+        holder = np.full(n_cases, -1, dtype=np.int32)
+        for k, path in enumerate(files):
+            with open(path, newline="") as handle:
+                reader = _csv.reader(handle)
+                header = next(reader)
+                columns += [c for c in header if c not in columns]
+                at = header.index("index")
+                for row in reader:
+                    index = int(row[at])
+                    if 0 <= index < n_cases:
+                        holder[index] = k
+        missing = np.flatnonzero(holder < 0)
+        if missing.size:
+            raise RuntimeError(f"{missing.size} cases have no result (first: case {missing[0]})")
+        columns = [c for c in columns if c != "index"]
+        last = np.full(len(files), -1, dtype=np.int64)
+        np.maximum.at(last, holder, np.arange(n_cases))  # each file's last wanted row
+        target = self.dir / "cases.csv"
+        try:
+            with _replacing(target) as tmp:
+                self._merge_rows(files, holder, last, columns, Path(tmp))
+                if parquet:
+                    _csv_to_parquet(Path(tmp), self.dir / "cases.parquet")
+                if not csv:
+                    raise _DropTable  # the Parquet table only: the CSV was its source
+        except _DropTable:
+            target.unlink(missing_ok=True)
+        if not parquet:
+            (self.dir / "cases.parquet").unlink(missing_ok=True)
+
+    @staticmethod
+    def _merge_rows(files: list[Path], holder: np.ndarray, last: np.ndarray, columns: list[str],
+                    target: Path) -> None:
+        """Write the rows of ``files`` in index order (see :meth:`assemble_cases`)."""
+        with open(target, "w", newline="", encoding="utf-8") as out:
+            writer = _csv.writer(out, lineterminator="\n")
+            writer.writerow(columns)
+            open_files: dict[int, tuple] = {}
+            for i in range(holder.size):
+                k = int(holder[i])
+                if k not in open_files:
+                    handle = open(files[k], newline="")
+                    reader = _csv.reader(handle)
+                    header = next(reader)
+                    picks = [header.index(c) if c in header else -1 for c in columns]
+                    open_files[k] = (handle, reader, header.index("index"), picks)
+                handle, reader, at, picks = open_files[k]
+                for row in reader:  # rows another file supersedes are skipped
+                    if int(row[at]) == i:
+                        break
+                writer.writerow([row[p] if p >= 0 else "" for p in picks])
+                if last[k] == i:
+                    handle.close()
+                    del open_files[k]
+
+    def gather_trajectories(self, order: list[str] | None = None) -> None:
+        """Stream the kept trajectories of the cases in ``order`` (None: every case of the
+        folder, which holds only this configuration's) into ``trajectories.npz``
         (one array at a time: memory does not grow with the study) and index them in
         ``trajectories.csv``; the chunk files' copies are then removed.
 
@@ -364,7 +488,7 @@ class ResultStore:
         for orphan in self.chunks.glob("chunk-*.npz"):
             if not orphan.with_suffix(".csv").exists():
                 orphan.unlink()  # trajectories of a chunk killed before its rows were written
-        wanted = set(order)
+        wanted = None if order is None else set(order)
         best: dict[str, tuple[Path, bool]] = {}  # case -> (source, whole trajectory)
         sources = self._trajectory_sources()
         for source in sources:
@@ -372,17 +496,20 @@ class ResultStore:
                 names = archive.namelist()
             whole = {n.split("/", 1)[0] for n in names if n.endswith("/x.npy")}
             for cid in {n.split("/", 1)[0] for n in names}:
-                if cid in wanted and (cid not in best or (cid in whole and not best[cid][1])):
+                if (wanted is None or cid in wanted) and (cid not in best
+                                                          or (cid in whole and not best[cid][1])):
                     best[cid] = (source, cid in whole)
         target = self.dir / "trajectories.npz"
-        with _replacing(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+        # LZMA: a sixth smaller than deflate on these float arrays, and still an ordinary .npz
+        # (numpy.load reads any zip method the standard library does).
+        with _replacing(target) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_LZMA) as out:
             for source in sources:
                 with zipfile.ZipFile(source) as archive:
                     for name in archive.namelist():
                         if best.get(name.split("/", 1)[0], (None,))[0] == source:
                             # A fixed date: the same trajectories give the same bytes.
                             entry = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-                            entry.compress_type = zipfile.ZIP_DEFLATED
+                            entry.compress_type = zipfile.ZIP_LZMA
                             out.writestr(entry, archive.read(name))
         if not best:
             target.unlink()

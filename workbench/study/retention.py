@@ -32,7 +32,7 @@ from workbench.study.cases import Case
 from workbench.study.evaluate import KEEP_ALL, KEEP_NONE, TrajectoryKeep
 from workbench.study.schema import ExecutionSpec, NmpcSpec, StudyConfig
 
-__all__ = ["DiskBudgetExceeded", "DiskEstimate", "drawn_case_ids", "trajectory_keep",
+__all__ = ["DiskBudgetExceeded", "DiskEstimate", "CaseSurvey", "drawn_case_ids", "trajectory_keep",
            "misses_requirements", "failure_case_ids", "estimate_disk", "check_disk_budget",
            "writes_parquet", "writes_csv"]
 
@@ -93,36 +93,130 @@ def _key(case: Case) -> tuple[str, int | None]:
     return case.controller_name, case.scenario_index
 
 
-def drawn_case_ids(cases: list[Case]) -> frozenset[str]:
-    """Ids of the cases whose trajectories the report draws (see the module docstring)."""
-    runs = [c for c in cases if c.scenario is not None]
-    if not runs:
-        return frozenset()
-    first = runs[0].point
-    keep = {c.case_id for c in runs if c.point == first}
-    axes = list(first)
-    best: dict[tuple, tuple[float, int, str]] = {}
-    for case in runs:
-        for axis in axes:
+class CaseSurvey:
+    """One pass over a study's cases (in expansion order) that remembers only what the runner
+    needs before and after running them — never the cases themselves: which trajectories the
+    report draws, the disk estimate, each case's torque limit (for the requirement check of the
+    failure pass) and how many cases earlier runs finished.
+
+    Parameters
+    ----------
+    execution : ExecutionSpec or None
+        The study's ``execution`` (None: only the drawn ids are wanted, no sizes).
+    done : set of str, optional
+        Ids of cases finished by an earlier run of this configuration.
+    """
+
+    def __init__(self, execution: ExecutionSpec | None, done: set[str] | None = None):
+        self._execution = execution
+        self._done = done or set()
+        self.cases = 0
+        self.finished = 0
+        self.runs = 0
+        self._limits: list[float] = []
+        self._runs: list[bool] = []
+        self._first: dict | None = None
+        self._first_point: dict[str, float] = {}  # id -> trajectory bytes at the first point
+        self._axes: list[str] = []
+        self._best: dict[tuple, tuple[float, int, str, float, float]] = {}
+        self._longest = (-1.0, 0.0)  # (duration, bytes) of the longest run
+        self._bytes: dict[tuple, float] = {}
+        self._nmpc_steps = 0.0
+        self._all_runs_bytes = 0.0
+        self._candidate_steps: dict[str, float] = {}
+
+    def add(self, case: Case) -> None:
+        """Take one case (in expansion order)."""
+        self.cases += 1
+        self.finished += case.case_id in self._done
+        self._limits.append(case.model.torque_limit_Nm)
+        self._runs.append(case.scenario is not None)
+        if case.scenario is None:
+            return
+        self.runs += 1
+        key = (case.scenario_index, case.controller_name, case.model.kind)
+        if key not in self._bytes:
+            self._bytes[key] = (0.0 if self._execution is None else
+                                _trajectory_bytes(case, self._execution.trajectory_rate_Hz))
+        size = self._bytes[key]
+        self._all_runs_bytes += size
+        duration = float(case.scenario.build().duration_s)
+        if duration > self._longest[0]:
+            self._longest = (duration, size)
+        steps = (duration / _control_period_s(case)) if isinstance(case.controller, NmpcSpec) else 0.0
+        self._nmpc_steps += steps
+        if self._first is None:
+            self._first = dict(case.point)
+            self._axes = list(self._first)
+        if case.point == self._first:
+            self._first_point[case.case_id] = size
+            self._candidate_steps[case.case_id] = steps
+        for axis in self._axes:
             value = float(case.point[axis])
             for sign in (1.0, -1.0):  # smallest, then largest value of the axis
                 slot = (axis, sign, *_key(case))
-                candidate = (sign * value, case.index, case.case_id)
-                if slot not in best or candidate < best[slot]:
-                    best[slot] = candidate
-    keep.update(case_id for _, _, case_id in best.values())
-    return frozenset(keep)
+                candidate = (sign * value, case.index, case.case_id, size, steps)
+                if slot not in self._best or candidate[:2] < self._best[slot][:2]:
+                    self._best[slot] = candidate
+
+    def add_all(self, cases: Iterable[Case]) -> "CaseSurvey":
+        """Take every case; returns the survey."""
+        for case in cases:
+            self.add(case)
+        return self
+
+    @property
+    def drawn(self) -> frozenset[str]:
+        """Ids of the cases whose trajectories the report draws (module docstring)."""
+        return frozenset(self._first_point) | frozenset(b[2] for b in self._best.values())
+
+    @property
+    def has_run(self) -> np.ndarray:
+        """Whether each case (expansion order) is a closed-loop run (has a scenario)."""
+        return np.asarray(self._runs, bool)
+
+    @property
+    def torque_limits_Nm(self) -> np.ndarray:
+        """Each case's flat torque limit, in expansion order [N m]."""
+        return np.asarray(self._limits, float)
+
+    def disk_estimate(self) -> DiskEstimate:
+        """Upper bound of the run's output on disk (see :class:`DiskEstimate`)."""
+        execution = self._execution
+        n = self.cases
+        tables = n * (ROW_BYTES + (PARQUET_ROW_BYTES if writes_parquet(execution, n) else 0))
+        if execution.trajectories == "none" or not self.runs:
+            return DiskEstimate(float(tables), 0.0, 0, n)
+        if execution.trajectories == "all":
+            return DiskEstimate(float(tables), self._all_runs_bytes, self.runs, n)
+        sizes = dict(self._first_point)
+        steps = dict(self._candidate_steps)
+        for _, _, cid, size, step in self._best.values():
+            sizes[cid] = size
+            steps[cid] = step
+        # Failures are not known in advance: count the cap against the longest run.
+        extra = min(execution.failure_trajectories, self.runs - len(sizes))
+        bytes_ = sum(sizes.values()) + extra * self._longest[1]
+        solve_steps = self._nmpc_steps - sum(steps.values())
+        return DiskEstimate(float(tables), bytes_ + 4.0 * solve_steps, len(sizes) + extra, n)
 
 
-def trajectory_keep(config: StudyConfig, cases: list[Case]) -> TrajectoryKeep:
-    """What the chunks of a run keep, from ``execution.trajectories``."""
+def drawn_case_ids(cases: Iterable[Case]) -> frozenset[str]:
+    """Ids of the cases whose trajectories the report draws (see the module docstring)."""
+    return CaseSurvey(None).add_all(cases).drawn
+
+
+def trajectory_keep(config: StudyConfig, cases: Iterable[Case] | CaseSurvey) -> TrajectoryKeep:
+    """What the chunks of a run keep, from ``execution.trajectories`` (``cases``: the study's
+    cases or a survey of them)."""
     execution = config.execution
     if execution.trajectories == "none":
         return KEEP_NONE
     if execution.trajectories == "all":
         return TrajectoryKeep(None, execution.trajectory_rate_Hz) if execution.trajectory_rate_Hz \
             else KEEP_ALL
-    return TrajectoryKeep(drawn_case_ids(cases), execution.trajectory_rate_Hz)
+    drawn = cases.drawn if isinstance(cases, CaseSurvey) else drawn_case_ids(cases)
+    return TrajectoryKeep(drawn, execution.trajectory_rate_Hz)
 
 
 def misses_requirements(table: pd.DataFrame, torque_limit_Nm: np.ndarray,
@@ -161,35 +255,11 @@ def failure_case_ids(rows: Iterable[tuple[int, str, bool]], stored: set[str], ca
     return [cid for cid in chosen if cid not in stored]
 
 
-def estimate_disk(config: StudyConfig, cases: list[Case]) -> DiskEstimate:
-    """Upper bound of the run's output on disk (see :class:`DiskEstimate`)."""
-    execution = config.execution
-    n = len(cases)
-    tables = n * (ROW_BYTES + (PARQUET_ROW_BYTES if writes_parquet(execution, n) else 0))
-    runs = [c for c in cases if c.scenario is not None]
-    if execution.trajectories == "none" or not runs:
-        return DiskEstimate(float(tables), 0.0, 0, n)
-    drawn = drawn_case_ids(cases) if execution.trajectories == "report" else frozenset()
-    if execution.trajectories == "all":
-        kept = runs
-    else:
-        kept = [c for c in runs if c.case_id in drawn]
-        # Failures are not known in advance: count the cap against the longest run.
-        longest = max(runs, key=lambda c: float(c.scenario.build().duration_s))
-        kept += [longest] * min(execution.failure_trajectories, len(runs) - len(kept))
-    bytes_ = 0.0
-    per_kind: dict[tuple, float] = {}
-    for case in kept:
-        key = (case.scenario_index, case.controller_name, case.model.kind)
-        if key not in per_kind:
-            per_kind[key] = _trajectory_bytes(case, execution.trajectory_rate_Hz)
-        bytes_ += per_kind[key]
-    solve_steps = 0.0
-    if execution.trajectories == "report":
-        for case in runs:
-            if isinstance(case.controller, NmpcSpec) and case.case_id not in drawn:
-                solve_steps += float(case.scenario.build().duration_s) / _control_period_s(case)
-    return DiskEstimate(float(tables), bytes_ + 4.0 * solve_steps, len(kept), n)
+def estimate_disk(config: StudyConfig, cases: Iterable[Case] | CaseSurvey) -> DiskEstimate:
+    """Upper bound of the run's output on disk (see :class:`DiskEstimate`); ``cases``: the
+    study's cases or a survey of them."""
+    survey = cases if isinstance(cases, CaseSurvey) else CaseSurvey(config.execution).add_all(cases)
+    return survey.disk_estimate()
 
 
 def _trajectory_bytes(case: Case, rate_Hz: float | None) -> float:

@@ -4,21 +4,22 @@ from __future__ import annotations
 
 import json
 import time
-from collections import defaultdict
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from tqdm import tqdm
 
-from workbench.study.cases import Case, expand, group_key
-from workbench.study.evaluate import ChunkResult, TrajectoryKeep
+from workbench.study.cases import Case, count_cases, group_key, iter_cases
+from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits
 from workbench.study.linear_analysis import linear_analysis, noise_analysis
 from workbench.study.lock import run_lock
 from workbench.study.results import ResultStore, atomic_write_text
-from workbench.study.retention import (check_disk_budget, estimate_disk, failure_case_ids,
+from workbench.study.retention import (CaseSurvey, check_disk_budget, failure_case_ids,
                                        misses_requirements, trajectory_keep, writes_csv,
                                        writes_parquet)
 from workbench.study.robust_step import robust_record
@@ -40,36 +41,59 @@ class RunSummary:
     wall_s: float
 
 
-def plan_tasks(cases: list[Case], chunk_size: int) -> list[list[Case]]:
-    """Chunks of cases that share a compiled loop, in expansion order within each group."""
-    groups: dict[str, list[Case]] = defaultdict(list)
+def plan_tasks(cases: Iterable[Case], chunk_size: int) -> Iterator[list[Case]]:
+    """Chunks of cases that share a compiled loop, in expansion order within each group; a
+    chunk is handed on as soon as it is full (the rest when the cases run out), so the cases are
+    never all held at once."""
+    groups: dict[str, list[Case]] = {}
     for case in cases:
-        groups[group_key(case)].append(case)
-    tasks = []
+        members = groups.setdefault(group_key(case), [])
+        members.append(case)
+        if len(members) == chunk_size:
+            yield members
+            groups[group_key(case)] = []
     for members in groups.values():
-        for i in range(0, len(members), chunk_size):
-            tasks.append(members[i : i + chunk_size])
-    return tasks
+        if members:
+            yield members
 
 
-def _keep_failures(config: StudyConfig, cases: list[Case], table, store: ResultStore,
+def _keep_failures(config: StudyConfig, survey: CaseSurvey, store: ResultStore,
                    executor: str, workers: int, scheduler: str | None) -> None:
     """Second pass of ``trajectories: report``: simulate the first failing runs (in expansion
     order, up to ``execution.failure_trajectories``) once more, keeping their trajectories."""
-    by_id = {c.case_id: c for c in cases}
-    study_cases = [by_id[cid] for cid in table["case_id"]]
-    bad = misses_requirements(table, np.array([c.model.torque_limit_Nm for c in study_cases]))
-    rows = ((c.index, c.case_id, bool(b)) for c, b in zip(study_cases, bad) if c.scenario is not None)
-    chosen = failure_case_ids(rows, store.stored_trajectory_ids(), config.execution.failure_trajectories)
+    cap = config.execution.failure_trajectories
+    limits, runs = survey.torque_limits_Nm, survey.has_run
+    failing: list[tuple[int, str]] = []
+    source = store.dir / "cases.csv"
+    if not source.exists():
+        source = store.dir / "cases.parquet"
+    frames = (pd.read_csv(source, dtype={"case_id": str}, chunksize=20_000)
+              if source.suffix == ".csv" else [pd.read_parquet(source)])
+    start = 0
+    for frame in frames:  # rows in expansion order: row i is case i
+        bad = misses_requirements(frame, limits[start:start + len(frame)])
+        ran = runs[start:start + len(frame)]
+        failing += [(start + j, frame["case_id"].iloc[j]) for j in np.flatnonzero(bad & ran)]
+        start += len(frame)
+        if len(failing) >= cap:
+            break
+    rows = ((index, cid, True) for index, cid in failing)
+    chosen = failure_case_ids(rows, store.stored_trajectory_ids(), cap)
     if not chosen:
         return
-    again = [by_id[cid] for cid in chosen]
+    wanted = set(chosen)
+    again = []
+    for case in iter_cases(config):  # the first failures: usually early in the expansion
+        if case.case_id in wanted:
+            again.append(case)
+            if len(again) == len(wanted):
+                break
     keep = TrajectoryKeep(frozenset(chosen), config.execution.trajectory_rate_Hz)
     execute(plan_tasks(again, config.execution.chunk_size), executor=executor, workers=workers,
             scheduler=scheduler, trajectories=keep, pad_to=None, on_result=store.write_trajectories)
 
 
-def estimate_seconds(cases: list[Case], workers: int) -> float:
+def estimate_seconds(cases: Iterable[Case], workers: int) -> float:
     """Rough wall-time estimate: ~0.3 ms per simulated second for a compiled LQR case plus ~1 ms
     design, ~2 s per tuned design (measured on a 2-core CI machine)."""
     total = 0.0
@@ -121,10 +145,15 @@ def run_study(
         resolved = config.model_dump(mode="json")
         if not fresh:
             store.check_not_replacing(resolved)  # results of another configuration: refused
-        cases = expand(config) if run_cases else []
-        if cases:
+        n_cases = count_cases(config) if run_cases else 0
+        # One pass over the cases for what the run needs to know before and after them (the
+        # disk estimate, the drawn trajectories, each case's torque limit), the next to run
+        # them: the cases are made from the sweep as they are reached, never held all at once.
+        done = store.finished_case_ids() if n_cases and not fresh else set()
+        survey = CaseSurvey(exe, done).add_all(iter_cases(config)) if n_cases else None
+        if survey is not None:
             # Before anything is cleared or written: a refused run leaves the folder as it was.
-            check_disk_budget(config, estimate_disk(config, cases))
+            check_disk_budget(config, survey.disk_estimate())
         if not fresh and run_cases:
             ok, why = store.resumable(resolved)
             if not ok:
@@ -134,13 +163,14 @@ def run_study(
                 fresh = True
         if fresh:
             store.clear()
+            done = set()
         store.write_config(resolved)
-        done = store.finished_case_ids() if cases else set()
-        todo = [c for c in cases if c.case_id not in done]
+        n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
+        todo = (c for c in iter_cases(config) if c.case_id not in done) if n_todo else iter(())
         tasks = plan_tasks(todo, exe.chunk_size)
-        keep = trajectory_keep(config, cases)
+        keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
         failed = 0
-        with tqdm(total=len(todo), desc=config.name, unit="case", disable=not progress or not todo) as bar:
+        with tqdm(total=n_todo, desc=config.name, unit="case", disable=not progress or not n_todo) as bar:
             def on_result(result: ChunkResult) -> None:
                 nonlocal failed
                 store.write_chunk(result)
@@ -149,14 +179,13 @@ def run_study(
 
             execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
                     trajectories=keep,
-                    pad_to=exe.chunk_size if len(todo) > exe.chunk_size else None, on_result=on_result)
-        if cases:
-            order = [c.case_id for c in cases]
-            table = store.assemble_cases(order, csv=writes_csv(exe),
-                                         parquet=writes_parquet(exe, len(cases)))
+                    pad_to=exe.chunk_size if n_todo > exe.chunk_size else None, on_result=on_result)
+        if n_cases:
+            store.assemble_cases(n_cases, csv=writes_csv(exe),
+                                 parquet=writes_parquet(exe, n_cases))
             if exe.trajectories == "report" and exe.failure_trajectories:
-                _keep_failures(config, cases, table, store, executor, workers, scheduler)
-            store.gather_trajectories(order)
+                _keep_failures(config, survey, store, executor, workers, scheduler)
+            store.gather_trajectories()
         limits = find_limits(config) if run_limits and config.limits else []
         if run_limits:
             store.write_limits(limits)
@@ -175,6 +204,6 @@ def run_study(
         elif run_cases:
             (store.dir / "robust.json").unlink(missing_ok=True)
         wall = time.perf_counter() - start
-        store.write_manifest(resolved, n_cases=len(cases), wall_s=wall, executor=executor,
-                             workers=workers, resumed=len(cases) - len(todo), limits_only=not run_cases)
-        return RunSummary(store.dir, len(cases), len(todo), len(cases) - len(todo), failed, len(limits), wall)
+        store.write_manifest(resolved, n_cases=n_cases, wall_s=wall, executor=executor,
+                             workers=workers, resumed=n_cases - n_todo, limits_only=not run_cases)
+        return RunSummary(store.dir, n_cases, n_todo, n_cases - n_todo, failed, len(limits), wall)
