@@ -367,6 +367,11 @@ def _add_model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--friction", choices=FRICTION_MODES, default="auto")
 
 
+def _add_controller_target(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("study", help="study YAML file")
+    parser.add_argument("--controller", required=True, help="controller name in the study")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="workbench", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -425,16 +430,14 @@ def _parser() -> argparse.ArgumentParser:
     reproduce.set_defaults(handler=_cmd_reproduce)
     export = commands.add_parser("export", help="write a study controller as a standalone C "
                                  "library (LQR laws) and build it")
-    export.add_argument("study", help="study YAML file")
-    export.add_argument("--controller", required=True, help="controller name in the study")
+    _add_controller_target(export)
     export.add_argument("--out", required=True, metavar="DIR", help="folder for the C sources")
     export.add_argument("--float32", action="store_true", help="single precision (float)")
     export.add_argument("--no-build", action="store_true", help="write the sources only")
     export.set_defaults(handler=_cmd_export)
     sil = commands.add_parser("sil", help="software in the loop: the study's scenarios with the "
                               "Python controller and with its exported library")
-    sil.add_argument("study", help="study YAML file")
-    sil.add_argument("--controller", required=True, help="controller name in the study")
+    _add_controller_target(sil)
     sil.add_argument("--export", required=True, metavar="DIR", help="a `workbench export` folder")
     sil.add_argument("--json", action="store_true", help="print one JSON object")
     sil.set_defaults(handler=_cmd_sil)
