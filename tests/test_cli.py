@@ -156,3 +156,90 @@ def test_out_pointing_at_a_file_is_refused_before_anything_runs(tmp_path, capsys
             assert "is a file, not a folder" in capsys.readouterr().err
     assert main(["reproduce", "--out", str(blocker)]) == 2
     assert blocker.read_text() == "not a folder"
+
+
+_COUNTED = """
+name: counted
+controllers:
+  lqr: {kind: lqr}
+  mpc: {kind: nmpc, horizon_s: 0.5}
+scenarios: [{kind: initial_tilt, pitch_deg: 3, duration_s: 1}]
+limits:
+  - {parameter: model.params.body_mass, range: [20, 200], criterion: linear_stable, scan_points: 5}
+"""
+
+
+def test_validate_dry_run_and_run_count_limits_alike_and_estimate_mpc_and_limits(tmp_path, capsys):
+    # One limit for two controllers: two searches (the MPC's "not applicable"), counted as
+    # two by validate, dry-run and run alike; the dry run prices the MPC cases and the limits.
+    study = tmp_path / "counted.yaml"
+    study.write_text(_COUNTED)
+    code, out, _ = run(capsys, "validate", str(study))
+    assert code == 0 and "2 cases, 2 limits" in out
+    code, out, _ = run(capsys, "run", str(study), "--dry-run")
+    assert code == 0 and "2 cases, 2 limits" in out
+    cases_s = float(out.split("estimated ")[1].split(" s")[0])
+    limits_s = float(out.split(" and ")[1].split(" s for the limits")[0])
+    assert cases_s >= 3 and limits_s > 0  # the MPC's build and steps are not "0 s"
+    code, out, _ = run(capsys, "limits", str(study), "--out", str(tmp_path / "o"), "--quiet",
+                       "--open")
+    assert code == 0 and "counted: 2 limits" in out and "0 cases" not in out
+    assert "no report" in out  # --open without cases says why nothing opens
+    code, out, _ = run(capsys, "run", str(study), "--out", str(tmp_path / "o"), "--quiet",
+                       "--no-report")
+    assert code == 0 and "2 limits" in out
+    code, out, _ = run(capsys, "limits", str(study), "--out", str(tmp_path / "o"), "--quiet")
+    assert code == 0 and "report:" in out  # with cases there, the report is rebuilt
+
+
+def test_the_top_level_help_lists_every_command_and_loads_nothing_heavy():
+    # `workbench --help` and `--version` answer without importing CasADi, python-control or
+    # the report (the fast path), and the help lists every command with its description.
+    from workbench.cli import COMMANDS, _parser
+    script = ("import sys, contextlib, io\n"
+              "from workbench.cli import main\n"
+              "out = io.StringIO()\n"
+              "with contextlib.redirect_stdout(out):\n"
+              "    try:\n"
+              "        main(['--help'])\n"
+              "    except SystemExit:\n"
+              "        pass\n"
+              "print(out.getvalue())\n"
+              "print('HEAVY', sorted(m for m in ('casadi', 'control', 'scipy', 'matplotlib', "
+              "'workbench.models') if m in sys.modules))\n")
+    import os
+    wide = dict(os.environ, COLUMNS="250")  # one line per command: nothing wrapped at a hyphen
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          check=True, env=wide)
+    assert "HEAVY []" in done.stdout
+    text = " ".join(done.stdout.split())
+    for name, description in COMMANDS.items():
+        assert name in done.stdout and " ".join(description.split()) in text, name
+    assert "``" not in done.stdout
+    # The full parser has the same commands, and every option and argument says what it is.
+    import argparse
+    parser = _parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == set(COMMANDS)
+    for name, command in sub.choices.items():
+        for action in command._actions:
+            if not isinstance(action, argparse._HelpAction):
+                assert action.help, f"{name} {action.option_strings or action.dest}"
+
+
+def test_version(capsys):
+    from importlib import metadata
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.strip() == f"workbench {metadata.version('ballbot-workbench')}"
+
+
+def test_every_line_of_a_report_of_several_errors_has_the_prefix(tmp_path, capsys):
+    study = tmp_path / "bad.yaml"
+    study.write_text("name: bad\ncontrollers: {lqr: {kind: lqr, sample_hz: -1}, "
+                     "b: {kind: lqr, integral: 3}}\nscenarios: [{kind: initial_tilt, pitch_dg: 9}]\n")
+    code, _, err = run(capsys, "validate", str(study))
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) >= 2
+    assert all(line.startswith("workbench: error: ") for line in lines)

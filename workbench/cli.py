@@ -1,6 +1,8 @@
-"""Command-line interface: ``workbench run | validate | limits | schema | model | lqr``.
+"""The workbench command line: design ballbot controllers, run studies, read their reports.
 
 Exit codes: 0 success, 2 bad user input (one-line message on stderr), 1 unexpected failure.
+Heavy modules (CasADi, python-control, the report) are imported by the command that needs
+them, so ``workbench --help`` and ``--version`` answer at once.
 """
 
 from __future__ import annotations
@@ -12,15 +14,30 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from pydantic import ValidationError
+from typing import TYPE_CHECKING
 
-from workbench.control.bryson import bryson_field_names
-from workbench.control.requirements import Requirements
-from workbench.models import FRICTION_MODES, PLANAR_COORDINATES
-from workbench.params import BallbotParams, param_names
-from workbench.report.document import render_text
+from importlib import metadata
+
+if TYPE_CHECKING:
+    from workbench.params import BallbotParams
 
 __all__ = ["main"]
+
+# Every command and its one-line description: the full parser and the fast top-level help
+# both read this table.
+COMMANDS = {
+    "model": "build a model and print its linear analysis",
+    "lqr": "design an LQR and check it against the requirements (a study's `kind: lqr` design)",
+    "run": "run a study: cases, limits, results folder and report",
+    "limits": "find a study's stability limits only (and rebuild its report)",
+    "report": "build report.md and report.html from saved results",
+    "compare": "run a study with LQR and MPC controllers and print the side-by-side verdict",
+    "reproduce": "run the thesis-reproduction studies and build the discrepancy report",
+    "export": "write a study controller as a standalone C library (LQR laws) and build it",
+    "sil": "software in the loop: a study's scenarios with the Python controller and its library",
+    "validate": "check a study file (cases and limits, without running them)",
+    "schema": "print the study JSON Schema",
+}
 
 
 class UsageError(Exception):
@@ -57,6 +74,8 @@ def _comma_items(text: str | None) -> list[str]:
 
 
 def _params_and_slope(args: argparse.Namespace) -> BallbotParams:
+    from workbench.params import BallbotParams, param_names
+
     overrides = parse_assignments(args.set or [], option="--set", valid=param_names(),
                                   what="parameter")
     try:
@@ -69,6 +88,7 @@ def _params_and_slope(args: argparse.Namespace) -> BallbotParams:
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
+    from workbench.report.document import render_text
     from workbench.models import SPATIAL_LAYOUT
     from workbench.report.summaries import (model_blocks, planar_model_summary,
                                             spatial_model_summary, write_model_report)
@@ -96,6 +116,8 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
 
 def _validated(cls, data: dict, label: str):
+    from pydantic import ValidationError
+
     """A schema record from CLI values; a validation error names the option."""
     try:
         return cls.model_validate(data)
@@ -107,6 +129,10 @@ def _validated(cls, data: dict, label: str):
 
 
 def _cmd_lqr(args: argparse.Namespace) -> int:
+    from workbench.control.bryson import bryson_field_names
+    from workbench.control.requirements import Requirements
+    from workbench.params import param_names
+    from workbench.report.document import render_text
     from workbench.report.summaries import lqr_blocks, lqr_summary
     from workbench.study.design_check import check_lqr
     from workbench.study.schema import LqrSpec, ModelSpec, TunedLqrSpec
@@ -163,14 +189,16 @@ def _load(path: str):
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from workbench.study.cases import iter_cases
+    from workbench.study.limits import limit_searches
 
     config = _load(args.study)
     try:
         n_cases = sum(1 for _ in iter_cases(config))  # every case made once, none kept
     except ValueError as err:
         raise UsageError(f"{args.study}: {str(err).splitlines()[0]}") from None
+    # Counted as `run` counts them: one per limit and controller it applies to.
     print(f"{args.study}: valid study {config.name!r} with {n_cases} cases, "
-          f"{len(config.limits)} limits")
+          f"{len(limit_searches(config))} limits")
     return 0
 
 
@@ -235,8 +263,9 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     from workbench.study.cases import count_cases, iter_cases
+    from workbench.study.limits import limit_searches
     from workbench.study.retention import estimate_disk
-    from workbench.study.runner import estimate_seconds, run_study
+    from workbench.study.runner import estimate_limit_seconds, estimate_seconds, run_study
 
     config = _load(args.study)
     out = _out_folder(args.out)
@@ -245,10 +274,15 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     workers = args.workers if args.workers is not None else config.execution.workers
     if args.dry_run:
         n_cases = count_cases(config) if run_cases else 0
+        n_limits = len(limit_searches(config))
         seconds = estimate_seconds(iter_cases(config), workers) if n_cases else 0.0
-        print(f"{config.name}: {n_cases} cases, {len(config.limits)} limits; "
-              f"estimated {seconds:.0f} s for the cases on {workers} worker(s) "
-              "(limits not included)")
+        limit_s = estimate_limit_seconds(config)
+        def rough(x: float) -> str:
+            return f"{x:.0f}" if x >= 10 else f"{x:.1f}"
+
+        print(f"{config.name}: {n_cases} cases, {n_limits} limits; estimated {rough(seconds)} s "
+              f"for the cases on {workers} worker(s) and {rough(limit_s)} s for the limits "
+              f"(rough: per case kind, on a 2-core machine)")
         if n_cases:
             disk = estimate_disk(config, iter_cases(config))
             print(f"disk: at most {disk.total_MB:.3g} MB ({disk.tables_bytes / 1e6:.3g} MB tables, "
@@ -264,13 +298,22 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
                             run_cases=run_cases)
     except ValueError as err:
         raise UsageError(str(err)) from None
-    print(f"{config.name}: {summary.cases} cases ({summary.ran} run, {summary.resumed} resumed, "
-          f"{summary.failed} with errors), {summary.limits} limits, {summary.wall_s:.1f} s -> {summary.out_dir}")
-    if run_cases and not getattr(args, "no_report", False):
+    if run_cases:
+        print(f"{config.name}: {summary.cases} cases ({summary.ran} run, {summary.resumed} "
+              f"resumed, {summary.failed} with errors), {summary.limits} limits, "
+              f"{summary.wall_s:.1f} s -> {summary.out_dir}")
+    else:
+        print(f"{config.name}: {summary.limits} limits, {summary.wall_s:.1f} s -> "
+              f"{summary.out_dir / 'limits.json'}")
+    # `limits` rebuilds the report when the folder has the cases it is drawn from.
+    has_cases = any((summary.out_dir / name).exists() for name in ("cases.csv", "cases.parquet"))
+    if has_cases and not getattr(args, "no_report", False):
         md = _build_report(summary.out_dir)
         print(f"report: {md} and {md.with_suffix('.html')}")
         if getattr(args, "open", False):
             _open_in_browser(md.with_suffix(".html"))
+    elif not run_cases and (getattr(args, "open", False) or getattr(args, "no_report", False)):
+        print(f"(no report: {summary.out_dir} has no cases yet; `workbench run` makes them)")
     return 0
 
 
@@ -346,8 +389,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("study", help="study YAML file")
     parser.add_argument("--out", default="results", help="results base folder (default: results)")
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--executor", choices=["local", "dask"], default=None)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes (default: the study's execution.workers)")
+    parser.add_argument("--executor", choices=["local", "dask"], default=None,
+                        help="where the cases run (default: the study's execution.executor)")
     parser.add_argument("--scheduler", default=None, help="dask scheduler address")
     parser.add_argument("--fresh", action="store_true", help="discard earlier results of the study")
     parser.add_argument("--dry-run", action="store_true", help="print the case count and an estimate")
@@ -357,6 +402,9 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
+    from workbench.models import FRICTION_MODES
+    from workbench.params import param_names
+
     parser.add_argument(
         "--set",
         action="append",
@@ -364,7 +412,8 @@ def _add_model_options(parser: argparse.ArgumentParser) -> None:
         help=f"override a parameter (SI units); names: {', '.join(param_names())}",
     )
     parser.add_argument("--slope-deg", type=float, default=0.0, help="floor slope [deg]")
-    parser.add_argument("--friction", choices=FRICTION_MODES, default="auto")
+    parser.add_argument("--friction", choices=FRICTION_MODES, default="auto",
+                        help="friction form of the model (default: auto, from the parameters)")
 
 
 def _add_controller_target(parser: argparse.ArgumentParser) -> None:
@@ -372,15 +421,34 @@ def _add_controller_target(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", required=True, help="controller name in the study")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _top_parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
     parser = argparse.ArgumentParser(prog="workbench", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True)
-    model = commands.add_parser("model", help="build a model and print its linear analysis")
+    parser.add_argument("--version", action="version",
+                        version=f"workbench {metadata.version('ballbot-workbench')}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    return parser, commands
+
+
+def _help_parser() -> argparse.ArgumentParser:
+    """The top level alone (commands and their descriptions), without importing any of them."""
+    parser, commands = _top_parser()
+    for name, text in COMMANDS.items():
+        commands.add_parser(name, help=text)
+    return parser
+
+
+def _parser() -> argparse.ArgumentParser:
+    from workbench.control.bryson import bryson_field_names
+    from workbench.models import PLANAR_COORDINATES
+
+    parser, commands = _top_parser()
+    model = commands.add_parser("model", help=COMMANDS["model"])
     model.add_argument("kind", choices=["planar", "spatial"], help="model family")
     _add_model_options(model)
     model.add_argument("--at", metavar="NAME=VALUE,...",
                        help="spatial: linearize at this state/input (others at the trim)")
-    model.add_argument("--coordinates", choices=PLANAR_COORDINATES, default="absolute")
+    model.add_argument("--coordinates", choices=PLANAR_COORDINATES, default="absolute",
+                       help="planar: absolute ball angle θ, or relative to the body (φ = θ − ψ)")
     model.add_argument(
         "--rolling-speed", type=float, default=0.0, help="trim at this ball rate [rad/s]"
     )
@@ -388,8 +456,7 @@ def _parser() -> argparse.ArgumentParser:
     model.add_argument("--out", metavar="DIR", help="also write model.json and report.md here")
     model.set_defaults(handler=_cmd_model)
 
-    lqr = commands.add_parser("lqr", help="design an LQR and check it against the requirements "
-                              "(the same design path as a study's `kind: lqr` controller)")
+    lqr = commands.add_parser("lqr", help=COMMANDS["lqr"])
     lqr.add_argument("kind", choices=["planar", "spatial"], help="model family")
     _add_model_options(lqr)
     weights = lqr.add_mutually_exclusive_group()
@@ -408,54 +475,55 @@ def _parser() -> argparse.ArgumentParser:
     lqr.add_argument("--json", action="store_true", help="print one JSON object")
     lqr.set_defaults(handler=_cmd_lqr)
 
-    run = commands.add_parser("run", help="run a study: cases, limits, results folder")
+    run = commands.add_parser("run", help=COMMANDS["run"])
     _add_run_options(run)
     run.set_defaults(handler=_cmd_run)
-    limits = commands.add_parser("limits", help="find a study's stability limits only")
+    limits = commands.add_parser("limits", help=COMMANDS["limits"])
     _add_run_options(limits)
     limits.set_defaults(handler=lambda a: _cmd_run(a, run_cases=False))
-    report = commands.add_parser("report", help="build report.md and report.html from saved results")
+    report = commands.add_parser("report", help=COMMANDS["report"])
     report.add_argument("results_dir", help="a study's results folder (e.g. results/mass)")
     report.set_defaults(handler=_cmd_report)
-    compare = commands.add_parser("compare", help="run a study with LQR and MPC controllers and "
-                                  "print the side-by-side verdict (report included)")
+    compare = commands.add_parser("compare", help=COMMANDS["compare"])
     _add_run_options(compare)
     compare.set_defaults(handler=_cmd_compare)
-    reproduce = commands.add_parser("reproduce", help="run the thesis-reproduction studies and build "
-                                    "the discrepancy report")
+    reproduce = commands.add_parser("reproduce", help=COMMANDS["reproduce"])
     reproduce.add_argument("--studies", default="studies/thesis", help="folder of the thesis studies")
     reproduce.add_argument("--out", default="results/thesis", help="output folder")
     reproduce.add_argument("--fresh", action="store_true", help="discard earlier results")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
     reproduce.set_defaults(handler=_cmd_reproduce)
-    export = commands.add_parser("export", help="write a study controller as a standalone C "
-                                 "library (LQR laws) and build it")
+    export = commands.add_parser("export", help=COMMANDS["export"])
     _add_controller_target(export)
     export.add_argument("--out", required=True, metavar="DIR", help="folder for the C sources")
     export.add_argument("--float32", action="store_true", help="single precision (float)")
     export.add_argument("--no-build", action="store_true", help="write the sources only")
     export.set_defaults(handler=_cmd_export)
-    sil = commands.add_parser("sil", help="software in the loop: the study's scenarios with the "
-                              "Python controller and with its exported library")
+    sil = commands.add_parser("sil", help=COMMANDS["sil"])
     _add_controller_target(sil)
     sil.add_argument("--export", required=True, metavar="DIR", help="a `workbench export` folder")
     sil.add_argument("--json", action="store_true", help="print one JSON object")
     sil.set_defaults(handler=_cmd_sil)
-    validate = commands.add_parser("validate", help="check a study file")
-    validate.add_argument("study")
+    validate = commands.add_parser("validate", help=COMMANDS["validate"])
+    validate.add_argument("study", help="study YAML file")
     validate.set_defaults(handler=_cmd_validate)
-    schema = commands.add_parser("schema", help="print the study JSON Schema")
+    schema = commands.add_parser("schema", help=COMMANDS["schema"])
     schema.set_defaults(handler=_cmd_schema)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``workbench`` console script."""
-    args = _parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    if not words or words[0] in ("-h", "--help", "--version"):
+        _help_parser().parse_args(words)  # prints the help or version and exits
+    args = _parser().parse_args(words)
     try:
         return args.handler(args)
     except UsageError as err:
-        print(f"workbench: error: {err}" if "\n" not in str(err) else str(err), file=sys.stderr)
+        # Every line of a report of several errors carries the prefix (grep-able, one per line).
+        for line in str(err).splitlines() or [""]:
+            print(f"workbench: error: {line}", file=sys.stderr)
         return 2
     except Exception as err:  # noqa: BLE001 - a run failure is exit 1 with its reason
         print(f"workbench: run failed: {type(err).__name__}: {err}", file=sys.stderr)

@@ -119,6 +119,13 @@ class LqrDesign(StateFeedback):
     Q: np.ndarray
     R: np.ndarray
 
+    def __repr__(self) -> str:
+        kind = "continuous" if self.dt_s is None else f"discrete, dt={self.dt_s:g} s"
+        worst = float(np.max(self.poles_s.real))
+        return (f"LqrDesign({kind}, K {self.K.shape[0]}×{self.K.shape[1]} over "
+                f"{self.state_names}, slowest pole Re = {worst:.4g} rad/s, "
+                f"integral={self.integral})")
+
 
 def augment_integral(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Augment ẋ = Ax + Bu with ż = Cx (thesis eq. 5.4).

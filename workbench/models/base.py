@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import dataclasses
 from dataclasses import dataclass
 
@@ -372,6 +374,31 @@ class Model:
                 f"rolling speed {fraction * rolling_speed:.4g} rad/s"
             )
         return z, ""
+
+    def __repr__(self) -> str:
+        # The record holds a dozen compiled Functions: show what identifies the model instead.
+        motor = "" if self.drive.motor is None else ", with a motor"
+        return (f"Model({self.name!r}, states={self.state_names}, inputs={self.input_names}, "
+                f"slope={math.degrees(self.slope_rad):g} deg, "
+                f"torque_limit={self.drive.torque_limit_Nm:g} N m{motor})")
+
+    def to_statespace(self, x0: np.ndarray | None = None, u0: np.ndarray | None = None):
+        """The linearization as a python-control ``StateSpace`` with named signals.
+
+        ẋ = A δx + B δu about (x0, u0) (default: the static trim, see :meth:`linearize`); the
+        outputs are the states themselves (C = I, D = 0), named as the states, the inputs as the
+        model's inputs — ready for ``control.feedback``, ``bode_plot`` or ``interconnect``.
+
+        Returns
+        -------
+        control.StateSpace
+        """
+        import control as ct
+
+        A, B = self.linearize(x0, u0)
+        return ct.ss(A, B, np.eye(self.nx), np.zeros((self.nx, self.nu)),
+                     states=list(self.state_names), inputs=list(self.input_names),
+                     outputs=list(self.state_names), name=self.name)
 
     def linearize(
         self, x0: np.ndarray | None = None, u0: np.ndarray | None = None

@@ -145,6 +145,17 @@ class Trajectory(ReferenceColumns):
     drive_log: DriveLog | None = None
     x_estimate: np.ndarray | None = None
 
+    def __repr__(self) -> str:
+        # Arrays of thousands of samples: a summary (the arrays are attributes).
+        ending = f"fell at {self.fall_time_s:g} s" if self.fell else "upright"
+        tilt = max(float(np.max(np.abs(self.state(n)))) for n in self.tilt_names) if len(self.t) else 0.0
+        extra = (", with an estimate" if self.x_estimate is not None else "") + \
+            (", with a drive log" if self.drive_log is not None else "")
+        return (f"Trajectory({self.scenario!r}, {len(self.t)} samples over "
+                f"{float(self.t[-1]) if len(self.t) else 0.0:g} s every {self.dt_control_s:g} s, "
+                f"states={self.state_names}, {ending}, max |tilt| {math.degrees(tilt):.3g} deg"
+                f"{extra})")
+
     def state(self, name: str) -> np.ndarray:
         """One state's time series by name."""
         return self.x[:, self.state_names.index(name)]

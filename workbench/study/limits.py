@@ -55,7 +55,7 @@ from workbench.study.loader import apply_overrides
 from workbench.study.physical import scenario_recovery
 from workbench.study.schema import LimitSpec, StudyConfig
 
-__all__ = ["find_limits", "find_limit", "evaluate_criterion", "CriterionNotApplicable"]
+__all__ = ["limit_searches", "find_limits", "find_limit", "evaluate_criterion", "CriterionNotApplicable"]
 
 
 class CriterionNotApplicable(ValueError):
@@ -228,15 +228,20 @@ def _horizon_check(ctx: _Context, crossings: list[dict]) -> dict:
     return {"horizon_s": base, "checked_with_s": 2 * base, "unchanged": all(same)}
 
 
-def find_limits(config: StudyConfig) -> list[dict]:
-    """All limits of a study, for each named controller (or every controller); a
-    ``recoverable`` limit once, as the ``physical`` one."""
+def limit_searches(config: StudyConfig) -> list[tuple[LimitSpec, str]]:
+    """Every boundary search a study's ``limits`` make, as (limit, controller name): each limit
+    for its named controller or for every controller; a ``recoverable`` limit once, as the
+    ``physical`` one. One row of ``limits.json`` each (applicable or not)."""
     out = []
     for limit in config.limits:
         if limit.criterion == "recoverable":
-            out.append(find_limit(config, limit, PHYSICAL))
+            out.append((limit, PHYSICAL))
             continue
         names = [limit.controller] if limit.controller else list(config.controllers)
-        for name in names:
-            out.append(find_limit(config, limit, name))
+        out += [(limit, name) for name in names]
     return out
+
+
+def find_limits(config: StudyConfig) -> list[dict]:
+    """All limits of a study (:func:`limit_searches`), one record each."""
+    return [find_limit(config, limit, name) for limit, name in limit_searches(config)]

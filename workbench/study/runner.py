@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -15,7 +16,7 @@ from tqdm import tqdm
 from workbench.study.cases import Case, count_cases, group_key, iter_cases
 from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
 from workbench.study.executors import execute
-from workbench.study.limits import find_limits
+from workbench.study.limits import find_limits, limit_searches
 from workbench.study.linear_analysis import linear_analysis, noise_analysis
 from workbench.study.lock import run_lock
 from workbench.study.results import ResultStore, atomic_write_text
@@ -23,9 +24,10 @@ from workbench.study.retention import (CaseSurvey, check_disk_budget, failure_ca
                                        misses_requirements, trajectory_keep, writes_csv,
                                        writes_parquet)
 from workbench.study.robust_step import robust_record
-from workbench.study.schema import StudyConfig, TunedLqrSpec
+from workbench.study.schema import NmpcSpec, StudyConfig, TunedLqrSpec
 
-__all__ = ["RunSummary", "run_study", "plan_tasks", "estimate_seconds"]
+__all__ = ["RunSummary", "run_study", "plan_tasks", "estimate_seconds", "estimate_limit_seconds",
+           "case_seconds"]
 
 
 @dataclass(frozen=True)
@@ -93,15 +95,73 @@ def _keep_failures(config: StudyConfig, survey: CaseSurvey, store: ResultStore,
             scheduler=scheduler, trajectories=keep, pad_to=None, on_result=store.write_trajectories)
 
 
+# Rough costs on a 2-core CI machine (docs/studies.md): a compiled LQR run ~0.3 ms per simulated
+# second (3-D ~3×) plus ~1 ms of design; a tuned design ~2 s; an MPC step per horizon stage
+# (planar, N = 50: rti 0.40 ms, rti_sparse 0.65 ms, ipopt ~20 ms a step; 3-D ~8×) plus ~3 s to
+# build its compiled pieces once.
+_LQR_S_PER_SIM_S = 3e-4
+_MPC_S_PER_STAGE = {"rti": 8e-6, "rti_sparse": 1.3e-5, "ipopt": 4e-4}
+_MPC_BUILD_S = 3.0
+_LOOP_BUILD_S = 2.0  # JIT-compiling one closed loop (one per group of cases sharing it)
+_SPATIAL_FACTOR = {"lqr": 3.0, "mpc": 8.0}
+
+
+def case_seconds(controller, duration_s: float | None, model_kind: str) -> float:
+    """Rough wall time of one case [s]: the design and, with a scenario of ``duration_s``, the
+    run (see the constants above)."""
+    spatial = model_kind == "spatial"
+    if isinstance(controller, NmpcSpec):
+        if duration_s is None:
+            return 1e-3
+        stages = max(1, round(controller.horizon_s / controller.dt_s))
+        per_step = _MPC_S_PER_STAGE.get(controller.backend, 1e-5) * stages
+        steps = duration_s / controller.dt_s
+        return steps * per_step * (_SPATIAL_FACTOR["mpc"] if spatial else 1.0)
+    design = 2.0 if isinstance(controller, TunedLqrSpec) else 1e-3
+    if duration_s is None:
+        return design
+    return design + _LQR_S_PER_SIM_S * duration_s * (_SPATIAL_FACTOR["lqr"] if spatial else 1.0)
+
+
 def estimate_seconds(cases: Iterable[Case], workers: int) -> float:
-    """Rough wall-time estimate: ~0.3 ms per simulated second for a compiled LQR case plus ~1 ms
-    design, ~2 s per tuned design (measured on a 2-core CI machine)."""
-    total = 0.0
+    """Rough wall-time estimate of the cases [s] (:func:`case_seconds` each, plus building each
+    MPC controller's compiled pieces and each group's compiled loop once), on ``workers``
+    workers."""
+    total, built = 0.0, set()
     for case in cases:
-        total += 2.0 if isinstance(case.controller, TunedLqrSpec) else 1e-3
-        if case.scenario is not None:
-            total += 3e-4 * float(case.scenario.build().duration_s)
+        duration = None if case.scenario is None else float(case.scenario.build().duration_s)
+        total += case_seconds(case.controller, duration, case.model.kind)
+        if isinstance(case.controller, NmpcSpec):
+            key, cost = case.controller_name, _MPC_BUILD_S
+        else:
+            key, cost = (group_key(case) if case.scenario is not None else None), _LOOP_BUILD_S
+        if key is not None and key not in built:
+            built.add(key)
+            total += cost
     return total / max(workers, 1)
+
+
+def estimate_limit_seconds(config: StudyConfig) -> float:
+    """Rough wall-time estimate of the study's limit searches [s]: each evaluates its criterion
+    at ``scan_points`` values and then bisects every change to the tolerance; an evaluation of
+    ``linear_stable`` is a design, of ``recoverable`` an optimal-control solve (~1 s), of the
+    other criteria the scenarios' runs."""
+    total = 0.0
+    for limit, name in limit_searches(config):
+        lo, hi = limit.range
+        evaluations = limit.scan_points + math.ceil(math.log2(max((hi - lo) / limit.abs_tolerance, 2)))
+        if limit.criterion == "linear_stable":
+            per = 2e-3
+        elif limit.criterion == "recoverable":
+            per = 1.0
+        else:
+            controller = config.controllers[name]
+            chosen = (limit.scenarios if limit.scenarios is not None
+                      else range(len(config.scenarios)))
+            per = sum(case_seconds(controller, float(config.scenarios[i].build().duration_s),
+                                   config.model.kind) for i in chosen)
+        total += evaluations * per
+    return total
 
 
 def run_study(
