@@ -27,7 +27,7 @@ PLANAR = {
 SPATIAL = {
     "name": "export_spatial",
     "model": {"kind": "spatial"},
-    "controllers": {"lqr": {"kind": "lqr", "integral": True}},
+    "controllers": {"lqr": {"kind": "lqr", "integral": True}, "planes": {"kind": "lqr_per_plane"}},
     "scenarios": [{"kind": "turn"}],
 }
 
@@ -85,11 +85,13 @@ def test_single_precision_deviates_measurably_but_keeps_the_loop(tmp_path):
 
 
 @needs_cc
-def test_the_3d_library_turns_the_error_into_the_heading_frame(tmp_path):
+@pytest.mark.parametrize("name", ["lqr", "planes"])
+def test_the_3d_library_turns_the_error_into_the_heading_frame(tmp_path, name):
+    # The MIMO LQR and the per-plane design (three planar loops mapped to the wheels) alike.
     config = validate_study_dict(SPATIAL)
-    export_controller(config, "lqr", tmp_path)
+    export_controller(config, name, tmp_path)
     assert "sin(x[4])" in (tmp_path / "controller.c").read_text()  # ψz, the heading
-    report = software_in_the_loop(config, "lqr", tmp_path)
+    report = software_in_the_loop(config, name, tmp_path)
     assert report.max_torque_difference_Nm <= 1e-9
     run = report.runs[0]
     assert not run.library.fell and run.steps > 300

@@ -41,7 +41,7 @@ def _nominal_lqr(config: StudyConfig, controller_name: str) -> tuple[Model, LqrC
     if not isinstance(built.controller, LqrController):
         raise ValueError(f"--controller: {controller_name!r} is a "
                          f"{config.controllers[controller_name].kind} controller; only LQR "
-                         "laws (lqr, tuned_lqr, per_plane_lqr) are exported so far")
+                         "laws (lqr, lqr_tuned, lqr_per_plane) are exported so far")
     return model, built.controller
 
 
