@@ -334,9 +334,16 @@ def _build_report(out_dir: Path) -> Path:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from workbench.study.lock import active_run
+
     folder = Path(args.results_dir)
     if not folder.is_dir():
         raise UsageError(f"results_dir: {folder} is not a folder")
+    writer = active_run(folder)
+    if writer is not None:
+        raise UsageError(f"results_dir: {folder} is being written by a run in progress "
+                         f"({writer.describe()}); build its report when that run has finished "
+                         "(it builds one itself unless run with --no-report)")
     try:
         md = _build_report(folder)
     except FileNotFoundError as err:

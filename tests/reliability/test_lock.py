@@ -228,3 +228,25 @@ def test_how_a_study_runs_or_newer_fields_are_not_another_configuration(small, t
     manifest = tmp_path / "small" / "manifest.json"
     manifest.write_text(manifest.read_text().replace('"config_hash": "', '"config_hash": "x'))
     assert run_study(load_study(other), tmp_path, progress=False).ran == 12
+
+
+def test_a_report_of_a_folder_being_written_is_refused_and_fresh_clears_the_old_report(tmp_path,
+                                                                                        capsys):
+    from workbench.cli import main
+    from workbench.study.results import ResultStore
+
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "manifest.json").write_text("{}")
+    with run_lock(folder):
+        assert main(["report", str(folder)]) == 2
+        err = capsys.readouterr().err
+        assert "being written by a run in progress" in err and f"pid {os.getpid()}" in err
+    # --fresh (ResultStore.clear) takes the report of the removed results with them.
+    (folder / "report.html").write_text("<html>old</html>")
+    (folder / "report.md").write_text("# old")
+    (folder / "figures").mkdir()
+    (folder / "figures" / "response_x.png").write_bytes(b"png")
+    ResultStore(tmp_path, "s").clear()
+    assert not (folder / "report.html").exists() and not (folder / "report.md").exists()
+    assert not any((folder / "figures").iterdir())

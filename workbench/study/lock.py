@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-__all__ = ["LOCK_NAME", "LockHolder", "RunLockedError", "read_holder", "run_lock"]
+__all__ = ["LOCK_NAME", "LockHolder", "RunLockedError", "active_run", "read_holder", "run_lock"]
 
 LOCK_NAME = "run.lock"
 
@@ -104,6 +104,15 @@ def _refusal(folder: Path, holder: LockHolder | None, why: str) -> RunLockedErro
         f"{folder}: results folder in use by another run ({who}; {why}); wait for it to finish, "
         f"or delete {folder / LOCK_NAME} if you are sure that run is gone"
     )
+
+
+def active_run(folder: Path) -> LockHolder | None:
+    """The live run that holds ``folder``'s lock, if one does (None: no run, or the lock of a
+    run that was killed)."""
+    holder = read_holder(Path(folder) / LOCK_NAME)
+    if holder is None or holder.host != socket.gethostname() or not _alive(holder):
+        return None
+    return holder
 
 
 def _notice(text: str) -> None:

@@ -275,8 +275,16 @@ class ResultStore:
             for f in self.chunks.iterdir():
                 f.unlink()
         for name in ("cases.csv", "cases.parquet", "trajectories.csv", "trajectories.npz",
-                     "limits.json", "manifest.json", "config.resolved.yaml"):
+                     "limits.json", "manifest.json", "config.resolved.yaml", "report.md",
+                     "report.html"):
             (self.dir / name).unlink(missing_ok=True)
+        # The report of the results just removed goes with them: an old report.html and
+        # figures/ beside a folder without cases.csv would describe a run that is gone.
+        figures = self.dir / "figures"
+        if figures.is_dir():
+            for f in figures.iterdir():
+                if f.is_file():
+                    f.unlink()
 
     def resumable(self, resolved: dict) -> tuple[bool, str]:
         """Whether finished chunks here came from this configuration and this code.
