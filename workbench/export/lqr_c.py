@@ -182,7 +182,7 @@ def _source(design, C_int, ref_of_state, pairs, heading, limit, dt, nx, nu, nz, 
     lines.append("void bb_reset(const bb_real x0[BB_NX])\n{\n    (void)x0;\n    bb_init();\n}\n")
     lines.append("int bb_step(const bb_real x[BB_NX], const bb_real ref[BB_NR], bb_real t_s, "
                  "bb_real u[BB_NU])\n{")
-    lines.append("    bb_real e[BB_NX + BB_NZ];\n    int i, j, status = 0;\n    (void)t_s;")
+    lines.append("    bb_real err[BB_NX], e[BB_NX + BB_NZ];\n    int i, j, status = 0;\n    (void)t_s;")
     lines.append("    for (i = 0; i < BB_NX; ++i) {\n        if (!isfinite(x[i])) {\n"
                  "            status |= BB_STATUS_NONFINITE_INPUT;\n        }\n    }")
     lines.append("    for (i = 0; i < BB_NR; ++i) {\n        if (!isfinite(ref[i])) {\n"
@@ -191,7 +191,7 @@ def _source(design, C_int, ref_of_state, pairs, heading, limit, dt, nx, nu, nz, 
                  "            u[i] = U_TRIM[i];\n        }\n        return status;\n    }")
     lines.append("    for (i = 0; i < BB_NX; ++i) {\n"
                  "        const bb_real target = X_TRIM[i] + (REF_OF_STATE[i] >= 0 ? ref[REF_OF_STATE[i]] : 0);\n"
-                 "        e[i] = x[i] - target;\n    }")
+                 "        err[i] = x[i] - target;\n        e[i] = err[i];\n    }")
     if nz:
         lines.append("    for (i = 0; i < BB_NZ; ++i) {\n        e[BB_NX + i] = z[i];\n    }")
     if pairs:
@@ -212,7 +212,7 @@ def _source(design, C_int, ref_of_state, pairs, heading, limit, dt, nx, nu, nz, 
         lines.append("    /* the integrator runs on the error before the heading rotation */")
         lines.append("    for (i = 0; i < BB_NZ; ++i) {\n        bb_real acc = 0;\n"
                      "        for (j = 0; j < BB_NX; ++j) {\n"
-                     "            acc += C_INT[i][j] * (x[j] - (X_TRIM[j] + (REF_OF_STATE[j] >= 0 ? ref[REF_OF_STATE[j]] : 0)));\n"
+                     "            acc += C_INT[i][j] * err[j];\n"
                      "        }\n        z[i] += DT * acc;\n    }")
     else:
         lines.append("    (void)DT;")
