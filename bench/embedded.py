@@ -60,8 +60,56 @@ def _cross_sizes(folder: Path) -> dict:
             "calls_an_allocator": any(a in undefined for a in _ALLOCATORS)}
 
 
+_FLAGS_DOUBLE = ["-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthumb", "-O2",
+                 "-Wall", "-Wextra", "-Werror", "-std=c99", "-ffunction-sections", "-fdata-sections"]
+
+
+def _cross_sizes_nmpc(folder: Path) -> dict:
+    """The double-precision NMPC library (controller, generated RTI, DAQP) for a Cortex-M7 with a
+    double-precision FPU: summed section sizes, and where an allocator is referenced."""
+    totals = {"text_bytes": 0, "data_bytes": 0, "bss_bytes": 0}
+    allocating = []
+    sources = [folder / "controller.c", folder / "rti_generated.c", *sorted((folder / "daqp" / "src").glob("*.c"))]
+    for source in sources:
+        obj = source.with_suffix(".m7.o")
+        subprocess.run(["arm-none-eabi-gcc", *_FLAGS_DOUBLE, "-I", str(folder / "daqp" / "include"),
+                        "-c", str(source), "-o", str(obj)], check=True, capture_output=True)
+        text = subprocess.run(["arm-none-eabi-size", str(obj)], check=True, capture_output=True,
+                              text=True).stdout.splitlines()[1].split()
+        for key, value in zip(totals, text[:3]):
+            totals[key] += int(value)
+        undefined = subprocess.run(["arm-none-eabi-nm", "-u", str(obj)], check=True,
+                                   capture_output=True, text=True).stdout.split()
+        if any(a in undefined for a in _ALLOCATORS):
+            allocating.append(source.name)
+    return {**totals, "allocating_files": allocating}
+
+
+def _nmpc(tmp: str, cross: bool) -> dict:
+    """The planar NMPC (N = 50) exported: host step time inside the library, and its footprint."""
+    study = {"name": "bench_export_nmpc", "model": {"kind": "planar", "torque_limit_Nm": 30},
+             "controllers": {"mpc": {"kind": "nmpc", "integral": True, "horizon_s": 1.0,
+                                     "dt_s": 0.02}},
+             "scenarios": [{"kind": "initial_tilt", "pitch_deg": 10, "duration_s": 3}]}
+    config = validate_study_dict(study)
+    folder = Path(tmp) / "nmpc"
+    export_controller(config, "mpc", folder)
+    report = software_in_the_loop(config, "mpc", folder)
+    out = {"nmpc_planar_N50_step_median_us": report.step_time_median_us,
+           "nmpc_planar_N50_step_max_us": report.step_time_max_us,
+           "nmpc_planar_N50_max_torque_difference_Nm": report.max_torque_difference_Nm,
+           "nmpc_planar_N50_fallback_steps": report.fallback_steps}
+    if cross:
+        size = _cross_sizes_nmpc(folder)
+        out.update({f"nmpc_planar_N50_m7_{k}": v for k, v in size.items() if k != "allocating_files"})
+        # DAQP allocates its workspace in bb_init (setup_daqp); bb_step does not (a test counts
+        # allocator calls around it at run time).
+        out["nmpc_planar_N50_m7_allocator_referenced_in"] = " ".join(size["allocating_files"]) or "none"
+    return out
+
+
 def run() -> dict:
-    """Sizes on a Cortex-M7 and host step times of the exported LQR libraries."""
+    """Sizes on a Cortex-M7 and host step times of the exported LQR and NMPC libraries."""
     cross = _install_cross_compiler()
     results, sizes, steps = {}, {}, {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,15 +135,18 @@ def run() -> dict:
                 steps[f"{which}_{precision}_step_max_us"] = report.step_time_max_us
                 steps[f"{which}_{precision}_max_torque_difference_Nm"] = \
                     report.max_torque_difference_Nm
+        nmpc = _nmpc(tmp, cross)
     out = {
         "benchmark": "exported_controllers",
         "baseline": "the same library in double precision (host step, measured inside it)",
         "description": "exported LQR laws (integral action): host step time (median, max), "
-                       "and the float32 library cross-compiled for a Cortex-M7",
+                       "and the float32 library cross-compiled for a Cortex-M7; the exported "
+                       "planar NMPC (RTI, N = 50, double): host step time and its footprint",
         "results": results,
         "cross_compiler": "arm-none-eabi-gcc " + " ".join(_FLAGS) if cross else "not available",
     }
     out.update(steps)
+    out.update(nmpc)
     for which, size in sizes.items():
         out[f"{which}_m7_text_bytes"] = size["text_bytes"]
         out[f"{which}_m7_data_bytes"] = size["data_bytes"]

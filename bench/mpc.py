@@ -1,12 +1,18 @@
-"""NMPC on one planar OCP: workbench RTI vs workbench IPOPT vs do-mpc, side by side.
+"""NMPC on one planar OCP: workbench RTI (in process and exported as C) vs workbench IPOPT vs
+do-mpc vs TinyMPC, side by side.
 
 OCP: planar ballbot at Table 3.2 with integral action (5 states), N = 50 steps of 20 ms, RK4 per
 step, |u| ≤ 30 N m, soft |ψ| ≤ 20°, the same Q, R (soft Bryson design) and discrete-Riccati
 terminal cost for all three. Closed loop: 3 s from a 10° tilt on the nonlinear plant (1 kHz RK4,
 controller at 50 Hz). do-mpc gets the identical discrete-time model (the workbench's RK4 step as
 its ``discrete`` dynamics) and the identical cost, bounds and soft constraint, solved by IPOPT.
-Baseline: the workbench's IPOPT back end. Also: solve time of both fast back ends (condensed
-``rti``, sparse ``rti_sparse``) against the horizon N, with the steps that failed their check.
+Baseline: the workbench's IPOPT back end. The ``rti`` row's preparation and feedback phases and
+the Python-side overhead of ``MpcController.step`` are reported separately; the exported C row is
+the same controller through ``workbench export`` (its time measured inside the library).
+TinyMPC solves the OCP linearized at upright with box bounds and one cached Riccati
+factorization (less work per step; its tilt box is hard). Also: solve time of both fast back
+ends (condensed ``rti``, sparse ``rti_sparse``) against the horizon N, with the steps that failed
+their check.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import numpy as np
 from workbench import planar_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
-from workbench.control.mpc.problem import stage_function
+from workbench.control.mpc.problem import stage_function, stage_linearization
 from workbench.sim.protocol import Controller, StepInfo
 from workbench.sim.closed_loop import simulate
 from workbench.sim.scenarios import InitialTilt
@@ -89,6 +95,44 @@ class _DoMpcController(Controller):
                            time.perf_counter() - start, int(self._mpc.solver_stats.get("iter_count", 0)))
 
 
+class _TinyMpcController(Controller):
+    """TinyMPC (ADMM with one cached Riccati factorization) on the OCP linearized at upright:
+    the discrete model of the workbench's RK4 step at the MPC period, the same Q, R, N, box
+    torque bounds and the tilt box as hard state bounds (TinyMPC has no soft constraints)."""
+
+    def __init__(self, model, reference_mpc):
+        import tinympc
+
+        pb = reference_mpc.problem
+        d = reference_mpc.design
+        lin = stage_linearization(model, reference_mpc.dt_s, d.integral, d.C_int)
+        x_next, A, B = lin(np.concatenate([d.trim.x, [0.0]]), d.trim.u, model.p, np.zeros(2))
+        self.dt_s = reference_mpc.dt_s
+        self.design = d
+        self.trim = d.trim
+        self._C = d.C_int
+        self._solver = tinympc.TinyMPC()
+        n = A.shape[0]
+        tilt = math.radians(pb.config.tilt_limit_deg)
+        x_max = np.full((n, pb.N), 1e3)
+        x_max[model.index("psi")] = tilt
+        self._solver.setup(np.array(A), np.array(B), d.Q, d.R, pb.N, rho=1.0, verbose=False,
+                           u_min=np.full((1, pb.N - 1), -pb.torque_limit_Nm),
+                           u_max=np.full((1, pb.N - 1), pb.torque_limit_Nm),
+                           x_min=-x_max, x_max=x_max, max_iter=100)
+
+    def reset(self, x0):
+        self._z = np.zeros(1)
+
+    def step(self, t, x, ref):
+        start = time.perf_counter()
+        self._solver.set_x0(np.concatenate([x, self._z]))
+        solution = self._solver.solve()
+        u = np.asarray(solution["controls"], float).ravel()[:1]
+        self._z = self._z + self.dt_s * (self._C @ x)
+        return u, StepInfo(True, "ok", time.perf_counter() - start, 0)
+
+
 def _row(times_ms: list[float], base_median: float, cost: float, base_cost: float) -> dict:
     return {
         "median_ms": statistics.median(times_ms), "min_ms": min(times_ms), "max_ms": max(times_ms),
@@ -111,13 +155,35 @@ def run() -> dict:
         controllers["do_mpc"] = _DoMpcController(model, controllers["workbench_ipopt"])
     except ImportError:
         pass  # do-mpc is a bench extra; without it the row is missing, and says so below
+    try:
+        controllers["tinympc_linear"] = _TinyMpcController(model, controllers["workbench_rti"])
+    except ImportError:
+        pass  # likewise (pip install --no-deps tinympc: its wheel's resolver pins numpy < 2)
+    exported = _exported_rti(controllers["workbench_rti"])
+    if exported is not None:
+        controllers["workbench_rti_exported_c"] = exported
+    phases = {}
     for name, controller in controllers.items():
         traj = simulate(model, controller, SCENARIO)
         times[name] = [1e3 * i.solve_time_s for i in traj.step_info]
         costs[name] = _closed_loop_cost(traj, controllers["workbench_ipopt"].design)
+        if name == "workbench_rti":
+            prep = [1e3 * i.preparation_time_s for i in traj.step_info]
+            feedback = [1e3 * i.feedback_time_s for i in traj.step_info]
+            python = [1e3 * (i.solve_time_s - i.preparation_time_s - i.feedback_time_s)
+                      for i in traj.step_info]
+            phases = {"rti_preparation_median_ms": statistics.median(prep),
+                      "rti_feedback_median_ms": statistics.median(feedback),
+                      "rti_python_overhead_median_us": 1e3 * statistics.median(python),
+                      "rti_max_over_median": max(times[name]) / statistics.median(times[name])}
     base = statistics.median(times["workbench_ipopt"])
     for name in controllers:
         results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])
+    if "do_mpc" in times:
+        for name in ("workbench_rti", "workbench_rti_exported_c"):
+            if name in times:
+                phases[f"do_mpc_over_{name}"] = (statistics.median(times["do_mpc"])
+                                                 / statistics.median(times[name]))
     scaling = {}
     for backend in ("rti", "rti_sparse"):
         for n in (25, 50, 100, 200):
@@ -135,5 +201,28 @@ def run() -> dict:
         "description": "NMPC step time, planar OCP N = 50, dt = 20 ms, |u| <= 30 N m, 3 s closed loop from 10°"
                        + ("" if "do_mpc" in controllers else " (do-mpc not installed: pip install '.[bench]')"),
         "results": results,
+        **phases,
         **scaling,
     }
+
+
+def _exported_rti(mpc):
+    """The same rti controller exported as C, built and called through its timing shim (the
+    step time is measured inside the library); None without a C compiler."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from workbench.export.library import BuildError, LibraryController, build_library, write_library
+    from workbench.export.mpc_c import MPC_STATUS_BITS, mpc_c_library
+
+    if shutil.which("cc") is None or shutil.which("make") is None:
+        return None
+    folder = Path(tempfile.mkdtemp(prefix="bench-rti-c-"))
+    try:
+        write_library(mpc_c_library(mpc.model, mpc.problem, name="bench"), folder)
+        build_library(folder)
+    except BuildError:
+        return None
+    # Its StepInfo carries the step's own time, measured inside the library.
+    return LibraryController(folder, mpc.dt_s, mpc.trim, failure_bits=MPC_STATUS_BITS["qp_failed"])

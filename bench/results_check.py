@@ -9,7 +9,8 @@ exactly, numbers to ``rtol`` relative, and the ``gain`` column (a gain matrix wr
 entry by entry to ``rtol`` of its largest entry, since entries that are zero in exact arithmetic
 come out as ±1e-16 rounding noise that differs between BLAS builds. ``limits.json``,
 ``linear.json`` and ``robust.json`` must agree to ``rtol`` relative in every number, apart from
-wall-clock entries (``wall_s``, ``solve_time_s``). ``--against DIR`` compares with another
+wall-clock entries (``wall_s``, ``solve_time_s``; runs now move them to ``manifest.json``, so
+they may be present on one side only). ``--against DIR`` compares with another
 results tree (e.g. one the previous code wrote on this machine) instead of the committed one.
 Exit status 0 when every study agrees, 1 otherwise, with one line per difference. A refactoring
 that claims "no behaviour change" is checked with this.
@@ -90,8 +91,10 @@ def compare_json(new, old, rtol: float, where: str = "") -> list[str]:
     """Differences between two JSON documents, numbers to ``rtol``, wall-clock keys left out."""
     if isinstance(new, dict) and isinstance(old, dict):
         problems = []
-        if set(new) != set(old):
-            problems.append(f"{where or '(top)'}: keys differ {sorted(set(new) ^ set(old))}")
+        # Wall-clock entries may be absent on one side: runs now keep them in manifest.json.
+        differ = (set(new) ^ set(old)) - set(WALL_CLOCK_KEYS)
+        if differ:
+            problems.append(f"{where or '(top)'}: keys differ {sorted(differ)}")
         for key in sorted(set(new) & set(old)):
             if key in WALL_CLOCK_KEYS:
                 continue

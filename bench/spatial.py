@@ -19,7 +19,7 @@ from workbench import planar_model, spatial_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.sim.closed_loop import simulate
-from workbench.numerics.jit import function_options
+from workbench.numerics.jit import compile_function
 from workbench.sim.scenarios import InitialTilt, TurnAtSpeed
 
 SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
@@ -45,7 +45,7 @@ def run() -> dict:
     u = ca.MX.sym("u", model.nu, n)
     mapped = model.f_p.map(n)
     vm = ca.Function("f_vm", [x, u], [mapped(x, u, ca.DM(model.p))])
-    jit = ca.Function("f_jit", [x, u], [mapped(x, u, ca.DM(model.p))], function_options("jit"))
+    jit = compile_function(ca.Function("f_jit", [x, u], [mapped(x, u, ca.DM(model.p))]), "jit")
     vm_us = _per_eval_us(vm, (X, U), n)
     jit_us = _per_eval_us(jit, (X, U), n)
 

@@ -1,6 +1,7 @@
 """The workbench command line: design ballbot controllers, run studies, read their reports.
 
-Exit codes: 0 success, 2 bad user input (one-line message on stderr), 1 unexpected failure.
+Exit codes: 0 success, 2 bad user input (one-line message on stderr), 1 unexpected failure,
+130 interrupted by Ctrl-C (one line on stderr: what was saved and how to go on).
 Heavy modules (CasADi, python-control, the report) are imported by the command that needs
 them, so ``workbench --help`` and ``--version`` answer at once.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,7 +35,7 @@ COMMANDS = {
     "report": "build report.md and report.html from saved results",
     "compare": "run a study with LQR and MPC controllers and print the side-by-side verdict",
     "reproduce": "run the thesis-reproduction studies and build the discrepancy report",
-    "export": "write a study controller as a standalone C library (LQR laws) and build it",
+    "export": "write a study controller as a standalone C library (LQR laws, the rti NMPC) and build it",
     "sil": "software in the loop: a study's scenarios with the Python controller and its library",
     "validate": "check a study file (cases and limits, without running them)",
     "schema": "print the study JSON Schema",
@@ -42,6 +44,10 @@ COMMANDS = {
 
 class UsageError(Exception):
     """Bad user input; reported on one line with exit status 2."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C where the command knows what it has kept; the message is the line printed."""
 
 
 def parse_assignments(items: Sequence[str], *, option: str, valid: Sequence[str],
@@ -308,7 +314,16 @@ def _cmd_run(args: argparse.Namespace, *, run_cases: bool = True) -> int:
     # `limits` rebuilds the report when the folder has the cases it is drawn from.
     has_cases = any((summary.out_dir / name).exists() for name in ("cases.csv", "cases.parquet"))
     if has_cases and not getattr(args, "no_report", False):
-        md = _build_report(summary.out_dir)
+        try:
+            md = _build_report(summary.out_dir)
+        except BaseException as err:
+            from workbench.numerics.interrupts import interrupted
+
+            if not (isinstance(err, KeyboardInterrupt) or interrupted()):
+                raise
+            raise Interrupted(f"interrupted while building the report; the results in "
+                              f"{summary.out_dir} are complete; `workbench report "
+                              f"{summary.out_dir}` builds it") from None
         print(f"report: {md} and {md.with_suffix('.html')}")
         if getattr(args, "open", False):
             _open_in_browser(md.with_suffix(".html"))
@@ -493,19 +508,26 @@ def _parser() -> argparse.ArgumentParser:
     report.set_defaults(handler=_cmd_report)
     compare = commands.add_parser("compare", help=COMMANDS["compare"])
     _add_run_options(compare)
-    compare.set_defaults(handler=_cmd_compare)
+    compare.set_defaults(handler=_cmd_compare,
+                         interrupted="interrupted; the results in {out} are kept; run the same "
+                                     "command again to resume")
     reproduce = commands.add_parser("reproduce", help=COMMANDS["reproduce"])
     reproduce.add_argument("--studies", default="studies/thesis", help="folder of the thesis studies")
     reproduce.add_argument("--out", default="results/thesis", help="output folder")
     reproduce.add_argument("--fresh", action="store_true", help="discard earlier results")
     reproduce.add_argument("--quiet", action="store_true", help="no progress bar")
-    reproduce.set_defaults(handler=_cmd_reproduce)
+    reproduce.set_defaults(handler=_cmd_reproduce,
+                           interrupted="interrupted; the studies finished so far are saved in "
+                                       "{out}; run the same command again to resume")
     export = commands.add_parser("export", help=COMMANDS["export"])
     _add_controller_target(export)
     export.add_argument("--out", required=True, metavar="DIR", help="folder for the C sources")
-    export.add_argument("--float32", action="store_true", help="single precision (float)")
+    export.add_argument("--float32", action="store_true",
+                        help="single precision (float; LQR laws, the NMPC is double only)")
     export.add_argument("--no-build", action="store_true", help="write the sources only")
-    export.set_defaults(handler=_cmd_export)
+    export.set_defaults(handler=_cmd_export,
+                        interrupted="interrupted; the C sources in {out} may be incomplete; run "
+                                    "the same command again to write them")
     sil = commands.add_parser("sil", help=COMMANDS["sil"])
     _add_controller_target(sil)
     sil.add_argument("--export", required=True, metavar="DIR", help="a `workbench export` folder")
@@ -519,22 +541,56 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupted_line(args: argparse.Namespace, err: KeyboardInterrupt) -> str:
+    """What an interrupted command kept: the run's account, the command's, or nothing."""
+    # A run's account comes from the runner, which is then imported already (importing it here
+    # only to check would load the whole study package on the way out).
+    runner = sys.modules.get("workbench.study.runner")
+    if isinstance(err, Interrupted) or (runner is not None and isinstance(err, runner.RunInterrupted)):
+        return str(err)
+    # The command's own line names its folders (``{out}``: the option's value).
+    return getattr(args, "interrupted", "interrupted; nothing was saved").format_map(vars(args))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``workbench`` console script."""
     words = list(sys.argv[1:] if argv is None else argv)
     if not words or words[0] in ("-h", "--help", "--version"):
         _help_parser().parse_args(words)  # prints the help or version and exits
-    args = _parser().parse_args(words)
     try:
-        return args.handler(args)
-    except UsageError as err:
+        args = _parser().parse_args(words)  # imports CasADi: a moment to press Ctrl-C in
+        from workbench.numerics.interrupts import interrupted, noting_interrupts
+    except KeyboardInterrupt:
+        print("workbench: interrupted; nothing was saved", file=sys.stderr)
+        return 130
+    with noting_interrupts():
+        try:
+            return args.handler(args)
+        except BaseException as err:
+            if not (isinstance(err, KeyboardInterrupt) or interrupted()):
+                return _failed(err)
+            # Also a Ctrl-C that pydantic or a solver turned into another error.
+            line = _interrupted_line(args, err)
+    if argv is None:
+        # The console script exits next: a second Ctrl-C must not break the clean-up at exit
+        # (the JIT build folder).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Exit as the shell expects of a Ctrl-C, with one line instead of a traceback.
+    print(f"workbench: {line}", file=sys.stderr)
+    return 130
+
+
+def _failed(err: BaseException) -> int:
+    """Print a command's error; its exit status (re-raises what is not an error: SystemExit)."""
+    if isinstance(err, UsageError):
         # Every line of a report of several errors carries the prefix (grep-able, one per line).
         for line in str(err).splitlines() or [""]:
             print(f"workbench: error: {line}", file=sys.stderr)
         return 2
-    except Exception as err:  # noqa: BLE001 - a run failure is exit 1 with its reason
+    if isinstance(err, Exception):  # a run failure is exit 1 with its reason
         print(f"workbench: run failed: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
+    raise err
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ needs_cc = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make")
 PLANAR = {
     "name": "export_planar",
     "controllers": {"lqr": {"kind": "lqr", "integral": True},
-                    "mpc": {"kind": "nmpc", "horizon_s": 0.5}},
+                    "mpc": {"kind": "nmpc", "horizon_s": 0.5, "backend": "ipopt"}},
     "scenarios": [{"kind": "initial_tilt", "pitch_deg": 6, "duration_s": 2},
                   {"kind": "velocity_pulse", "rate_rad_s": 2, "hold_s": 1, "after_s": 1}],
 }
@@ -115,8 +115,9 @@ def test_bad_requests_name_what_is_wrong(tmp_path):
     config = validate_study_dict(PLANAR)
     with pytest.raises(ValueError, match="'nope' is not one of the study's controllers"):
         export_controller(config, "nope", tmp_path, build=False)
-    with pytest.raises(ValueError, match="only LQR laws"):
-        export_controller(config, "mpc", tmp_path, build=False)
+    with pytest.raises(ValueError, match="only the condensed real-time iteration"):
+        export_controller(config, "mpc", tmp_path / "ipopt", build=False)
+    assert not (tmp_path / "ipopt").exists()  # refused before anything is written
     with pytest.raises(ValueError, match="holds no exported controller"):
         software_in_the_loop(config, "lqr", tmp_path)
     other = validate_study_dict(dict(PLANAR, name="other", scenarios=PLANAR["scenarios"][:1]))

@@ -82,7 +82,11 @@ def test_initial_tilt_recovers(model, controller):
     m = metrics(traj)
     assert not m.fell and math.isnan(m.fall_time_s)
     assert abs(traj.state("psi")[-1]) < math.radians(0.05)
-    assert m.pitch_overshoot_deg == pytest.approx(3.0, rel=0.05)
+    # The overshoot of a recovery is the swing past upright (≈ 1.2° for this design), not the
+    # 3° it starts from: measured from the final pitch, the edge of the range [ψ_f, 3°].
+    psi = np.degrees(traj.state("psi"))
+    assert m.pitch_overshoot_deg == pytest.approx(psi[-1] - psi.min(), rel=1e-12)
+    assert 0.5 < m.pitch_overshoot_deg < 3.0
     assert 0 < m.settling_time_s < 10
 
 

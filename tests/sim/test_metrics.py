@@ -1,12 +1,13 @@
 """Metric definitions on signals with known answers."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from workbench.sim.closed_loop import Trajectory
-from workbench.sim.metrics import METRIC_NAMES, metrics, settling_time
+from workbench.sim.metrics import METRIC_NAMES, metrics, overshoot, settling_time
 
 
 def make_traj(t, psi, theta_dot, u_cmd, limit=30.0, theta_dot_ref=None, window=None, psi_dot=None):
@@ -63,3 +64,118 @@ def test_metric_values_on_synthetic_run():
     # ∫|u (θ̇ − ψ̇)| dt with ψ̇ = 0: 30 N m · 2 rad/s · 0.5 s + 10 · 2 · 1.5.
     assert m.control_energy_J == pytest.approx(30 * 2 * 0.5 + 10 * 2 * 1.5, rel=1e-9)
     assert not m.fell
+
+
+# Pitch overshoot (issue 16, item 19): the excursion beyond the range between the tilt at the
+# window's start and end. Each signal is built from sin² bumps, exactly zero outside their span
+# and exactly 1 at its sampled midpoint, so every peak and end value is known.
+
+def _bump(t, start, end):
+    """sin²(π (t − start)/(end − start)) on [start, end], 0 elsewhere; 1 at the midpoint."""
+    inside = (t >= start) & (t <= end)
+    return np.where(inside, np.sin(np.pi * (t - start) / (end - start)) ** 2, 0.0)
+
+
+def _deg(x):
+    return math.degrees(float(x))
+
+
+T = np.round(np.arange(0, 8.0001, 0.01), 10)  # 10 ms samples; the bumps' midpoints are on it
+
+
+def test_overshoot_of_a_second_order_step_is_the_classical_one():
+    # y = 1 − e^(−ζωt)(cos ω_d t + ζ/√(1−ζ²) sin ω_d t): peak 1 + exp(−πζ/√(1−ζ²)) at π/ω_d.
+    zeta, omega = 0.3, 4.0
+    wd = omega * math.sqrt(1 - zeta**2)
+    t = np.arange(0, 20.0001, 1e-4)
+    y = 1 - np.exp(-zeta * omega * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t))
+    expected = math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
+    assert overshoot(t, y, (0.0, 20.0)) == pytest.approx(expected, rel=1e-6)
+    # A first-order response never passes its final value: no overshoot.
+    assert overshoot(t, 1 - np.exp(-t), (0.0, 20.0)) == 0.0
+
+
+RUN = np.round(np.arange(0, 17.0001, 0.01), 10)  # a velocity pulse: step at 1 s, stop at 9 s
+STEP = (1.0, 9.0)
+
+
+def test_velocity_step_overshoot_is_the_peak_lean_not_the_peak_plus_the_residual():
+    """The README's case: in the step the lean peaks at 6.6°, swings back to −0.5° and is still
+    −0.04° when the step ends; after it the body leans back 6.64° to stop. Measured from the
+    window's last sample alone the overshoot would be 6.64°, as much as the run's largest
+    |pitch|; it is the peak lean, 6.6°."""
+    psi = np.radians(6.6 * _bump(RUN, 1.1, 2.9) - 0.5 * _bump(RUN, 3.0, 8.5)
+                     - 0.04 * _bump(RUN, 8.5, 9.5) - 6.64 * _bump(RUN, 9.5, 11.5))
+    assert _deg(psi[RUN == 9.0][0]) == pytest.approx(-0.04, rel=1e-12)
+    assert _deg(overshoot(RUN, psi, STEP)) == pytest.approx(6.6, rel=1e-12)
+    m = metrics(make_traj(RUN, psi, np.zeros(RUN.size), np.zeros(RUN.size - 1), window=STEP))
+    assert m.pitch_overshoot_deg == pytest.approx(6.6, rel=1e-12)
+    assert m.max_pitch_deg == pytest.approx(6.64, rel=1e-12)  # the stop, outside the step
+    inside = (RUN >= 1.0) & (RUN <= 9.0)
+    assert _deg(np.max(np.abs(psi[inside] - psi[inside][-1]))) == pytest.approx(6.64)  # the old value
+
+
+def test_overshoot_of_a_previewing_controller_is_its_lean_not_twice_it():
+    """An MPC that sees the reference ahead leans 4.5° forward by the time the step begins and
+    4.5° back by the time it ends. From rest, that is a 4.5° lean: not the 9° between the
+    window's two edges, nor the 0° of a range spanned by them."""
+    psi = np.radians(4.5 * _bump(RUN, 0.2, 1.8) - 4.5 * _bump(RUN, 8.2, 9.8))
+    assert _deg(psi[RUN == 1.0][0]) == pytest.approx(4.5) and _deg(psi[RUN == 9.0][0]) == pytest.approx(-4.5)
+    assert _deg(overshoot(RUN, psi, STEP)) == pytest.approx(4.5, rel=1e-12)
+
+
+def test_overshoot_beyond_a_non_zero_steady_lean():
+    """With rolling resistance the body holds a steady lean (here 1°) at speed: a peak of 5° is
+    an overshoot of 4° beyond it, not 5°."""
+    rise = np.where(T < 0.5, np.sin(np.pi * T) ** 2, 1.0)  # 0 → 1 by t = 0.5 s, then held
+    psi = np.radians(1.0 * rise + 4.0 * _bump(T, 1.0, 3.0))
+    assert _deg(np.max(psi)) == pytest.approx(5.0, rel=1e-12) and _deg(psi[-1]) == pytest.approx(1.0)
+    assert _deg(overshoot(T, psi, (0.0, 8.0))) == pytest.approx(4.0, rel=1e-12)
+
+
+def test_overshoot_about_a_leaning_trim_can_exceed_the_max_pitch():
+    """On a slope the equilibrium leans at −2°. A swing to +3° is 5° of overshoot while the
+    largest |pitch| is 3°; a swing to −6° (the trim's side) is 4° while the largest |pitch| is 6°."""
+    up = np.radians(-2.0 + 5.0 * _bump(T, 1.0, 3.0))
+    assert _deg(np.max(np.abs(up))) == pytest.approx(3.0, rel=1e-12)
+    assert _deg(overshoot(T, up, (0.0, 8.0))) == pytest.approx(5.0, rel=1e-12)
+    down = np.radians(-2.0 - 4.0 * _bump(T, 1.0, 3.0))
+    assert _deg(np.max(np.abs(down))) == pytest.approx(6.0, rel=1e-12)
+    assert _deg(overshoot(T, down, (0.0, 8.0))) == pytest.approx(4.0, rel=1e-12)
+
+
+def test_overshoot_of_a_step_between_equilibria_is_past_the_final_value():
+    """Started upright on a slope whose trim is −2°: the body swings to −2.7° and settles at −2°
+    — 0.7° of overshoot, not the 2° step; a tilt recovery from 3° that swings to −0.5° before
+    settling upright overshoots by 0.5°, not 3°."""
+    to_trim = np.where(T < 2.0, -2.0 * np.sin(np.pi * T / 4) ** 2, -2.0) - 0.7 * _bump(T, 1.0, 3.0)
+    assert _deg(overshoot(T, np.radians(to_trim), (0.0, 8.0))) == pytest.approx(0.7, rel=1e-9)
+    recovery = np.where(T < 1.0, 3.0 * np.cos(np.pi * T / 2) ** 2, 0.0) - 0.5 * _bump(T, 1.0, 3.0)
+    assert _deg(overshoot(T, np.radians(recovery), (0.0, 8.0))) == pytest.approx(0.5, rel=1e-12)
+    assert _deg(overshoot(T, np.radians(recovery), (0.0, 8.0))) < _deg(np.max(np.abs(np.radians(recovery))))
+
+
+def test_overshoot_counts_only_the_window_and_is_nan_without_samples():
+    psi = np.radians(20.0 * _bump(T, 0.1, 0.9) + 2.0 * _bump(T, 2.0, 4.0))
+    assert _deg(overshoot(T, psi, (1.0, 8.0))) == pytest.approx(2.0, rel=1e-12)
+    assert _deg(overshoot(T, psi, (0.0, 8.0))) == pytest.approx(20.0, rel=1e-12)
+    # Started at 20° and settled at 0°: the 2° bump lies inside the range between them.
+    stepped = np.radians(np.where(T < 1.0, 20.0, 0.0) + 2.0 * _bump(T, 2.0, 4.0))
+    assert overshoot(T, stepped, (0.0, 8.0)) == 0.0
+    assert math.isnan(overshoot(T, psi, (9.0, 10.0)))
+    broken = psi.copy()
+    broken[300] = math.nan
+    assert math.isnan(overshoot(T, broken, (1.0, 8.0)))
+
+
+def test_metrics_report_the_overshoot_definition_and_a_fall_its_whole_swing():
+    psi = np.radians(-2.0 + 5.0 * _bump(T, 1.0, 3.0))
+    zeros = np.zeros(T.size)
+    m = metrics(make_traj(T, psi, zeros, np.zeros(T.size - 1), window=(0.0, 8.0)))
+    assert m.pitch_overshoot_deg == pytest.approx(5.0, rel=1e-12)
+    assert m.max_pitch_deg == pytest.approx(3.0, rel=1e-12)
+    # A fall: the swing from the start, whatever the frozen, fallen last sample.
+    fallen = np.radians(np.minimum(15.0 * T, 46.0))
+    traj = dataclasses.replace(make_traj(T, fallen, zeros, np.zeros(T.size - 1)), fell=True,
+                               fall_time_s=3.07)
+    assert metrics(traj).pitch_overshoot_deg == pytest.approx(46.0, rel=1e-12)

@@ -18,15 +18,15 @@ scenarios:
 
 BAD = [
     # (file text, expected line, expected key path, expected message part)
-    ("name: ok\ncontrolers:\n  lqr: {kind: lqr}\n", 2, "controlers", "Extra inputs"),
+    ("name: ok\ncontrolers:\n  lqr: {kind: lqr}\n", 2, "controlers", "unknown key 'controlers' (did you mean 'controllers'?)"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr, integral: maybe}\n", 3, "controllers.lqr.integral", "valid boolean"),
     ("name: ok\nmodel:\n  params: {body_mass: -5}\ncontrollers:\n  lqr: {kind: lqr}\n", 3, "model.params", "body_mass: must be > 0"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {}\n", 4, "sweep", "empty sweep"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {grid: {model.params.body_mass: []}}\n", 4, "sweep", "empty list"),
-    ("name: ok\ncontrollers:\n  lqr: {kind: mpc}\n", 3, "controllers.lqr", "does not match any of the expected tags"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: mpc}\n", 3, "controllers.lqr", "unknown kind 'mpc'"),
     ("name: ../../etc\ncontrollers:\n  lqr: {kind: lqr}\n", 1, "name", "results folder"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, hold_s: -1}\n", 5, "scenarios.0", "hold_s: must be > 0"),
-    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, rate: 3}\n", 5, "scenarios.0.rate", "Extra inputs"),
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, rate: 3}\n", 5, "scenarios.0.rate", "unknown key 'rate' (did you mean 'rate_rad_s'?)"),
     ("name: ok\nmodel: {slope_deg: 95}\ncontrollers:\n  lqr: {kind: lqr}\n", 2, "model.slope_deg", "less than 90"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr, q_diag: [1, 1, 1, 1, 1]}\n", 3, "controllers.lqr", "go together"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {grid: {model.params.bodymass: [1, 2]}}\n", 4, "sweep.grid.model.params.bodymass", "unknown parameter bodymass"),

@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from workbench.models.base import Model
+from workbench.numerics.interrupts import held_interrupts
 from workbench.numerics.memo import Memo
 from workbench.numerics.rk4 import rk4
 
@@ -191,9 +192,10 @@ def recovery_margin(
     lbg[tilt_rows], ubg[tilt_rows] = -fall, fall
     n_w = model.nx * (steps + 1) + model.nu * steps
     guess = np.concatenate([np.tile(trim.x, steps + 1), np.tile(trim.u, steps), [0.0]])
-    sol = solver(x0=guess, p=np.concatenate([trim.x, offset, model.p, [limit]]),
-                 lbg=lbg, ubg=ubg, lbx=np.concatenate([np.full(n_w, -np.inf), [0.0]]),
-                 ubx=np.concatenate([np.full(n_w, np.inf), [SCALE_MAX]]))
+    with held_interrupts():  # IPOPT would end on a Ctrl-C as a failed solve
+        sol = solver(x0=guess, p=np.concatenate([trim.x, offset, model.p, [limit]]),
+                     lbg=lbg, ubg=ubg, lbx=np.concatenate([np.full(n_w, -np.inf), [0.0]]),
+                     ubx=np.concatenate([np.full(n_w, np.inf), [SCALE_MAX]]))
     stats = solver.stats()
     w = np.array(sol["x"]).ravel()
     ok = bool(stats.get("success", False))

@@ -10,8 +10,10 @@ The requirements and exactly what is checked:
     decay rate to exclude that.
 ``pitch_overshoot``
     For every velocity step (default 1, 3, 5 rad/s held 8 s, thesis 7.1), the body-pitch
-    overshoot (``pitch_overshoot_deg``: peak deviation from the final pitch inside the step)
-    is at most ``max_pitch_overshoot_deg`` (thesis: 10°). Value: the worst step.
+    overshoot (``pitch_overshoot_deg``: how far the pitch goes, during the step, beyond the range
+    between its values at the run's start and the step's end — on a level floor the peak lean,
+    see :mod:`workbench.sim.metrics`) is at most ``max_pitch_overshoot_deg`` (thesis: 10°).
+    Value: the worst step.
 ``settling_time``
     The pitch settling time of every step (2 % band, see :mod:`workbench.sim.metrics`) lies in
     ``settling_window_s`` (thesis: 5–6 s). Value: the worst distance outside the window, with the

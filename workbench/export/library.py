@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.export.lqr_c import CLibrary
+from workbench.export.mpc_c import write_generated
 from workbench.models.base import TrimPoint
 from workbench.sim.protocol import Controller, StepInfo
 
@@ -27,12 +29,15 @@ class BuildError(RuntimeError):
     """The C compiler or make failed (the message carries its output)."""
 
 
-def write_library(files: dict[str, str], out_dir: Path) -> Path:
-    """Write the library's files into ``out_dir`` (created); returns it."""
+def write_library(library: CLibrary, out_dir: Path) -> Path:
+    """Write the library's files into ``out_dir`` (created), with its generated C and vendored
+    sources; returns it."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name, text in files.items():
+    for name, text in library.files.items():
         (out_dir / name).write_text(text)
+    if library.generated:
+        write_generated(library.generated, library.vendor, out_dir)
     return out_dir
 
 
@@ -53,7 +58,15 @@ def build_library(folder: Path) -> Path:
     folder = Path(folder)
     if shutil.which("make") is None:
         raise BuildError("make: not found (install make and a C compiler to build the library)")
-    _run(["make", "-s"], folder)
+    try:
+        _run(["make", "-s"], folder)
+    except KeyboardInterrupt:
+        # make killed on Ctrl-C cannot remove a half-written object or library, which a later
+        # make would take as up to date (and `workbench sil` would load).
+        for path in [*folder.glob("*.o"), *folder.glob("daqp/src/*.o"),
+                     folder / "libcontroller.so", folder / "libcontroller.a"]:
+            path.unlink(missing_ok=True)
+        raise
     return folder / "libcontroller.so"
 
 
@@ -72,8 +85,13 @@ int bb_sil_sizes(int *sizes)
 
 void bb_sil_reset(const double *x0)
 {
+    static int initialized;
     bb_real x[BB_NX];
     int i;
+    if (!initialized) {
+        bb_init();
+        initialized = 1;
+    }
     for (i = 0; i < BB_NX; ++i) {
         x[i] = (bb_real)x0[i];
     }
@@ -104,15 +122,17 @@ int bb_sil_step(const double *x_in, const double *ref_in, double t, double *u_ou
 
 
 def _build_shim(folder: Path) -> Path:
-    """The timing shim linked with the exported source into ``sil/libsil.so``."""
+    """The timing shim linked with the built static library into ``sil/libsil.so``."""
     build = folder / "sil"
     build.mkdir(exist_ok=True)
     (build / "sil_shim.c").write_text(_SHIM)
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         raise BuildError("cc: no C compiler found")
+    if not (folder / "libcontroller.a").exists():
+        build_library(folder)
     _run([compiler, "-O2", "-Wall", "-Wextra", "-Werror", "-std=c99", "-fPIC", "-shared",
-          "-I", str(folder), str(folder / "controller.c"), str(build / "sil_shim.c"),
+          "-I", str(folder), str(build / "sil_shim.c"), str(folder / "libcontroller.a"),
           "-o", str(build / "libsil.so"), "-lm"], build)
     return build / "libsil.so"
 
@@ -128,6 +148,9 @@ class LibraryController(Controller):
         Its sample period [s].
     trim : TrimPoint
         The design's operating point (where scenarios start).
+    failure_bits : int
+        Status bits that mean the step did not produce its intended input (the LQR's non-finite
+        input; the NMPC's failed QP and non-finite input).
 
     Attributes
     ----------
@@ -139,7 +162,7 @@ class LibraryController(Controller):
         sizeof(bb_real): 8 double, 4 float.
     """
 
-    def __init__(self, folder: Path, dt_s: float, trim: TrimPoint):
+    def __init__(self, folder: Path, dt_s: float, trim: TrimPoint, failure_bits: int = 2):
         path = _build_shim(Path(folder))
         self._lib = ctypes.CDLL(str(path))
         sizes = (ctypes.c_int * 3)()
@@ -152,6 +175,7 @@ class LibraryController(Controller):
         self._lib.bb_sil_reset.argtypes = [double_p]
         self.dt_s = float(dt_s)
         self._trim = trim
+        self._failure_bits = int(failure_bits)
         self._u = np.zeros(self.nu)
         self._ns = ctypes.c_longlong(0)
         self.step_times_s: list[float] = []
@@ -179,4 +203,5 @@ class LibraryController(Controller):
         seconds = self._ns.value * 1e-9
         self.step_times_s.append(seconds)
         self.statuses.append(int(status))
-        return u, StepInfo(success=not status & 2, status=f"status {status}", solve_time_s=seconds)
+        return u, StepInfo(success=not status & self._failure_bits, status=f"status {status}",
+                           solve_time_s=seconds)

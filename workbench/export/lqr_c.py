@@ -17,6 +17,7 @@ single-precision FPU).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -43,6 +44,10 @@ class CLibrary:
     precision : {"double", "float32"}
     dt_s : float
         Sample period the law was designed for [s].
+    generated : tuple of casadi.Function
+        Functions to generate as C into ``rti_generated.c`` (the NMPC's; none for an LQR law).
+    vendor : Path or None
+        Vendored C sources to copy into the folder's ``daqp/`` (the NMPC's QP solver).
     """
 
     files: dict[str, str]
@@ -52,6 +57,8 @@ class CLibrary:
     nz: int
     precision: str
     dt_s: float
+    generated: tuple = ()
+    vendor: Path | None = None
 
 
 def _number(value: float, precision: str) -> str:

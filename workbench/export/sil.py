@@ -18,12 +18,16 @@ from pathlib import Path
 import numpy as np
 
 from workbench.control.feedback import LqrController
+from workbench.control.mpc.controller import MpcController, mpc_problem
+from workbench.control.mpc.problem import MpcProblem
 from workbench.export.library import LibraryController, build_library, write_library
-from workbench.export.lqr_c import CLibrary, lqr_c_library
+from workbench.export.lqr_c import STATUS_BITS, CLibrary, lqr_c_library
+from workbench.export.mpc_c import MPC_STATUS_BITS, mpc_c_library
 from workbench.models.base import Model
 from workbench.sim.closed_loop import simulate
+from workbench.sim.protocol import Controller
 from workbench.sim.metrics import Metrics, metrics
-from workbench.study.build import build_model, design_controller, sim_options
+from workbench.study.build import build_model, design_controller, sim_options, weights
 from workbench.study.results import config_hash
 from workbench.study.schema import StudyConfig
 
@@ -32,17 +36,32 @@ __all__ = ["export_controller", "software_in_the_loop", "SilReport", "SilRun", "
 EXPORT_RECORD = "export.json"
 
 
-def _nominal_lqr(config: StudyConfig, controller_name: str) -> tuple[Model, LqrController]:
+def _nominal_controller(config: StudyConfig, controller_name: str, *, problem_only: bool = False
+                        ) -> tuple[Model, LqrController | MpcController | MpcProblem]:
+    """The study's controller at its nominal point, if it can be exported (checked before
+    anything is built or written); with ``problem_only`` an NMPC's problem, not the controller
+    (exporting needs no in-process back end, whose build takes most of the time)."""
     if controller_name not in config.controllers:
         raise ValueError(f"--controller: {controller_name!r} is not one of the study's "
                          f"controllers ({', '.join(config.controllers)})")
+    spec = config.controllers[controller_name]
+    if spec.kind == "nmpc" and spec.backend != "rti":
+        raise ValueError(f"--controller: {controller_name!r} uses the {spec.backend} back end; only "
+                         "the condensed real-time iteration (backend: rti) can be exported")
     model = build_model(config.model)
-    built = design_controller(config.controllers[controller_name], model)
-    if not isinstance(built.controller, LqrController):
-        raise ValueError(f"--controller: {controller_name!r} is a "
-                         f"{config.controllers[controller_name].kind} controller; only LQR "
-                         "laws (lqr, lqr_tuned, lqr_per_plane) are exported so far")
+    if spec.kind == "nmpc" and problem_only:
+        Q, R = weights(spec, model)
+        return model, mpc_problem(model, Q=Q, R=R, integral=spec.integral, config=spec.mpc_config())
+    built = design_controller(spec, model)
+    if not isinstance(built.controller, (LqrController, MpcController)):
+        raise ValueError(f"--controller: {controller_name!r} is a {spec.kind} controller; LQR "
+                         "laws (lqr, lqr_tuned, lqr_per_plane) and the nmpc (backend rti) can be "
+                         "exported")
     return model, built.controller
+
+
+# Kept for callers of the LQR-only name.
+_nominal_lqr = _nominal_controller
 
 
 def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, *,
@@ -57,13 +76,20 @@ def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, 
     workbench.export.library.BuildError
         When ``build`` and the compiler fails.
     """
-    model, controller = _nominal_lqr(config, controller_name)
+    model, controller = _nominal_controller(config, controller_name, problem_only=True)
+    if isinstance(controller, MpcProblem) and precision != "double":
+        raise ValueError(f"--float32: the nmpc controller {controller_name!r} is exported in double "
+                         "precision only (its condensed QP needs it)")
     source = (f"Study `{config.name}` (config {config_hash(config.model_dump(mode='json'))}), "
               f"controller `{controller_name}`, at the study's nominal point.")
-    library = lqr_c_library(model, controller, precision=precision, name=controller_name,
-                            source=source)
-    folder = write_library(library.files, Path(out_dir))
+    if isinstance(controller, MpcProblem):
+        library = mpc_c_library(model, controller, name=controller_name, source=source)
+    else:
+        library = lqr_c_library(model, controller, precision=precision, name=controller_name,
+                                source=source)
+    folder = write_library(library, Path(out_dir))
     record = {"study": config.name, "controller": controller_name, "precision": precision,
+              "kind": "nmpc" if isinstance(controller, MpcProblem) else "lqr",
               "config_hash": config_hash(config.model_dump(mode="json")),
               "dt_s": library.dt_s, "nx": library.nx, "nu": library.nu, "nr": library.nr}
     (folder / EXPORT_RECORD).write_text(json.dumps(record, indent=2) + "\n")
@@ -87,6 +113,8 @@ class SilRun:
     steps : int
     saturated_steps : int
         Library steps that clipped a torque.
+    fallback_steps : int
+        Library steps that fell back (the NMPC's shifted plan or LQR; 0 for an LQR law).
     """
 
     scenario: str
@@ -95,6 +123,7 @@ class SilRun:
     library: Metrics
     steps: int
     saturated_steps: int
+    fallback_steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -109,7 +138,7 @@ class SilReport:
     step_time_median_us, step_time_max_us : float
         The library's own step time, measured inside it with the monotonic clock [µs].
     fallback_steps : int
-        Steps that fell back to another law (0 for an LQR law: it has none).
+        Library steps that fell back to another law, over every scenario (0 for an LQR law).
     runs : tuple of SilRun
     """
 
@@ -141,6 +170,25 @@ class _PythonLoop(LqrController):
         return None
 
 
+class _WithoutPreview(Controller):
+    """The workbench's MPC as the exported ``bb_step`` sees the reference: the value now, its
+    rates held over the horizon (the library has no preview; ``bb_step_preview`` would)."""
+
+    def __init__(self, mpc: MpcController):
+        self._mpc = mpc
+        self.dt_s = mpc.dt_s
+
+    @property
+    def trim(self):
+        return self._mpc.trim
+
+    def reset(self, x0: np.ndarray) -> None:
+        self._mpc.reset(x0)
+
+    def step(self, t: float, x: np.ndarray, ref: np.ndarray):
+        return self._mpc.step(t, x, ref)
+
+
 def software_in_the_loop(config: StudyConfig, controller_name: str, folder: Path) -> SilReport:
     """Run the study's scenarios at its nominal point with the Python law and with the library
     exported in ``folder`` (see the module docstring).
@@ -162,14 +210,19 @@ def software_in_the_loop(config: StudyConfig, controller_name: str, folder: Path
                          f"study {record.get('study')!r} (config {str(record.get('config_hash'))[:12]}), "
                          f"not {controller_name!r} of this study (config {expected[:12]}); export it "
                          "again")
-    model, controller = _nominal_lqr(config, controller_name)
+    model, controller = _nominal_controller(config, controller_name)
     if not (folder / "libcontroller.so").exists():
         build_library(folder)
-    python = _PythonLoop(model, controller.design, 1.0 / controller.dt_s)
-    library = LibraryController(folder, controller.dt_s, controller.trim)
+    mpc = isinstance(controller, MpcController)
+    bits = MPC_STATUS_BITS if mpc else STATUS_BITS
+    python = (_WithoutPreview(controller) if mpc
+              else _PythonLoop(model, controller.design, 1.0 / controller.dt_s))
+    failure = bits["nonfinite_input"] | bits.get("qp_failed", 0)
+    library = LibraryController(folder, controller.dt_s, controller.trim, failure_bits=failure)
     options = sim_options(config.execution.sim)
     timing, sensing = config.loop_timing(), config.sensing()
     limit = model.drive.torque_limit_Nm
+    fallback_bits = bits.get("fallback_shifted_plan", 0) | bits.get("fallback_lqr", 0)
     runs, times = [], []
     for spec in config.scenarios:
         scenario = spec.build()
@@ -179,10 +232,12 @@ def software_in_the_loop(config: StudyConfig, controller_name: str, folder: Path
         difference = np.abs(np.clip(ours.u_cmd[:n], -limit, limit) - theirs.u_cmd[:n])
         runs.append(SilRun(theirs.scenario, float(np.max(difference)) if n else 0.0,
                            metrics(ours), metrics(theirs), len(library.statuses),
-                           sum(1 for s in library.statuses if s & 1)))
+                           sum(1 for s in library.statuses if s & bits["saturated"]),
+                           sum(1 for s in library.statuses if s & fallback_bits)))
         times += library.step_times_s
     micro = np.array(times) * 1e6
     return SilReport(controller_name, record["precision"],
                      max((r.max_torque_difference_Nm for r in runs), default=0.0),
                      float(np.median(micro)) if micro.size else math.nan,
-                     float(np.max(micro)) if micro.size else math.nan, 0, tuple(runs))
+                     float(np.max(micro)) if micro.size else math.nan,
+                     sum(r.fallback_steps for r in runs), tuple(runs))

@@ -1,31 +1,54 @@
 """Just-in-time compilation of CasADi Functions to C, with the build files kept out of sight.
 
-CasADi's shell compiler writes the generated C and the shared objects next to the current
-directory unless told otherwise, and compiled functions that live for the whole process (the
-workbench memoizes them) are never cleaned up. Here every build goes to one private temporary
-folder per process, removed when the process exits.
+A Function is generated as C into one private temporary folder per process (removed when the
+process exits), compiled there by the system C compiler, and loaded back as an external
+Function. The compiler runs as a Python subprocess, not through CasADi's shell compiler: that
+one calls C's ``system()``, which ignores SIGINT in the calling process while the compiler runs,
+so a Ctrl-C during a build was lost; and a Function loaded here owns no file, so nothing warns
+about a build folder that has gone at exit.
+
+Worker processes (:mod:`workbench.study.executors`) build in a folder inside their parent's
+(:data:`PARENT_FOLDER_ENV`), so a worker stopped without its own clean-up leaves nothing behind
+once the parent has cleaned up.
 """
 
 from __future__ import annotations
 
 import atexit
+import contextlib
 import functools
 import gc
+import itertools
+import os
 import shutil
+import signal
+import subprocess
 import tempfile
 import typing
 from typing import Literal
 
-__all__ = ["COMPILE_MODES", "CompileMode", "have_compiler", "function_options", "register_cache"]
+import casadi as ca
+
+from workbench.numerics.interrupts import held_interrupts
+
+__all__ = ["COMPILE_MODES", "CompileMode", "PARENT_FOLDER_ENV", "build_folder", "compile_function",
+           "have_compiler", "register_cache", "stop_compilers"]
 
 CompileMode = Literal["auto", "jit", "none"]
 COMPILE_MODES: tuple[str, ...] = typing.get_args(CompileMode)
+
+PARENT_FOLDER_ENV = "WORKBENCH_JIT_PARENT"
+_FLAGS = ("-O2", "-fPIC", "-shared", "-pipe")
+
+
+def _compiler() -> str | None:
+    return shutil.which("gcc") or shutil.which("cc")
 
 
 @functools.lru_cache(maxsize=1)
 def have_compiler() -> bool:
     """Whether a C compiler is on the PATH."""
-    return shutil.which("gcc") is not None or shutil.which("cc") is not None
+    return _compiler() is not None
 
 
 _CACHES: list = []
@@ -39,8 +62,7 @@ def register_cache(cache):
 
 
 def _cleanup(folder: str) -> None:
-    # Free the compiled Functions first: CasADi deletes its own objects when they die, and
-    # warns if the folder has gone before them.
+    # Free the compiled Functions first, so their shared objects are closed before the files go.
     for cache in _CACHES:
         cache.clear()
     gc.collect()
@@ -48,22 +70,112 @@ def _cleanup(folder: str) -> None:
 
 
 @functools.lru_cache(maxsize=1)
-def _build_folder() -> str:
-    folder = tempfile.mkdtemp(prefix="workbench-jit-")
+def build_folder() -> str:
+    """This process's private build folder (made on first use, removed at exit)."""
+    parent = os.environ.get(PARENT_FOLDER_ENV)
+    folder = tempfile.mkdtemp(prefix="workbench-jit-",
+                              dir=parent if parent and os.path.isdir(parent) else None)
     atexit.register(_cleanup, folder)
     return folder
 
 
-def function_options(compile_mode: str) -> dict:
-    """``casadi.Function`` options for a compile mode (``auto`` = JIT when a compiler exists)."""
+# Compiler processes running now; :func:`stop_compilers` ends them (a worker being stopped).
+_RUNNING: set[subprocess.Popen] = set()
+_SERIAL = itertools.count()
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    # The whole group: the compiler driver's own children (cc1, as, ld) would outlive it.
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+
+
+def stop_compilers() -> None:
+    """Kill the compiler processes this process is waiting on (for a process about to exit
+    without unwinding, e.g. from a signal handler)."""
+    for proc in list(_RUNNING):
+        _kill(proc)
+
+
+def _wait_output(proc: subprocess.Popen, poll_s: float = 0.1) -> str:
+    """The output of a finished ``proc``, waited for in short steps.
+
+    A SIGINT to the process may be delivered to any of its threads (BLAS's, CasADi's); one
+    blocked wait in the main thread would then see the KeyboardInterrupt only when the compiler
+    had finished. Each step's return lets Python run the signal handler.
+    """
+    while True:
+        try:
+            return proc.communicate(timeout=poll_s)[0]
+        except subprocess.TimeoutExpired:
+            continue  # communicate() keeps what it has read; the next call goes on
+
+
+def _build(fn: ca.Function) -> ca.Function:
+    compiler = _compiler()
+    if compiler is None:
+        raise RuntimeError(f"compile: jit: no C compiler (gcc or cc) on the PATH to build "
+                           f"{fn.name()!r}; use compile: none or auto")
+    folder = build_folder()
+    stem = f"{fn.name()}_{next(_SERIAL)}"
+    generator = ca.CodeGenerator(f"{stem}.c")
+    generator.add(fn)
+    source = generator.generate(folder + os.sep)
+    target = os.path.join(folder, f"{stem}.so")
+    # A Python subprocess: a SIGINT while it runs raises KeyboardInterrupt here instead of
+    # being ignored as under system(). The compiler runs in a process group of its own, killed
+    # whole on the way out; its temporaries go to the build folder, so a compiler killed
+    # half-way leaves nothing once the folder is removed.
+    command = [compiler, *_FLAGS, source, "-o", target, "-lm"]
+    proc = None
+    try:
+        # Held while it starts: an interrupt inside Popen() would leave a compiler nobody kills.
+        with held_interrupts():
+            proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True, process_group=0,
+                                    env={**os.environ, "TMPDIR": folder})
+            _RUNNING.add(proc)
+        output = _wait_output(proc)
+    except BaseException:
+        if proc is not None:
+            _kill(proc)
+            proc.stdout.close()
+            proc.wait()
+        raise
+    finally:
+        _RUNNING.discard(proc)
+    if proc.returncode != 0:
+        raise RuntimeError(f"compiling {fn.name()!r} failed ({compiler} exit status "
+                           f"{proc.returncode}): {output.strip()[-2000:]}")
+    return ca.external(fn.name(), target)
+
+
+def compile_function(fn: ca.Function, compile_mode: str) -> ca.Function:
+    """``fn`` compiled to C for a compile mode (``auto`` = ``jit`` when a compiler exists).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Any Function that CasADi can generate C for; evaluated numerically only (the compiled
+        Function has the same inputs, outputs and names but no derivatives).
+    compile_mode : {"auto", "jit", "none"}
+
+    Returns
+    -------
+    casadi.Function
+        The compiled Function, or ``fn`` itself for ``none`` (and ``auto`` without a compiler).
+
+    Raises
+    ------
+    ValueError
+        An unknown compile mode.
+    RuntimeError
+        ``jit`` without a C compiler, or the compiler failed (its output is in the message).
+    KeyboardInterrupt
+        SIGINT during the build (the compiler process is killed first).
+    """
     if compile_mode not in COMPILE_MODES:
         raise ValueError(f"compile: {compile_mode!r} is not one of {', '.join(COMPILE_MODES)}")
     if compile_mode == "jit" or (compile_mode == "auto" and have_compiler()):
-        return {
-            "jit": True,
-            "compiler": "shell",
-            "jit_name": "workbench",
-            "jit_temp_suffix": True,
-            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": _build_folder() + "/"},
-        }
-    return {}
+        return _build(fn)
+    return fn

@@ -14,9 +14,10 @@ from workbench.report.compare import comparison_section
 from workbench.report.document import Block
 from workbench.report.hardware import hardware_sections
 from workbench.report.results_data import StudyResults, load_results
-from workbench.report.sections import (cases_section, limits_section, pareto_section,
-                                       requirements_section, responses_section, summary_section,
-                                       sweep_section)
+from workbench.report.findings import findings_section
+from workbench.report.sections import (cases_section, design_map_section, limits_section,
+                                       pareto_section, requirements_section, responses_section,
+                                       summary_section, sweep_section, title_section)
 from workbench.report.thesis import build_thesis_report
 from workbench.report.writer import write_report
 
@@ -24,14 +25,18 @@ __all__ = ["build_report", "study_blocks"]
 
 
 def study_blocks(res: StudyResults) -> list[Block]:
-    """All sections of a study report, in reading order."""
+    """All sections of a study report, in reading order: the question, then what the study found,
+    then how (settings, limits, tables and figures)."""
     return [
+        *title_section(res),
+        *findings_section(res),
         *summary_section(res),
         *limits_section(res),
         *hardware_sections(res),
         *comparison_section(res),
         *requirements_section(res),
         *analysis_sections(res),
+        *design_map_section(res),
         *sweep_section(res),
         *pareto_section(res),
         *responses_section(res),

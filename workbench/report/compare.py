@@ -17,7 +17,12 @@ from workbench.report.figures import label_for, solve_time_plot
 from workbench.report.results_data import StudyResults, truthy
 from workbench.study.limits import PHYSICAL
 
-__all__ = ["Statement", "comparison_pairs", "verdict", "comparison_section", "physical_statements"]
+__all__ = ["Statement", "comparison_pairs", "compared_controllers", "verdict", "winners",
+           "comparison_section", "physical_statements", "TIE_MARGIN"]
+
+# Two controllers tie on a case metric when their values differ by less than this share of the
+# larger (2 %: below the spread the same controller shows between neighbouring design points).
+TIE_MARGIN = 0.02
 
 _LQR_KINDS = ("lqr", "lqr_tuned", "lqr_per_plane")
 _METRICS = ("fell", "max_pitch_deg", "peak_torque_Nm", "saturated_fraction", "settling_time_s",
@@ -40,6 +45,98 @@ def comparison_pairs(res: StudyResults) -> list[tuple[str, str]]:
     lqrs = [n for n, k in kinds.items() if k in _LQR_KINDS]
     mpcs = [n for n, k in kinds.items() if k == "nmpc"]
     return [(a, b) for a in lqrs for b in mpcs]
+
+
+def compared_controllers(res: StudyResults) -> list[str]:
+    """Every controller of a comparison study, in the file's order."""
+    pairs = comparison_pairs(res)
+    return sorted({c for pair in pairs for c in pair}, key=list(res.config["controllers"]).index)
+
+
+def _best(values: dict[str, float], higher_is_better: bool, margin: float) -> tuple[list[str], float]:
+    """Controllers within ``margin`` (absolute) of the best value, and the best value (an
+    infinite best, e.g. nobody settles, ties only with itself)."""
+    best = max(values.values()) if higher_is_better else min(values.values())
+    return [c for c, v in values.items() if v == best or abs(v - best) <= margin], best
+
+
+def _and(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _winner_text(criterion: str, values: dict[str, float], leaders: list[str], unit: str,
+                 margin_text: str, fmt: str = "{:.4g}") -> str:
+    listing = ", ".join(f"{c} {fmt.format(v)}{unit}" if np.isfinite(v) else f"{c} never"
+                        for c, v in values.items())
+    if len(set(values.values())) == 1:
+        return f"**{criterion}: tie** (all {fmt.format(next(iter(values.values())))}{unit})."
+    if len(leaders) == len(values):
+        return f"**{criterion}: tie** — all within {margin_text} ({listing})."
+    if len(leaders) > 1:
+        return (f"**{criterion}: {_and(leaders)} tie for best** within {margin_text} "
+                f"({listing}).")
+    return f"**{criterion}: {leaders[0]} wins** ({listing}; ties are within {margin_text})."
+
+
+def winners(res: StudyResults, controllers: list[str] | None = None) -> list[Statement]:
+    """The winner per criterion among the compared controllers, or a tie within a stated margin.
+
+    Criteria: the largest limit of each parameter searched with ``upright`` for every controller
+    (e.g. the recoverable initial tilt; tie within twice the search tolerance); fewest falls; the
+    lowest peak torque and the shortest settling time, worst over every case (tie within
+    :data:`TIE_MARGIN`); the lowest median solve time (a static gain needs no online solve).
+    """
+    controllers = compared_controllers(res) if controllers is None else controllers
+    if len(controllers) < 2:
+        return []
+    out: list[Statement] = []
+    searched: dict[str, dict[str, dict]] = {}
+    for lim in res.limits:
+        if lim["criterion"] == "upright" and lim.get("value") is not None:
+            searched.setdefault(lim["parameter"], {})[lim["controller"]] = lim
+    for parameter, entries in searched.items():
+        if not all(c in entries for c in controllers):
+            continue
+        values = {c: float(entries[c]["value"]) for c in controllers}
+        tol = max(float(entries[c]["tolerance"]) for c in controllers)
+        leaders, _ = _best(values, True, 2 * tol)
+        name = label_for(parameter)
+        unit = ""
+        if name.endswith("]") and "[" in name:
+            name, unit = name[:name.rindex("[")].strip(), " " + name[name.rindex("[") + 1:-1]
+        out.append(Statement(_winner_text(f"largest {name} kept upright", values, leaders, unit,
+                                          f"±{2 * tol:g}{unit} (twice the search tolerance)"),
+                             {**{f"{c}_limit": v for c, v in values.items()}}, "limits.json"))
+    cases = _scenario_rows(res)
+    by = {c: cases[cases["controller"] == c] for c in controllers}
+    if any(g.empty for g in by.values()):
+        return out
+    falls = {c: float(truthy(g["fell"]).sum()) for c, g in by.items()}
+    leaders, _ = _best(falls, False, 0.0)
+    out.append(Statement(_winner_text("fewest falls", falls, leaders, "", "0 cases", "{:.0f}"),
+                         {f"{c}_falls": v for c, v in falls.items()}, "cases.csv"))
+    for metric, criterion, unit in (("peak_torque_Nm", "lowest peak torque", " N·m"),
+                                    ("settling_time_s", "shortest settling", " s")):
+        # Worst over the cases where the metric is defined (a response that never settles, or a
+        # scenario without a settling criterion, has none).
+        values = {c: float(g[metric].max()) for c, g in by.items()}
+        if any(np.isnan(v) for v in values.values()):
+            continue
+        finite = [abs(v) for v in values.values() if np.isfinite(v)]
+        leaders, best = _best(values, False, TIE_MARGIN * max(finite, default=0.0))
+        out.append(Statement(_winner_text(f"{criterion} (worst case)", values, leaders, unit,
+                                          f"{100 * TIE_MARGIN:g} %"),
+                             {f"{c}_{metric}": v for c, v in values.items()}, "cases.csv"))
+    solve = {c: (float(g["solve_time_median_ms"].median()) if g["solve_time_median_ms"].notna().any()
+                 else 0.0) for c, g in by.items()}
+    static = [c for c, g in by.items() if not g["solve_time_median_ms"].notna().any()]
+    leaders, _ = _best(solve, False, TIE_MARGIN * max(solve.values()))
+    listing = ", ".join(f"{c} {'no solve (static gain)' if c in static else f'{v:.3g} ms median'}"
+                        for c, v in solve.items())
+    text = (f"**solve time: {_and(leaders)} {'win' if len(leaders) > 1 else 'wins'}** "
+            f"({listing}).")
+    out.append(Statement(text, {f"{c}_solve_time_median_ms": v for c, v in solve.items()}, "cases.csv"))
+    return out
 
 
 def _scenario_rows(res: StudyResults) -> pd.DataFrame:
@@ -157,11 +254,14 @@ def comparison_section(res: StudyResults) -> list[Block]:
     pairs = comparison_pairs(res)
     if not pairs:
         return []
-    controllers = sorted({c for pair in pairs for c in pair}, key=list(res.config["controllers"]).index)
+    controllers = compared_controllers(res)
     blocks: list[Block] = [Heading("LQR against MPC"),
                            Paragraph("Same cases, same plant, same scenarios. Per scenario the worst "
                                      "value over the design points is shown; overlays of the responses "
-                                     "are in *Time responses*.")]
+                                     "are in the section *Time responses*.")]
+    best = winners(res, controllers)
+    if best:
+        blocks += [Heading("Winner per criterion", 3), Bullets(tuple(s.text for s in best))]
     physical = physical_statements(res)
     if physical:
         blocks += [Heading("Against the physical limit", 3), Bullets(tuple(s.text for s in physical))]

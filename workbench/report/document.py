@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 __all__ = ["Heading", "Paragraph", "Bullets", "Table", "Figure", "Preformatted", "Block",
-           "render_markdown", "render_html", "render_text", "format_value"]
+           "render_markdown", "render_html", "render_text", "format_value", "column_groups"]
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class Heading:
 
 @dataclass(frozen=True)
 class Paragraph:
-    """Text with Markdown-lite inline markup: `code` and **bold**."""
+    """Text with Markdown-lite inline markup: `code`, **bold** and *italic*."""
 
     text: str
 
@@ -116,7 +116,8 @@ def render_markdown(blocks: list[Block], figure_folder: str = "figures") -> str:
 
 
 def _plain(text: str) -> str:
-    return _BOLD.sub(lambda m: m.group(1), _CODE.sub(lambda m: m.group(1), text))
+    text = _CODE.sub(lambda m: m.group(1), text)
+    return _ITALIC.sub(lambda m: m.group(1), _BOLD.sub(lambda m: m.group(1), text))
 
 
 def _text_table(frame: pd.DataFrame) -> str:
@@ -152,12 +153,15 @@ def render_text(blocks: list[Block]) -> str:
 
 _CODE = re.compile(r"`([^`]+)`")
 _BOLD = re.compile(r"\*\*([^*]+)\*\*")
+# *x* with a non-space just inside each star (so "2 * 3 * 4" stays arithmetic).
+_ITALIC = re.compile(r"(?<![*\w])\*(?=\S)([^*]+?)(?<=\S)\*(?![*\w])")
 _CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;
 padding:0 1em;color:#1b1f23;line-height:1.45}
 h1{border-bottom:2px solid #ccc;padding-bottom:.2em}h2{border-bottom:1px solid #ddd;margin-top:1.6em}
-table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.88em;display:block;overflow-x:auto}
-th,td{border:1px solid #ccd;padding:.25em .55em;text-align:right;white-space:nowrap}
+table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.88em;max-width:100%}
+th,td{border:1px solid #ccd;padding:.25em .55em;text-align:right;overflow-wrap:anywhere}
+td.num{white-space:nowrap}th{font-weight:600}
 th{background:#f2f4f7}td:first-child,th:first-child{text-align:left}
 tr:nth-child(even) td{background:#fafbfc}code{background:#f2f4f7;padding:0 .25em;border-radius:3px}
 figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #eee}
@@ -168,14 +172,69 @@ figcaption{font-size:.9em;color:#555}.caption{font-size:.9em;color:#555;margin-b
 def _inline(text: str) -> str:
     escaped = html.escape(text, quote=False)
     escaped = _CODE.sub(lambda m: f"<code>{m.group(1)}</code>", escaped)
-    return _BOLD.sub(lambda m: f"<strong>{m.group(1)}</strong>", escaped)
+    escaped = _BOLD.sub(lambda m: f"<strong>{m.group(1)}</strong>", escaped)
+    return _ITALIC.sub(lambda m: f"<em>{m.group(1)}</em>", escaped)
+
+
+# The page's text column is 1100 px wide; at the table font a character is about 7 px, a cell's
+# padding and border about 12 px. A table estimated wider is split into column groups that each
+# repeat the first column (the row's name), so nothing needs side-scrolling.
+_PAGE_PX = 1060
+_CHAR_PX = 7.2
+_CELL_PX = 12
+_WRAP_CHARS = 16  # text cells and headers wrap at spaces beyond this
+
+
+def _cell_px(texts: list[str]) -> float:
+    longest = 0
+    for text in texts:
+        words = text.split()
+        # Long text wraps (at spaces) to about _WRAP_CHARS; numbers never wrap.
+        width = len(text) if len(text) <= _WRAP_CHARS or not words else max(
+            _WRAP_CHARS, max(len(w) for w in words))
+        longest = max(longest, width)
+    return longest * _CHAR_PX + _CELL_PX
+
+
+def column_groups(frame: pd.DataFrame, page_px: float = _PAGE_PX) -> list[list[int]]:
+    """Column indices of each part a wide table is split into (the first column in every part)."""
+    widths = [_cell_px([str(c)] + [format_value(v) for v in frame.iloc[:, i]])
+              for i, c in enumerate(frame.columns)]
+    if sum(widths) <= page_px or len(widths) <= 2:
+        return [list(range(len(widths)))]
+    groups, current, used = [], [0], widths[0]
+    for i in range(1, len(widths)):
+        if used + widths[i] > page_px and len(current) > 1:
+            groups.append(current)
+            current, used = [0], widths[0]
+        current.append(i)
+        used += widths[i]
+    groups.append(current)
+    return groups
+
+
+def _is_number(text: str) -> bool:
+    return bool(_NUMBER.fullmatch(text))
+
+
+_NUMBER = re.compile(r"[−+-]?(\d[\d.]*(e[−+-]?\d+)?|∞|–)|\d+/\d+")
 
 
 def _html_table(frame: pd.DataFrame) -> str:
-    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in frame.columns)
-    rows = "".join("<tr>" + "".join(f"<td>{html.escape(format_value(v))}</td>" for v in row) + "</tr>"
-                   for row in frame.itertuples(index=False))
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>"
+    parts = []
+    for group in column_groups(frame):
+        sub = frame.iloc[:, group]
+        head = "".join(f"<th>{html.escape(str(c))}</th>" for c in sub.columns)
+        rows = []
+        for row in sub.itertuples(index=False):
+            cells = []
+            for v in row:
+                text = format_value(v)
+                attr = ' class="num"' if _is_number(text) else ""
+                cells.append(f"<td{attr}>{html.escape(text)}</td>")
+            rows.append("<tr>" + "".join(cells) + "</tr>")
+        parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>")
+    return "\n".join(parts)
 
 
 def render_html(title: str, blocks: list[Block]) -> str:

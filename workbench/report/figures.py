@@ -16,13 +16,15 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure as MplFigure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from PIL import Image
 
 from workbench.report.document import Figure
 
 __all__ = ["Response", "label_for", "sweep_plot", "time_response_plot", "pareto_plot",
            "solve_time_plot", "pole_zero_plot", "stability_map_plot", "pareto_front",
-           "envelope_plot", "noise_gain_plot", "estimate_plot"]
+           "envelope_plot", "noise_gain_plot", "estimate_plot", "design_map_plot", "MapPanel"]
 
 # Axis labels with units for metrics, swept parameters and scenario fields.
 _LABELS = {
@@ -153,6 +155,7 @@ def time_response_plot(responses: Sequence[Response], *, name: str, torque_limit
     """Pitch, ball rate (with reference) and torque (with the limit) on shared time axes."""
     fig = _new(7.5, 6.4)
     axes = fig.subplots(3, 1, sharex=True)
+    clip = _torque_axis(responses, torque_limit_Nm)
     for i, r in enumerate(responses):
         color = f"C{i % 10}"
         axes[0].plot(r.t_s, r.pitch_deg, color=color, label=r.label)
@@ -165,6 +168,11 @@ def time_response_plot(responses: Sequence[Response], *, name: str, torque_limit
         for sign in (1, -1):
             axes[2].axhline(sign * torque_limit_Nm, color="C3", ls="--", lw=1.1,
                             label=f"torque limit ±{torque_limit_Nm:g} N·m" if sign > 0 else None)
+    if clip is not None:
+        # An unsaturated design can command 100× the limit; scaled to that, the limit line and the
+        # applied torque vanish into the axis. Show ±2× the limit and say what was cut.
+        axes[2].set_ylim(-clip[0], clip[0])
+        axes[2].plot([], [], " ", label=f"commanded peak {clip[1]:.4g} N·m (off the axis)")
     axes[0].set_ylabel("pitch ψ [deg]")
     axes[1].set_ylabel("ball rate θ̇ [rad/s]")
     axes[2].set_ylabel("torque [N·m]")
@@ -172,6 +180,103 @@ def time_response_plot(responses: Sequence[Response], *, name: str, torque_limit
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
+    return Figure(name, _png(fig), caption)
+
+
+def _torque_axis(responses: Sequence[Response], limit_Nm: float | None) -> tuple[float, float] | None:
+    """(half-range, peak) of a clipped torque axis when the commands exceed twice the limit."""
+    if limit_Nm is None or not math.isfinite(limit_Nm) or not responses:
+        return None
+    peak = max((float(np.nanmax(np.abs(r.torque_Nm))) for r in responses if len(r.torque_Nm)),
+               default=0.0)
+    return (2.0 * limit_Nm, peak) if peak > 2.0 * limit_Nm else None
+
+
+@dataclass(frozen=True)
+class MapPanel:
+    """One panel of a design map: a metric on the (x, y) grid of a sweep.
+
+    Attributes
+    ----------
+    title : str
+        What the panel holds (e.g. the value of the faceted parameter).
+    x_values, y_values : numpy.ndarray
+        Sorted grid values of the two parameters.
+    metric : numpy.ndarray, shape (len(y_values), len(x_values))
+        The metric at each design (NaN where no case ran).
+    fell : numpy.ndarray of bool, same shape
+        The robot fell (or the case failed) at that design.
+    nominal_here : bool
+        Whether the nominal design lies in this panel (its facet value is the nominal one).
+    """
+
+    title: str
+    x_values: np.ndarray
+    y_values: np.ndarray
+    metric: np.ndarray
+    fell: np.ndarray
+    nominal_here: bool = True  # the nominal design lies in this panel's facet
+
+
+def _edges(values: np.ndarray) -> np.ndarray:
+    """Cell edges halfway between grid values (a single value gets a unit-wide cell)."""
+    v = np.asarray(values, float)
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def design_map_plot(panels: Sequence[MapPanel], *, x: str, y: str, metric: str, name: str,
+                    caption: str, nominal: tuple[float | None, float | None] = (None, None),
+                    limits: Sequence[tuple[str, str, float]] = ()) -> Figure:
+    """Heat maps of a metric over two swept parameters, one panel per facet value.
+
+    Cells where the robot fell are shaded grey and hatched; the boundary between the upright and
+    the fallen designs (the stability limit in this plane) is drawn as a contour; stability limits
+    found on either parameter (``limits``: (axis "x" or "y", label, value)) as dashed lines; the
+    nominal design as a star.
+    """
+    n = len(panels)
+    cols = min(n, 3)
+    rows = int(math.ceil(n / cols))
+    fig = _new(3.2 * cols + 1.4, 2.9 * rows + 0.6)
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    finite = np.concatenate([p.metric[np.isfinite(p.metric) & ~p.fell].ravel() for p in panels]
+                            or [np.zeros(0)])
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    if vmax <= vmin:
+        vmax = vmin + 1.0
+    mesh = None
+    for ax, panel in zip(axes, panels):
+        xe, ye = _edges(panel.x_values), _edges(panel.y_values)
+        shown = np.where(panel.fell, np.nan, panel.metric)
+        mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(shown), cmap="viridis", vmin=vmin,
+                             vmax=vmax, shading="flat")
+        if panel.fell.any():
+            ax.pcolor(xe, ye, np.ma.masked_where(~panel.fell, np.ones_like(panel.metric)),
+                      cmap="Greys", vmin=0, vmax=2.5, hatch="xx", edgecolor="0.45", lw=0)
+            if (~panel.fell).any() and min(panel.fell.shape) >= 2:
+                ax.contour(panel.x_values, panel.y_values, panel.fell.astype(float), levels=[0.5],
+                           colors="C3", linewidths=1.8)
+        for axis, text, value in limits:
+            (ax.axvline if axis == "x" else ax.axhline)(value, color="C1", ls="--", lw=1.3)
+        if nominal[0] is not None and nominal[1] is not None and panel.nominal_here:
+            ax.plot(nominal[0], nominal[1], marker="*", ms=13, color="w", mec="k", mew=1.0)
+        ax.set_title(panel.title, fontsize=8)
+        ax.set_xlabel(label_for(x), fontsize=8)
+        ax.set_ylabel(label_for(y), fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=list(axes[:n]), shrink=0.9, label=label_for(metric))
+    handles = [Line2D([], [], color="C3", lw=1.8, label="upright | fell boundary"),
+               Patch(facecolor="0.75", edgecolor="0.45", hatch="xx", label="fell"),
+               Line2D([], [], marker="*", ms=11, color="w", mec="k", ls="", label="nominal design")]
+    handles += [Line2D([], [], color="C1", ls="--", label=f"limit: {text} = {value:.4g}")
+                for _, text, value in limits[:4]]
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 3), fontsize=7)
     return Figure(name, _png(fig), caption)
 
 

@@ -9,13 +9,15 @@ import pandas as pd
 
 from workbench.control.requirements import Requirements
 from workbench.report.document import Block, Bullets, Heading, Paragraph, Table
-from workbench.report.figures import (Response, label_for, pareto_front, pareto_plot, sweep_plot,
-                                      time_response_plot)
+from workbench.params import BallbotParams
+from workbench.report.figures import (MapPanel, Response, design_map_plot, label_for, pareto_front,
+                                      pareto_plot, sweep_plot, time_response_plot)
+from workbench.study.paths import PathError, get_path
 from workbench.report.results_data import StudyResults, truthy
 
-__all__ = ["summary_section", "limits_section", "requirements_matrix", "requirements_section",
+__all__ = ["title_section", "controller_table", "summary_section", "limits_section", "requirements_matrix", "requirements_section",
            "sweep_section", "responses_section", "pareto_section", "cases_section",
-           "response_of", "nominal_cases"]
+           "response_of", "nominal_cases", "design_map_section", "nominal_value", "case_failed"]
 
 _CASE_COLUMNS = ["fell", "max_pitch_deg", "pitch_overshoot_deg", "settling_time_s", "peak_torque_Nm",
                  "saturated_fraction", "failed_steps"]
@@ -27,19 +29,44 @@ def _slug(text: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in str(text)).strip("_").lower()[:60]
 
 
+def title_section(res: StudyResults) -> list[Block]:
+    """Title and the study's own description (what question it asks)."""
+    return [Heading(f"Study `{res.name}`", 1),
+            Paragraph((res.config.get("description") or "").strip() or "(no description)")]
+
+
+def _flatten(spec: dict, prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for key, value in spec.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        elif value is not None:
+            out[f"{prefix}{key}"] = " ".join(map(str, value)) if isinstance(value, list) else value
+    return out
+
+
+def controller_table(config: dict) -> pd.DataFrame:
+    """Controller settings as a table: one row per setting (nested ones dotted), one column per
+    controller; settings a controller leaves unset are blank."""
+    flat = {name: _flatten(spec) for name, spec in config["controllers"].items()}
+    keys: list[str] = []
+    for values in flat.values():
+        keys += [k for k in values if k not in keys]
+    return pd.DataFrame([{"setting": k, **{name: values.get(k, "") for name, values in flat.items()}}
+                         for k in keys])
+
+
 def summary_section(res: StudyResults) -> list[Block]:
-    """Title, description, run record and the model/controller settings."""
+    """Run record, the model and the controller settings, the swept parameters."""
     m = res.manifest
     model = res.config["model"]
     params = model.get("params") or {}
     blocks: list[Block] = [
-        Heading(f"Study `{res.name}`", 1),
-        Paragraph((res.config.get("description") or "").strip() or "(no description)"),
+        Heading("Run and settings"),
         Paragraph(f"{m['cases']} cases, {len(res.limits)} limits, {m['wall_time_s']:.1f} s "
                   f"({m['executor']} executor, {m['workers']} worker(s)); config hash "
                   f"`{m['config_hash'][:12]}`, git `{(m.get('git_sha') or 'unknown')[:12]}`"
                   + (" (uncommitted changes)" if m.get("git_dirty") else "") + "."),
-        Heading("Model and controllers"),
         Bullets(tuple(
             [f"model: **{model['kind']}**, slope {model.get('slope_deg', 0)}°, friction "
              f"`{model.get('friction', 'auto')}`, "
@@ -47,10 +74,9 @@ def summary_section(res: StudyResults) -> list[Block]:
                 if model.get("drive") else f"torque limit {model.get('torque_limit_Nm')} N·m; ")
              + ("parameters: Table 3.2 defaults" if not params else
                 "parameters changed from Table 3.2: " + ", ".join(f"`{k}` = {v}" for k, v in params.items()))]
-            + [f"controller `{name}`: " + ", ".join(f"{k} = {v}" for k, v in spec.items() if v is not None)
-               for name, spec in res.config["controllers"].items()]
             + _loop_lines(res.config)
         )),
+        Table(controller_table(res.config), caption="Controllers"),
     ]
     if res.swept:
         values = {c: sorted(res.cases[c].dropna().unique()) for c in res.swept}
@@ -187,6 +213,110 @@ def sweep_section(res: StudyResults) -> list[Block]:
                 name=f"sweep_{_slug(parameter)}_{metric}.png", limits=lims, bound=bound,
                 caption=f"{label_for(metric)} against {label_for(parameter)}{note}; crosses: fell"))
     return blocks
+
+
+_MAP_METRIC = "max_pitch_deg"
+_MAX_MAPS = 12
+_MAX_FACETS = 6
+
+
+def nominal_value(res: StudyResults, path: str) -> float | None:
+    """The study's own value of a swept parameter (the design it sweeps around), or None.
+
+    The resolved configuration holds every value the file gave or the schema defaulted; the
+    robot's parameters left out of ``model.params`` are Table 3.2's.
+    """
+    try:
+        value = get_path(res.config, path)
+    except (PathError, KeyError, IndexError, TypeError):
+        value = None
+    if value is None and path.startswith("model.params."):
+        value = getattr(BallbotParams(), path.rsplit(".", 1)[-1], None)
+    try:
+        return float(value) if value is not None else None
+    except (TypeError, ValueError):
+        return None
+
+
+def case_failed(frame: pd.DataFrame) -> np.ndarray:
+    """Cases that fell or could not be designed or run."""
+    fell = truthy(frame["fell"]).to_numpy() if "fell" in frame else np.zeros(len(frame), bool)
+    if "error" in frame:
+        fell = fell | (frame["error"].notna() & (frame["error"].astype(str) != "")).to_numpy()
+    return fell
+
+
+def _grid(frame: pd.DataFrame, column: str) -> np.ndarray:
+    return np.sort(frame[column].dropna().unique().astype(float))
+
+
+def _panel(frame: pd.DataFrame, x: str, y: str, title: str, xs: np.ndarray, ys: np.ndarray,
+           nominal_here: bool = True) -> MapPanel:
+    metric = np.full((len(ys), len(xs)), np.nan)
+    fell = np.zeros((len(ys), len(xs)), bool)
+    failed = case_failed(frame)
+    for (xv, yv, value, bad) in zip(frame[x].to_numpy(float), frame[y].to_numpy(float),
+                                    frame[_MAP_METRIC].to_numpy(float), failed):
+        i, j = int(np.argmin(np.abs(ys - yv))), int(np.argmin(np.abs(xs - xv)))
+        # Several cases in one cell (a parameter held out of the map): the worst one counts.
+        metric[i, j] = value if np.isnan(metric[i, j]) else max(metric[i, j], value)
+        fell[i, j] |= bool(bad)
+    return MapPanel(title, xs, ys, metric, fell, nominal_here)
+
+
+def design_map_section(res: StudyResults) -> list[Block]:
+    """2-D maps over every pair of swept parameters (issue: answers a sweep's headline at a glance).
+
+    For each (controller, scenario) and pair (x, y): max |pitch| as a heat map, fallen designs
+    shaded, their boundary drawn, limits on x or y as lines, the nominal design marked; one panel
+    per value of a third swept parameter; further parameters held at their middle value. Of
+    zipped parameters (which move together) only the first is an axis; at most 12 maps.
+    """
+    # Zipped parameters move together (one axis: e.g. a motor choice): only the first of each zip
+    # group gets a map axis.
+    zipped = list(((res.config.get("sweep") or {}).get("zip") or {}))
+    grid_params = [c for c in res.swept if 2 <= res.cases[c].nunique() <= 12
+                   and (c not in zipped or c == zipped[0])]
+    if len(grid_params) < 2 or res.cases.empty or "scenario" not in res.cases \
+            or _MAP_METRIC not in res.cases:
+        return []
+    cases = res.cases[res.cases["scenario"].notna()]
+    blocks: list[Block] = []
+    pairs = [(a, b) for i, a in enumerate(grid_params) for b in grid_params[i + 1:]]
+    for (controller, scenario), group in cases.groupby(["controller", "scenario"], sort=False):
+        for x, y in pairs:
+            if len(blocks) >= _MAX_MAPS:
+                break
+            rest = [c for c in grid_params if c not in (x, y)]
+            facet = rest[0] if rest else None
+            held = rest[1:]
+            frame, note = _slice(group, x, held) if held else (group, "")
+            xs, ys = _grid(frame, x), _grid(frame, y)
+            if facet is None:
+                panels = [_panel(frame, x, y, f"{controller} · {scenario}", xs, ys)]
+            else:
+                values = _grid(frame, facet)
+                if len(values) > _MAX_FACETS:
+                    values = values[np.linspace(0, len(values) - 1, _MAX_FACETS).round().astype(int)]
+                home = nominal_value(res, facet)
+                panels = [_panel(frame[np.isclose(frame[facet], v)], x, y,
+                                 f"{label_for(facet)} = {v:g}", xs, ys,
+                                 home is None or bool(np.isclose(v, home))) for v in values]
+            lims = [("x" if lim["parameter"] == x else "y", f"{lim['controller']} · {lim['criterion']}",
+                     c["value"]) for lim in res.limits if lim["parameter"] in (x, y)
+                    and lim["controller"] == controller for c in lim["crossings"]]
+            n_fell = int(sum(p.fell.sum() for p in panels))
+            n_all = int(sum(np.isfinite(p.metric).sum() for p in panels))
+            blocks.append(design_map_plot(
+                panels, x=x, y=y, metric=_MAP_METRIC, limits=lims,
+                nominal=(nominal_value(res, x), nominal_value(res, y)),
+                name=f"map_{_slug(controller)}_{_slug(scenario)}_{_slug(x.rsplit('.', 1)[-1])}"
+                     f"_{_slug(y.rsplit('.', 1)[-1])}.png",
+                caption=f"{controller} · {scenario}: {label_for(_MAP_METRIC)} over "
+                        f"{label_for(x)} × {label_for(y)}"
+                        + (f", one panel per {label_for(facet)}" if facet else "") + note
+                        + f"; hatched: fell ({n_fell} of {n_all} designs); star: nominal design"))
+    return [Heading("Design maps"), *blocks] if blocks else []
 
 
 def response_of(res: StudyResults, case_id: str, label: str) -> Response | None:

@@ -413,8 +413,6 @@ def build_thesis_report(folder: Path) -> Path:
                   "*agrees*: within 2 % or half a unit of the last printed digit; *not checkable*: "
                   "the thesis prints no input that determines the number."),
         Bullets(tuple(f"{k}: {v}" for k, v in sorted(counts.items()))),
-        Heading("Discrepancy table"),
-        Table(table.rename(columns={"id": "id", "thesis": "thesis prints", "workbench": "workbench"})),
         Heading("Findings"),
         Bullets((
             "The printed open-loop poles and controllability matrix do not belong to the Table 3.2 "
@@ -423,9 +421,11 @@ def build_thesis_report(folder: Path) -> Path:
             "(exactly in K_z) with R = 0.1 instead of 1/30², the improved one destabilizes the "
             "Table 3.2 plant.",
             "Hence Table 7.1 and the L = 0.9 m limit, which use the printed first gain, are not "
-            "reproduced with the printed weights; the rows above give the workbench's numbers and, "
+            "reproduced with the printed weights; the table below gives the workbench's numbers and, "
             "where it helps, the numbers with the implied weight.",
         )),
+        Heading("Discrepancy table"),
+        Table(table.rename(columns={"id": "id", "thesis": "thesis prints", "workbench": "workbench"})),
         Heading("Figures"),
         *_figures(results),
         Paragraph("Each study's own report (sweeps, limits, requirements, all responses) is in its "

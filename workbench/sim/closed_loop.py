@@ -31,7 +31,7 @@ import numpy as np
 
 from workbench.models.base import Model
 from workbench.numerics.buffers import call_dense
-from workbench.numerics.jit import COMPILE_MODES, CompileMode, function_options
+from workbench.numerics.jit import COMPILE_MODES, CompileMode, compile_function
 from workbench.numerics.memo import Memo
 from workbench.numerics.rk4 import rk4
 from workbench.numerics.trims import static_trim
@@ -666,7 +666,7 @@ def _build_mapped(period: ca.Function, model: Model, law: CompiledLaw, n_periods
         loop = loop.map(n_cases, "thread", options.batch_threads) if options.batch_threads > 1 \
             else loop.map(n_cases, "serial")
     args = [ca.MX.sym(loop.name_in(i), loop.sparsity_in(i)) for i in range(loop.n_in())]
-    return ca.Function("closed_loop", args, loop(*args), function_options(options.compile))
+    return compile_function(ca.Function("closed_loop", args, loop(*args)), options.compile)
 
 
 def _drive_rates(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -12,10 +12,44 @@ The tilt is the body pitch ψ for planar models and the tilt magnitude √(ψx²
     the window end. ``inf`` if the run fell or ψ is still outside the band at the end of the window
     (the response has not settled); 0 if it never leaves the band.
 ``pitch_overshoot_deg``
-    Peak deviation max |ψ − ψ_final| in the window [deg]: for a response that starts and ends
-    near its equilibrium (velocity step, tilt recovery) this is how far the body swings.
+    How far the tilt goes, inside the window, beyond the range between where the run starts and
+    where the window ends [deg]. With ψ₀ the tilt at the run's first sample (the state the
+    scenario starts from) and ψ_f at the window's last sample,
+
+        max( max ψ − max(ψ₀, ψ_f),  min(ψ₀, ψ_f) − min ψ,  0 )    (max, min over the window).
+
+    When the tilt moves from one equilibrium to another this is the classical step-response
+    overshoot past the final value, in absolute units: started upright on a slope, the swing
+    past the leaning trim; recovering from an initial tilt, the swing past upright. When it
+    starts and ends at the same equilibrium it is the peak lean away from it: a push, and a
+    velocity step, in which the body leans into the acceleration and comes back to its steady
+    lean at speed (zero on a level floor without rolling resistance; with it, the small lean
+    that holds the speed, and the overshoot is the peak beyond that lean). That is the quantity
+    of the thesis's control requirement "overshoot in body pitch angle response to a step input
+    should be less than 10°" (*Preliminary study for the design of a Ballbot*, 3.1.2) and of
+    its Table 7.1, read there from an upright start that is also the steady state. Swings to
+    either side count (a bound on the lean, whichever way).
+
+    Why the run's start and not the window's: a controller with reference preview (the MPC)
+    leans before the step begins and again before it ends, so at both edges of the window it
+    is mid-lean. Measured from the window's end alone (the earlier definition) its 4.6° lean in
+    a 3 rad/s step read 9.1° (lean forward at the start to lean back at the end); from both
+    window edges, 0.01°. From the run's start, which is at rest, it reads 4.6°.
+
+    Consequences worth knowing. When the range contains zero (the run starts upright, or starts
+    and ends on opposite sides) the overshoot never exceeds ``max_pitch_deg``; otherwise it can,
+    by at most the range's distance from zero: where the equilibrium itself leans (a trim of −2°
+    on a slope and a swing to +3° give 5°, with a max pitch of 3°), and, by a residual's size,
+    where a response from a tilt has not quite settled (a saturated recovery from 15° that
+    swings to −15.882° and is at +0.0008° when the window ends reads 15.883°). A residual at
+    the window's end is measured from like a classical final value; one on the other side of
+    the start from the peak no longer adds to it, as it did in the earlier definition: a −0.04°
+    residual turned a 6.61° velocity-step lean into 6.65°, more than the run's 6.64° max pitch.
+    After a fall: max |ψ − ψ₀| over the run, at least the 45° fall bound less the start, so a
+    fall never passes a bound below that.
 ``max_pitch_deg``
-    max |ψ| over the whole run [deg].
+    max |ψ| over the whole run [deg] (for a velocity pulse this includes the stop after the
+    window, where the lean backwards can be the largest).
 ``peak_torque_Nm``
     max |u_cmd| of the commanded (pre-saturation) torque [N m], i.e. what the controller asked for.
 ``saturated_fraction``
@@ -66,7 +100,8 @@ import numpy as np
 from workbench.sim.closed_loop import Trajectory
 
 __all__ = ["Metrics", "DriveMetrics", "SensingMetrics", "metrics", "drive_metrics",
-           "sensing_metrics", "METRIC_NAMES", "DRIVE_METRIC_NAMES", "SENSING_METRIC_NAMES", "tilt"]
+           "sensing_metrics", "METRIC_NAMES", "DRIVE_METRIC_NAMES", "SENSING_METRIC_NAMES", "tilt",
+           "settling_time", "overshoot"]
 
 SETTLING_FRACTION = 0.02
 SETTLING_FLOOR_DEG = 0.05
@@ -214,6 +249,35 @@ def settling_time(t: np.ndarray, y: np.ndarray, window: tuple[float, float]) -> 
     return float(tw[min(last + 1, tw.size - 1)] - t0), peak
 
 
+def overshoot(t: np.ndarray, y: np.ndarray, window: tuple[float, float]) -> float:
+    """Overshoot of y inside the window beyond the range between y's first sample and its last
+    sample in the window (the ``pitch_overshoot_deg`` definition of the module docstring).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s], from the run's start.
+    y : numpy.ndarray
+        The signal at those times, any unit; ``y[0]`` is where the run starts.
+    window : tuple of float
+        (start, end) [s]; the samples inside it (to 1e-12 s) are judged.
+
+    Returns
+    -------
+    float
+        max(max y − max(y₀, y_f), min(y₀, y_f) − min y, 0) over the window, in the unit of y,
+        with y₀ = y[0] and y_f the window's last sample; NaN with fewer than two samples in
+        the window or a non-finite one.
+    """
+    t0, t1 = window
+    inside = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+    yw = y[inside]
+    if yw.size < 2 or not np.all(np.isfinite(yw)) or not math.isfinite(y[0]):
+        return math.nan
+    low, high = min(y[0], yw[-1]), max(y[0], yw[-1])
+    return float(max(np.max(yw) - high, low - np.min(yw), 0.0))
+
+
 def metrics(traj: Trajectory) -> Metrics:
     """Compute the metrics of a trajectory.
 
@@ -226,9 +290,12 @@ def metrics(traj: Trajectory) -> Metrics:
     u_cmd = traj.u_cmd
     u = traj.u
     if traj.fell:
+        # The whole swing: a fall must not pass an overshoot bound because the window's last
+        # sample (the frozen fallen state) widens the range.
         settle, peak = math.inf, float(np.nanmax(np.abs(psi - psi[0])))
     else:
-        settle, peak = settling_time(traj.t, psi, traj.window)
+        settle, _ = settling_time(traj.t, psi, traj.window)
+        peak = overshoot(traj.t, psi, traj.window)
     drive = traj.drive_rate
     energy = float(np.sum(np.abs(u * 0.5 * (drive[1:] + drive[:-1]))) * dt)
     tracking = _tracking_errors(traj)

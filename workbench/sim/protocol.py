@@ -36,6 +36,10 @@ class StepInfo:
         Solver iterations (0 for a static law).
     fallback : str
         Which fallback produced the input, if any ("" when none).
+    preparation_time_s, feedback_time_s : float
+        Of an RTI step: the time in its preparation phase (linearize and condense along the plan,
+        possible before the state arrives) and in its feedback phase (the QP for the measured
+        state) [s]; 0 when the controller has no such phases.
     """
 
     success: bool = True
@@ -43,6 +47,8 @@ class StepInfo:
     solve_time_s: float = 0.0
     iterations: int = 0
     fallback: str = ""
+    preparation_time_s: float = 0.0
+    feedback_time_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -9,29 +9,37 @@ come back as typed :class:`~workbench.study.evaluate.ChunkResult` records.
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing
 import os
+import signal
+import threading
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from workbench.numerics.jit import PARENT_FOLDER_ENV, build_folder, stop_compilers
 from workbench.study.cases import Case
 from workbench.study.evaluate import KEEP_ALL, ChunkResult, TrajectoryKeep, run_chunk, run_wire_chunk
 
-__all__ = ["execute", "EXECUTORS"]
+__all__ = ["execute", "EXECUTORS", "dask_setup"]
 
 EXECUTORS = ("local", "dask")
 _SINGLE_THREADED = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @contextlib.contextmanager
-def _one_blas_thread_per_worker() -> Iterator[None]:
+def _worker_environment() -> Iterator[None]:
     """Worker processes inherit this environment at start.
 
-    Tiny LAPACK calls (Riccati equations of 5x5 matrices) in several processes, each with a BLAS
-    thread pool the size of the machine, slow down four-fold from oversubscription on 2 cores.
+    One BLAS thread each: tiny LAPACK calls (Riccati equations of 5x5 matrices) in several
+    processes, each with a BLAS thread pool the size of the machine, slow down four-fold from
+    oversubscription on 2 cores. And their JIT build folders inside this process's, which this
+    process removes at exit even when a worker was stopped before it could remove its own.
     """
-    saved = {name: os.environ.get(name) for name in _SINGLE_THREADED}
+    names = (*_SINGLE_THREADED, PARENT_FOLDER_ENV)
+    saved = {name: os.environ.get(name) for name in names}
     os.environ.update({name: "1" for name in _SINGLE_THREADED})
+    os.environ[PARENT_FOLDER_ENV] = build_folder()
     try:
         yield
     finally:
@@ -78,11 +86,86 @@ def execute(
     wire = ([case.to_wire() for case in task] for task in tasks)
     if executor == "local":
         context = multiprocessing.get_context("spawn")
-        with _one_blas_thread_per_worker(), ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            _bounded(lambda task: pool.submit(run_wire_chunk, task, **kwargs), wire, 2 * workers,
-                     on_result)
+        # The environment holds while the pool runs: it starts workers as chunks arrive.
+        with _worker_environment():
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                       initializer=_start_worker)
+            try:
+                _bounded(lambda task: pool.submit(run_wire_chunk, task, **kwargs), wire,
+                         2 * workers, on_result)
+            except BaseException:
+                # Ctrl-C (or a failure here): stop the workers now instead of letting shutdown
+                # finish every queued chunk first, which looks like an ignored Ctrl-C.
+                _stop_pool(pool)
+                raise
+            pool.shutdown(wait=True)
         return
     _execute_dask(wire, workers, scheduler, kwargs, on_result)
+
+
+def _start_worker() -> None:
+    """Initializer of a pool worker: this process decides what an interrupt does.
+
+    A Ctrl-C at the terminal reaches the whole process group; a worker that raised
+    KeyboardInterrupt in the middle of a chunk would print its traceback and break the pool.
+    The parent stops the workers with SIGTERM instead (:func:`_stop_pool`).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_worker)
+
+
+def _stop_worker(signum: int, frame) -> None:
+    # Exit at once, without unwinding (a chunk has nothing to save), but not before the C
+    # compiler this worker may be waiting on, which would outlive it and write into a removed
+    # build folder.
+    stop_compilers()
+    os._exit(128 + signum)
+
+
+@contextlib.contextmanager
+def _shielded() -> Iterator[None]:
+    """No second KeyboardInterrupt while the workers are being stopped (only the main thread
+    can change a signal's handler)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        # None: a handler set outside Python, which cannot be put back from here.
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+
+
+def _stop_pool(pool: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
+    """Stop a pool's workers without running the chunks still queued, and wait for them."""
+    with _shielded():
+        # The executor keeps its worker processes only in this private field (Python 3.14 adds
+        # terminate_workers(), doing the same).
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.exitcode is None:
+                process.terminate()
+        for process in processes:
+            process.join(grace_s)
+            if process.exitcode is None:  # still inside a long C call: SIGTERM waits for it
+                process.kill()
+                process.join()
+        pool.shutdown(wait=True)
+
+
+def _first_done(pending: set, poll_s: float = 0.2) -> tuple[set, set]:
+    """``wait(pending, return_when=FIRST_COMPLETED)`` in short steps.
+
+    A SIGINT may be delivered to any thread of this process (the pool's, BLAS's); a main thread
+    blocked in one long wait would raise the KeyboardInterrupt only when a chunk finished. Each
+    step's return lets Python run the signal handler.
+    """
+    while True:
+        done, rest = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+        if done:
+            return done, rest
 
 
 def _bounded(submit: Callable, tasks: Iterable, window: int,
@@ -92,11 +175,13 @@ def _bounded(submit: Callable, tasks: Iterable, window: int,
     for task in tasks:
         pending.add(submit(task))
         if len(pending) >= window:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            done, pending = _first_done(pending)
             for future in done:
                 on_result(future.result())
-    for future in as_completed(pending):
-        on_result(future.result())
+    while pending:
+        done, pending = _first_done(pending)
+        for future in done:
+            on_result(future.result())
 
 
 def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | None, kwargs: dict,
@@ -105,12 +190,13 @@ def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | Non
 
     cluster = None
     if scheduler is None:
-        with _one_blas_thread_per_worker():
+        with _worker_environment():
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+                                   dashboard_address=None, preload=[__name__])
         client = Client(cluster)
     else:
         client = Client(scheduler)
+    stopped = False
     try:
         window = 2 * max(workers, len(client.nthreads()) if scheduler is not None else workers)
         pending = dask_completed()
@@ -123,7 +209,42 @@ def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | Non
                 in_flight -= 1
         for future in pending:
             on_result(future.result())
+    except BaseException:
+        stopped = True
+        raise
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # Stopped half-way (Ctrl-C), the cluster's shutdown logs how it stopped busy workers:
+        # not news to someone who pressed Ctrl-C.
+        with _shielded(), _quiet("distributed") if stopped else contextlib.nullcontext():
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+@contextlib.contextmanager
+def _quiet(logger: str) -> Iterator[None]:
+    log = logging.getLogger(logger)
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
+def dask_setup(worker) -> None:
+    """Preload of the LocalCluster's workers (``preload=[this module]``): as the pool's workers,
+    they leave SIGINT to the command, which closes the cluster (a Ctrl-C at the terminal
+    reaches them too, and each would print a traceback)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Closing the cluster after Ctrl-C cancels the chunks in flight; each worker then logs a
+    # warning per cancelled task. Only that message is dropped: any other warning still shows.
+    logging.getLogger("distributed.worker.state_machine").addFilter(_NotACancellation())
+
+
+class _NotACancellation(logging.Filter):
+    """Drops a worker's "... ended with CancelledError" records (the chunks Ctrl-C cancelled)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "ended with CancelledError" not in record.getMessage()

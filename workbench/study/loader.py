@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import math
 import re
+import types
+import typing
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Union
 
 import yaml
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
-from workbench.study.paths import PathError, set_path
+from workbench.study.paths import PathError, did_you_mean, set_path
 from workbench.study.schema import StudyConfig
 from workbench.study.sweep import iter_sweep_points
 
@@ -144,6 +146,8 @@ def _data_path(data: Any, loc: tuple) -> list[Any]:
     path: list[Any] = []
     node = data
     for part in loc:
+        if part == "[key]":
+            break  # pydantic's marker of an error in the key itself: the key is the path
         if isinstance(node, dict) and part in node:
             path.append(part)
             node = node[part]
@@ -160,11 +164,81 @@ def _data_path(data: Any, loc: tuple) -> list[Any]:
     return path
 
 
+def _unwrap(hint: Any) -> Any:
+    """A schema annotation without Annotated and Optional (a discriminated union stays)."""
+    while True:
+        origin = typing.get_origin(hint)
+        if origin is Annotated:
+            hint = typing.get_args(hint)[0]
+        elif origin in (Union, types.UnionType):
+            members = [a for a in typing.get_args(hint) if a is not type(None)]
+            if len(members) != 1:
+                return hint
+            hint = members[0]
+        else:
+            return hint
+
+
+def _kinds(hint: Any) -> dict[str, type[BaseModel]]:
+    """The members of a union discriminated by ``kind``, by kind ({} for anything else)."""
+    members = {}
+    for member in typing.get_args(hint) if typing.get_origin(hint) in (Union, types.UnionType) else ():
+        field = member.model_fields.get("kind") if isinstance(member, type) and issubclass(member, BaseModel) else None
+        for kind in typing.get_args(field.annotation) if field is not None else ():
+            members[kind] = member
+    return members
+
+
+def _schema_at(loc: tuple) -> Any:
+    """The schema type at a pydantic error location (a model, a union of kinds, …; None when the
+    location is not one of the schema's)."""
+    hint: Any = StudyConfig
+    for part in loc:
+        hint = _unwrap(hint)
+        kinds = _kinds(hint)
+        if kinds:
+            hint = kinds.get(part)  # pydantic puts the member's kind into the location
+        elif isinstance(hint, type) and issubclass(hint, BaseModel):
+            field = hint.model_fields.get(part)
+            hint = None if field is None else field.annotation
+        elif typing.get_origin(hint) in (dict, list):
+            hint = typing.get_args(hint)[-1]  # the key's or index's value
+        else:
+            return None
+        if hint is None:
+            return None
+    return _unwrap(hint)
+
+
+def _quoted(text: str) -> list[str]:
+    """The quoted values of a pydantic message part: ``'a', 'b' or 'c'`` -> a, b, c."""
+    return re.findall(r"'([^']*)'", text)
+
+
 def _message(error: dict) -> str:
+    """An error's message for a user: pydantic's own, or for a key or a kind that is not the
+    schema's, which it is and which are (with the closest as a suggestion)."""
     msg = error["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         if msg.startswith(prefix):
             msg = msg[len(prefix):]
+    kind, loc, ctx = error["type"], tuple(error["loc"]), error.get("ctx") or {}
+    if kind == "extra_forbidden" and loc:
+        model = _schema_at(loc[:-1])
+        if isinstance(model, type) and issubclass(model, BaseModel):
+            keys = list(model.model_fields)
+            return (f"unknown key {loc[-1]!r}{did_you_mean(loc[-1], keys)}; the keys here are "
+                    f"{', '.join(keys)}")
+    elif kind == "union_tag_invalid":
+        tags = _quoted(str(ctx.get("expected_tags", "")))
+        return (f"unknown kind {ctx.get('tag')!r}{did_you_mean(ctx.get('tag'), tags)}; the kinds "
+                f"are {', '.join(tags)}")
+    elif kind == "union_tag_not_found":
+        kinds = list(_kinds(_schema_at(loc)))
+        if kinds:
+            return f"needs a kind: one of {', '.join(kinds)}"
+    elif kind == "literal_error" and isinstance(error.get("input"), str):
+        return msg + did_you_mean(error["input"], _quoted(str(ctx.get("expected", ""))))
     return msg
 
 
@@ -304,16 +378,25 @@ SWEEPABLE_SECTIONS = ("model", "controllers", "scenarios", "timing", "sensors", 
 
 
 def _path_problem(config: StudyConfig, path: str, value: float) -> str | None:
-    if path.split(".")[0] not in SWEEPABLE_SECTIONS:
-        return ("a swept path must start with "
-                + ", ".join(f"{name}." for name in SWEEPABLE_SECTIONS))
+    parts = path.split(".")
+    if parts[0] not in SWEEPABLE_SECTIONS:
+        return (f"a swept path must start with {', '.join(f'{name}.' for name in SWEEPABLE_SECTIONS)}"
+                f"{did_you_mean(parts[0], SWEEPABLE_SECTIONS)}")
+    if parts[0] == "controllers" and len(parts) > 1 and parts[1] not in config.controllers:
+        # Setting it would make a controller without a kind, which the schema reports as a
+        # union it cannot tell apart.
+        known = list(config.controllers)
+        return (f"unknown controller {parts[1]!r}{did_you_mean(parts[1], known)}; the study's "
+                f"controllers are {', '.join(known)}")
     try:
-        apply_overrides(config, {path: value})
+        data = set_path(config.model_dump(mode="json"), path, value)
+        StudyConfig.model_validate(data)
     except PathError as err:
         return str(err)
     except ValidationError as err:
         first = err.errors()[0]
-        return f"setting it to {value!r} makes the study invalid: {_message(first)} (at {'.'.join(map(str, first['loc']))})"
+        return (f"setting it to {value!r} makes the study invalid: {_message(first)} "
+                f"(at {_where(_data_path(data, first['loc']))})")
     return None
 
 

@@ -10,13 +10,25 @@ is a valid study is decided by re-validating it against the schema.
 from __future__ import annotations
 
 import copy
+import difflib
 from typing import Any
 
-__all__ = ["set_path", "get_path", "PathError"]
+__all__ = ["set_path", "get_path", "PathError", "did_you_mean"]
 
 
 class PathError(ValueError):
     """A dotted path does not address anything in the configuration."""
+
+
+def did_you_mean(word: str, choices) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``choices`` to a misspelled ``word``, or ``""``
+    when none is close: difflib's ratio >= 0.6, or else the one choice that is ``word`` with a
+    unit suffix (``rate`` -> ``rate_rad_s``)."""
+    word, choices = str(word), [str(c) for c in choices]
+    near = difflib.get_close_matches(word, choices, n=1)
+    if not near:
+        near = [c for c in choices if c.startswith(word + "_")]
+    return f" (did you mean {near[0]!r}?)" if len(near) == 1 else ""
 
 
 def _step(node: Any, part: str, path: str, create: bool):
@@ -26,17 +38,21 @@ def _step(node: Any, part: str, path: str, create: bool):
             if index >= len(node):
                 raise PathError(f"{path}: index {index} out of range (there are {len(node)})")
             return index
-        matches = [i for i, item in enumerate(node) if isinstance(item, dict) and item.get("kind") == part]
+        kinds = [item.get("kind") if isinstance(item, dict) else None for item in node]
+        matches = [i for i, kind in enumerate(kinds) if kind == part]
         if len(matches) != 1:
+            have = ", ".join(f"{i}: {kind}" for i, kind in enumerate(kinds)) or "none"
             raise PathError(
                 f"{path}: {part!r} must be an index or a kind that occurs exactly once "
-                f"(found {len(matches)})"
+                f"(found {len(matches)}){did_you_mean(part, [k for k in kinds if k])}; "
+                f"the list has {have}"
             )
         return matches[0]
     if isinstance(node, dict):
         if part not in node or node[part] is None:
             if not create:
-                raise PathError(f"{path}: no key {part!r}; have {', '.join(map(str, node)) or 'none'}")
+                raise PathError(f"{path}: no key {part!r}{did_you_mean(part, node)}; have "
+                                f"{', '.join(map(str, node)) or 'none'}")
             node[part] = {}
         return part
     raise PathError(f"{path}: cannot go into a {type(node).__name__} at {part!r}")

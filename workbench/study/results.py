@@ -10,11 +10,24 @@ Layout of ``results/<study>/``::
                            ``<case id>/<array>``
     trajectories.csv       case id -> the file holding its trajectory (trajectories.npz)
     limits.json            stability limits
+    linear.json, noise.json, robust.json
+                           the analyses a study asks for
     chunks/                per-chunk rows (CSV) and trajectories (NPZ) as they finish; the
                            trajectories move into trajectories.npz when the run ends. Only
                            for resuming: not needed by reports, not committed
     chunks/origin.json     config hash and code fingerprint of the run that wrote the chunks
     run.lock               present while a run holds the folder (see workbench.study.lock)
+
+Re-runs write the same bytes. Every number in ``cases.csv`` (and so ``cases.parquet``), the
+chunk tables and the JSON documents is written rounded to :data:`SIGNIFICANT_DIGITS`
+significant digits (:func:`stable_values`, the one place), so last-bit differences between
+machines or BLAS builds rarely reach the text. Measured times are not results: the run record
+``manifest.json`` holds them (wall time, and under ``timings_s`` each JSON document's
+``wall_s`` / ``solve_time_s`` entries, taken out of the document), except the MPC's per-step
+solve times, which stay where the report reads them — the columns in
+:data:`MEASURED_COLUMNS` of ``cases.csv``, rounded to :data:`MEASURED_DIGITS` digits, and the
+``solve_time_s`` arrays of ``trajectories.npz``. A study without an optimizing controller
+therefore gives byte-identical tables on every run; one with an MPC differs only there.
 """
 
 from __future__ import annotations
@@ -23,6 +36,7 @@ import contextlib
 import csv as _csv
 import functools
 import hashlib
+import io
 import json
 import math
 import os
@@ -42,7 +56,136 @@ if TYPE_CHECKING:
     from workbench.study.evaluate import ChunkResult
 
 __all__ = ["ResultStore", "ResultsConflict", "atomic_write_text", "atomic_write_bytes",
-           "config_hash", "config_differences"]
+           "config_hash", "config_differences", "stable_number", "stable_values",
+           "split_wall_clock", "SIGNIFICANT_DIGITS", "MEASURED_DIGITS", "MEASURED_COLUMNS",
+           "WALL_CLOCK_KEYS"]
+
+# Significant digits of every number written to a result table or JSON document. Fixed digits
+# make the text a function of the value, so a re-run writes the same bytes. 11 digits: the
+# rounding moves a value by at most 5e-11 of itself, and two runs whose values straddle a
+# rounding boundary differ by one unit in the 11th digit (<= 1e-10 relative) — ten times inside
+# the 1e-9 relative tolerance of ``python -m bench.results_check``, which stays meaningful
+# (10 digits would put one unit at 1e-9 itself). A last-bit difference of relative size e
+# (~1e-13 between BLAS builds) changes the text of a value with mantissa m in [1, 10) with
+# probability e * m * 1e10: 0.1-1 % of the values at 1e-13, against 1-10 % with 12 digits.
+SIGNIFICANT_DIGITS = 11
+# Measured times scatter by percents between runs: more digits would be noise.
+MEASURED_DIGITS = 2
+# cases.csv columns that are measured (perf_counter around each MPC solve), not computed.
+MEASURED_COLUMNS = ("solve_time_median_ms", "solve_time_max_ms")
+# Keys of JSON documents whose values are measured times; they move to manifest.json.
+WALL_CLOCK_KEYS = ("wall_s", "solve_time_s")
+
+
+def stable_number(value: float, digits: int = SIGNIFICANT_DIGITS) -> float:
+    """``value`` rounded to ``digits`` significant digits (NaN, infinities and zeros unchanged).
+
+    Parameters
+    ----------
+    value : float
+        Any float, in any unit (the unit is kept).
+    digits : int
+        Significant digits, >= 1.
+
+    Returns
+    -------
+    float
+        The float nearest the decimal rounding; its shortest text (``repr``, what the CSV and
+        JSON writers print) has at most ``digits`` digits.
+    """
+    value = float(value)
+    if not math.isfinite(value) or value == 0.0:
+        return value
+    # Python's formatting rounds the exact binary value correctly: the same float, the same text.
+    return float(f"{value:.{digits}g}")
+
+
+def stable_values(obj, digits: int = SIGNIFICANT_DIGITS):
+    """A copy of a table row or JSON document with every float rounded by :func:`stable_number`.
+
+    Dicts, lists and tuples are walked (tuples become lists, as in JSON); NumPy scalars and
+    arrays become Python numbers and lists; bools, ints, strings and None pass unchanged.
+    """
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return stable_number(obj, digits)
+    if isinstance(obj, dict):
+        return {key: stable_values(value, digits) for key, value in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [stable_values(value, digits) for value in obj]
+    if isinstance(obj, np.ndarray):
+        return stable_values(obj.tolist(), digits)
+    return obj
+
+
+def split_wall_clock(obj, keys: tuple[str, ...] = WALL_CLOCK_KEYS, where: str = ""):
+    """Take measured times out of a JSON document.
+
+    Returns
+    -------
+    document
+        ``obj`` without the entries whose key is in ``keys`` (at any depth).
+    times : dict of str to float
+        The removed values [s] by their place in the document, e.g. ``[0].wall_s`` or
+        ``certificate.solve.solve_time_s``, rounded to :data:`MEASURED_DIGITS` digits.
+    """
+    times: dict[str, float] = {}
+    if isinstance(obj, dict):
+        out = {}
+        for key, value in obj.items():
+            place = f"{where}.{key}" if where else str(key)
+            measured = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+            if key in keys and measured:
+                times[place] = stable_number(value, MEASURED_DIGITS)
+                continue
+            out[key], inner = split_wall_clock(value, keys, place)
+            times.update(inner)
+        return out, times
+    if isinstance(obj, (list, tuple)):
+        out = []
+        for i, value in enumerate(obj):
+            kept, inner = split_wall_clock(value, keys, f"{where}[{i}]")
+            out.append(kept)
+            times.update(inner)
+        return out, times
+    return obj, times
+
+
+def _stable_row(row: dict) -> dict:
+    """A ``cases.csv`` row as written: results to :data:`SIGNIFICANT_DIGITS`, measured times
+    to :data:`MEASURED_DIGITS` significant digits."""
+    return {key: stable_values(value, MEASURED_DIGITS if key in MEASURED_COLUMNS
+                               else SIGNIFICANT_DIGITS)
+            for key, value in row.items()}
+
+
+def _csv_cell(value) -> str:
+    """One cell as pandas writes it (None and NaN empty, floats by ``repr``), but decided per
+    value: an int column stays ``0`` in a chunk where another row's metrics are missing, where
+    pandas would turn the whole column to ``0.0`` — the text does not depend on the chunking."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def _rows_csv(rows: list[dict]) -> str:
+    """CSV text of rows (columns in order of first appearance; a missing key is empty)."""
+    columns: list[str] = []
+    for row in rows:
+        columns += [key for key in row if key not in columns]
+    out = io.StringIO()
+    writer = _csv.writer(out, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_cell(row.get(column)) for column in columns])
+    return out.getvalue()
 
 
 class ResultsConflict(ValueError):
@@ -255,6 +398,8 @@ class ResultStore:
         self.chunks = self.dir / "chunks"
         self.origin = self.chunks / "origin.json"
         self._origin: dict | None = None
+        # Measured times taken out of the JSON documents written so far (for the manifest).
+        self._timings: dict[str, dict[str, float]] = {}
 
     def remove_stale_temporaries(self) -> int:
         """Delete temporary files a killed run left behind (never visible as results)."""
@@ -370,7 +515,7 @@ class ResultStore:
 
     def write_chunk(self, result: "ChunkResult") -> None:
         """Persist one finished chunk: trajectories first, then the rows that mark it done."""
-        rows = [row.table_row() for row in result.rows]
+        rows = [_stable_row(row.table_row()) for row in result.rows]
         if not rows:
             return
         if not self.origin.exists():
@@ -381,7 +526,7 @@ class ResultStore:
         tag = _tag(r["case_id"] for r in rows)
         self._write_npz(result, self.chunks / f"chunk-{tag}.npz")
         # The CSV is written last: its presence marks the chunk's cases as done.
-        atomic_write_text(self.chunks / f"chunk-{tag}.csv", pd.DataFrame(rows).to_csv(index=False))
+        atomic_write_text(self.chunks / f"chunk-{tag}.csv", _rows_csv(rows))
 
     def write_trajectories(self, result: "ChunkResult") -> None:
         """Persist trajectories of cases whose rows are already written (the runner's second
@@ -528,8 +673,22 @@ class ResultStore:
             if source != target:
                 source.unlink(missing_ok=True)
 
+    def write_json(self, name: str, document, *, allow_nan: bool = True) -> None:
+        """Write a JSON document of the study (``limits.json``, ``linear.json``, …) so that the
+        same results give the same bytes: numbers by :func:`stable_values`, measured times
+        (:data:`WALL_CLOCK_KEYS`) moved to the manifest's ``timings_s`` (see
+        :meth:`write_manifest`). ``allow_nan=False`` refuses NaN and infinities (ValueError)."""
+        document, times = split_wall_clock(document)
+        if times:
+            self._timings[name] = times
+        else:
+            self._timings.pop(name, None)
+        atomic_write_text(self.dir / name,
+                          json.dumps(stable_values(document), indent=2, allow_nan=allow_nan) + "\n")
+
     def write_limits(self, limits: list[dict]) -> None:
-        atomic_write_text(self.dir / "limits.json", json.dumps(limits, indent=2, default=_json_default) + "\n")
+        """Write ``limits.json`` (:meth:`write_json`; each search's ``wall_s`` goes to the manifest)."""
+        self.write_json("limits.json", limits)
 
     def write_manifest(self, resolved: dict, *, n_cases: int, wall_s: float, executor: str,
                        workers: int, resumed: int, limits_only: bool = False) -> None:
@@ -548,12 +707,15 @@ class ResultStore:
             "wall_time_s": wall_s,
             "executor": executor,
             "workers": workers,
+            # Measured times of the documents this run wrote, by file and place in it.
+            "timings_s": dict(sorted(self._timings.items())),
         }
         path = self.dir / "manifest.json"
         if limits_only and path.exists():
             # `workbench limits` leaves the record of the cases alone and adds its own.
             previous = json.loads(path.read_text())
-            previous["limits_run"] = {k: manifest[k] for k in ("code_fingerprint", "git_sha", "git_dirty", "wall_time_s")}
+            previous["limits_run"] = {k: manifest[k] for k in ("code_fingerprint", "git_sha", "git_dirty",
+                                                               "wall_time_s", "timings_s")}
             manifest = previous
         atomic_write_text(path, json.dumps(manifest, indent=2) + "\n")
 
@@ -569,11 +731,3 @@ class ResultStore:
 
 def _tag(case_ids) -> str:
     return hashlib.sha256(",".join(sorted(case_ids)).encode()).hexdigest()[:16]
-
-
-def _json_default(value):
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serializable: {type(value).__name__}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Iterable, Iterator
@@ -13,21 +12,22 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from workbench.numerics.interrupts import interrupted, noting_interrupts
 from workbench.study.cases import Case, count_cases, group_key, iter_cases
 from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits, limit_searches
 from workbench.study.linear_analysis import linear_analysis, noise_analysis
 from workbench.study.lock import run_lock
-from workbench.study.results import ResultStore, atomic_write_text
+from workbench.study.results import ResultStore
 from workbench.study.retention import (CaseSurvey, check_disk_budget, failure_case_ids,
                                        misses_requirements, trajectory_keep, writes_csv,
                                        writes_parquet)
 from workbench.study.robust_step import robust_record
 from workbench.study.schema import NmpcSpec, StudyConfig, TunedLqrSpec
 
-__all__ = ["RunSummary", "run_study", "plan_tasks", "estimate_seconds", "estimate_limit_seconds",
-           "case_seconds"]
+__all__ = ["RunInterrupted", "RunSummary", "run_study", "plan_tasks", "estimate_seconds",
+           "estimate_limit_seconds", "case_seconds"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,56 @@ class RunSummary:
     failed: int
     limits: int
     wall_s: float
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C (SIGINT), raised after its folder's lock was released.
+
+    A KeyboardInterrupt still, so code between the runner and the command line unwinds as for
+    any interrupt; ``str()`` is the one line the command line prints.
+
+    Attributes
+    ----------
+    out_dir : Path
+        The study's results folder.
+    saved : int or None
+        Cases saved in ``out_dir`` (finished chunks, which a run of the same study resumes);
+        None when the run stopped before it had read the folder, which it left as it was.
+    total : int
+        The study's cases (0 for ``workbench limits``).
+    """
+
+    def __init__(self, message: str, *, out_dir: Path, saved: int | None, total: int):
+        super().__init__(message)
+        self.out_dir, self.saved, self.total = out_dir, saved, total
+
+
+@dataclass
+class _Progress:
+    """How far a run got, for the message of an interrupted one."""
+
+    total: int = 0
+    saved: int | None = None  # None until the folder's finished chunks are known
+    phase: str = "cases"  # then "limits", then "analyses"
+
+    def interrupted(self, out_dir: Path, *, run_cases: bool, fresh: bool) -> RunInterrupted:
+        again = "run the same command without --fresh" if fresh else "run the same command again"
+        if not run_cases:
+            text = (f"interrupted while searching the limits; no limits saved in {out_dir} "
+                    "(they are written when all are found); run the same command again to "
+                    "search them")
+        elif self.saved is None:
+            text = f"interrupted before any case ran; {out_dir} is as it was; {again} to resume"
+        elif self.phase == "cases":
+            text = (f"interrupted; {self.saved} of {self.total} cases saved in {out_dir}; "
+                    f"{again} to resume")
+        elif self.phase == "limits":
+            text = (f"interrupted while searching the limits; all {self.total} cases are saved "
+                    f"in {out_dir}, the limits are not; {again} to search them")
+        else:
+            text = (f"interrupted while writing the analyses; all {self.total} cases and the "
+                    f"limits are saved in {out_dir}; {again} to finish")
+        return RunInterrupted(text, out_dir=out_dir, saved=self.saved, total=self.total)
 
 
 def plan_tasks(cases: Iterable[Case], chunk_size: int) -> Iterator[list[Case]]:
@@ -193,6 +243,9 @@ def run_study(
     ------
     ResultsConflict
         ``out_root/<name>/`` holds results of another configuration and ``fresh`` is false.
+    RunInterrupted
+        On Ctrl-C (SIGINT): worker processes are stopped, the lock is released, the finished
+        chunks stay (a run of the same study resumes from them), and the message says so.
     """
     start = time.perf_counter()
     exe = config.execution
@@ -200,70 +253,105 @@ def run_study(
     executor = exe.executor if executor is None else executor
     scheduler = exe.scheduler if scheduler is None else scheduler
     store = ResultStore(out_root, config.name)
-    with run_lock(store.dir):  # before touching the folder: one run at a time
-        store.remove_stale_temporaries()
-        resolved = config.model_dump(mode="json")
-        if not fresh:
-            store.check_not_replacing(resolved)  # results of another configuration: refused
-        n_cases = count_cases(config) if run_cases else 0
-        # One pass over the cases for what the run needs to know before and after them (the
-        # disk estimate, the drawn trajectories, each case's torque limit), the next to run
-        # them: the cases are made from the sweep as they are reached, never held all at once.
-        done = store.finished_case_ids() if n_cases and not fresh else set()
-        survey = CaseSurvey(exe, done).add_all(iter_cases(config)) if n_cases else None
-        if survey is not None:
-            # Before anything is cleared or written: a refused run leaves the folder as it was.
-            check_disk_budget(config, survey.disk_estimate())
-        if not fresh and run_cases:
-            ok, why = store.resumable(resolved)
-            if not ok:
-                # Rows from other code must not mix into this table (the same configuration
-                # again, so the run recreates what it replaces).
-                print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
-                fresh = True
-        if fresh:
-            store.clear()
-            done = set()
-        store.write_config(resolved)
-        n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
-        todo = (c for c in iter_cases(config) if c.case_id not in done) if n_todo else iter(())
-        tasks = plan_tasks(todo, exe.chunk_size)
-        keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
-        failed = 0
-        with tqdm(total=n_todo, desc=config.name, unit="case", disable=not progress or not n_todo) as bar:
-            def on_result(result: ChunkResult) -> None:
-                nonlocal failed
-                store.write_chunk(result)
-                failed += sum(1 for r in result.rows if r.error)
-                bar.update(len(result.rows))
+    tracker = _Progress()
+    with noting_interrupts():
+        try:
+            with run_lock(store.dir):  # before touching the folder: one run at a time
+                return _run_locked(config, store, tracker, start=start, workers=workers,
+                                   executor=executor, scheduler=scheduler, fresh=fresh,
+                                   progress=progress, run_cases=run_cases, run_limits=run_limits)
+        except BaseException as err:
+            # Also an interrupt that pydantic or a solver turned into another error. The lock's
+            # clean-up has run: what is on disk is what a resume starts from.
+            if isinstance(err, KeyboardInterrupt) or interrupted():
+                raise tracker.interrupted(store.dir, run_cases=run_cases, fresh=fresh) from None
+            raise
 
-            execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
-                    trajectories=keep,
-                    pad_to=exe.chunk_size if n_todo > exe.chunk_size else None, on_result=on_result)
-        if n_cases:
-            store.assemble_cases(n_cases, csv=writes_csv(exe),
-                                 parquet=writes_parquet(exe, n_cases))
-            if exe.trajectories == "report" and exe.failure_trajectories:
-                _keep_failures(config, survey, store, executor, workers, scheduler)
-            store.gather_trajectories()
-        limits = find_limits(config) if run_limits and config.limits else []
-        if run_limits:
-            store.write_limits(limits)
-        if run_cases and config.analysis.linear:
-            atomic_write_text(store.dir / "linear.json", json.dumps(linear_analysis(config), indent=2) + "\n")
-        elif run_cases:
-            (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
-        if run_cases and config.analysis.noise is not None:
-            atomic_write_text(store.dir / "noise.json",
-                              json.dumps(noise_analysis(config), indent=2) + "\n")
-        elif run_cases:
-            (store.dir / "noise.json").unlink(missing_ok=True)
-        if run_cases and config.analysis.robust is not None:
-            atomic_write_text(store.dir / "robust.json",
-                              json.dumps(robust_record(config), indent=2, allow_nan=False) + "\n")
-        elif run_cases:
-            (store.dir / "robust.json").unlink(missing_ok=True)
-        wall = time.perf_counter() - start
-        store.write_manifest(resolved, n_cases=n_cases, wall_s=wall, executor=executor,
-                             workers=workers, resumed=n_cases - n_todo, limits_only=not run_cases)
-        return RunSummary(store.dir, n_cases, n_todo, n_cases - n_todo, failed, len(limits), wall)
+
+def _uninterrupted(value):
+    """``value``, unless a SIGINT came while it was computed: on its way up it may have become an
+    error that a search or an analysis records as a result (see
+    :mod:`workbench.numerics.interrupts`), so it is not written."""
+    if interrupted():
+        raise KeyboardInterrupt
+    return value
+
+
+def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, start: float,
+                workers: int, executor: str, scheduler: str | None, fresh: bool, progress: bool,
+                run_cases: bool, run_limits: bool) -> RunSummary:
+    """The body of :func:`run_study`, with the folder's lock held; ``tracker`` follows it."""
+    exe = config.execution
+    store.remove_stale_temporaries()
+    resolved = config.model_dump(mode="json")
+    if not fresh:
+        store.check_not_replacing(resolved)  # results of another configuration: refused
+    n_cases = count_cases(config) if run_cases else 0
+    tracker.total = n_cases
+    # One pass over the cases for what the run needs to know before and after them (the
+    # disk estimate, the drawn trajectories, each case's torque limit), the next to run
+    # them: the cases are made from the sweep as they are reached, never held all at once.
+    done = store.finished_case_ids() if n_cases and not fresh else set()
+    survey = CaseSurvey(exe, done).add_all(iter_cases(config)) if n_cases else None
+    if survey is not None:
+        # Before anything is cleared or written: a refused run leaves the folder as it was.
+        check_disk_budget(config, survey.disk_estimate())
+    if not fresh and run_cases:
+        ok, why = store.resumable(resolved)
+        if not ok:
+            # Rows from other code must not mix into this table (the same configuration
+            # again, so the run recreates what it replaces).
+            print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
+            fresh = True
+    if fresh:
+        tracker.saved = 0  # from here the folder is not as it was
+        store.clear()
+        done = set()
+    store.write_config(resolved)
+    n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
+    tracker.saved = n_cases - n_todo
+    todo = (c for c in iter_cases(config) if c.case_id not in done) if n_todo else iter(())
+    tasks = plan_tasks(todo, exe.chunk_size)
+    keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
+    failed = 0
+    with tqdm(total=n_todo, desc=config.name, unit="case", disable=not progress or not n_todo) as bar:
+        def on_result(result: ChunkResult) -> None:
+            nonlocal failed
+            if interrupted():
+                # The interrupt may have become a case's error on its way: not a finished chunk.
+                raise KeyboardInterrupt
+            store.write_chunk(result)
+            tracker.saved += len(result.rows)
+            failed += sum(1 for r in result.rows if r.error)
+            bar.update(len(result.rows))
+
+        execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
+                trajectories=keep,
+                pad_to=exe.chunk_size if n_todo > exe.chunk_size else None, on_result=on_result)
+    if n_cases:
+        store.assemble_cases(n_cases, csv=writes_csv(exe),
+                             parquet=writes_parquet(exe, n_cases))
+        if exe.trajectories == "report" and exe.failure_trajectories:
+            _keep_failures(config, survey, store, executor, workers, scheduler)
+        store.gather_trajectories()
+    tracker.phase = "limits"
+    limits = _uninterrupted(find_limits(config)) if run_limits and config.limits else []
+    if run_limits:
+        store.write_limits(limits)
+    tracker.phase = "analyses"
+    if run_cases and config.analysis.linear:
+        store.write_json("linear.json", _uninterrupted(linear_analysis(config)))
+    elif run_cases:
+        (store.dir / "linear.json").unlink(missing_ok=True)  # from an earlier config of the study
+    if run_cases and config.analysis.noise is not None:
+        store.write_json("noise.json", _uninterrupted(noise_analysis(config)))
+    elif run_cases:
+        (store.dir / "noise.json").unlink(missing_ok=True)
+    if run_cases and config.analysis.robust is not None:
+        store.write_json("robust.json", _uninterrupted(robust_record(config)), allow_nan=False)
+    elif run_cases:
+        (store.dir / "robust.json").unlink(missing_ok=True)
+    wall = time.perf_counter() - start
+    store.write_manifest(resolved, n_cases=n_cases, wall_s=wall, executor=executor,
+                         workers=workers, resumed=n_cases - n_todo, limits_only=not run_cases)
+    return RunSummary(store.dir, n_cases, n_todo, n_cases - n_todo, failed, len(limits), wall)

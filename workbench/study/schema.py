@@ -8,13 +8,12 @@ stability limits to find and how to execute. Units are SI unless the key says ot
 from __future__ import annotations
 
 import dataclasses
-import re
 import types
 import typing
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import (BaseModel, ConfigDict, Field, create_model, field_validator, model_serializer,
-                      model_validator)
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, create_model, field_validator,
+                      model_serializer, model_validator)
 
 from workbench.control.bryson import BrysonMaxima, bryson_field_names
 from workbench.control.mpc.config import MpcConfig
@@ -28,6 +27,7 @@ from workbench.sim.scenarios import SCENARIO_KINDS
 from workbench.sim.estimators import EstimatorConfig, Sensing
 from workbench.sim.sensors import Encoder, Imu, Sensors
 from workbench.sim.timing import LoopTiming
+from workbench.study.paths import did_you_mean
 
 __all__ = [
     "StudyConfig",
@@ -51,7 +51,27 @@ __all__ = [
 ]
 
 CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements", "recoverable")
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,79}$")
+_NAME_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.")
+
+
+def _name_problem(name: str, *, dots: bool) -> str | None:
+    """Why ``name`` is not a study name (``dots``) or a controller name, or None if it is one:
+    ASCII letters, digits, ``_``, ``-`` (and ``.`` for a study, whose name becomes its results
+    folder), 1-80 characters, starting with a letter or digit, no ``..``."""
+    allowed = _NAME_CHARS if dots else _NAME_CHARS - {"."}
+    for char in name:
+        if char not in allowed:
+            what = "a non-ASCII character" if ord(char) > 127 else "not allowed"
+            return f"{char!r} (U+{ord(char):04X}) is {what}"
+    if not name:
+        return "it is empty"
+    if not name[0].isalnum():
+        return f"it starts with {name[0]!r}, not a letter or digit"
+    if len(name) > 80:
+        return f"it is {len(name)} characters long, more than 80"
+    if ".." in name:
+        return "it contains '..'"
+    return None
 
 
 class Strict(BaseModel):
@@ -217,9 +237,8 @@ class ModelSpec(OptionalSections):
     def _known_and_valid(cls, value: dict[str, float]) -> dict[str, float]:
         unknown = sorted(set(value) - set(param_names()))
         if unknown:
-            raise ValueError(
-                f"unknown parameter {', '.join(unknown)}; valid names: {', '.join(param_names())}"
-            )
+            named = ", ".join(f"{name}{did_you_mean(name, param_names())}" for name in unknown)
+            raise ValueError(f"unknown parameter {named}; valid names: {', '.join(param_names())}")
         BallbotParams(**value)  # raises ValueError naming the field
         return value
 
@@ -358,6 +377,17 @@ class PerPlaneLqrSpec(Strict):
     bryson: BrysonSpec | None = None  # type: ignore[valid-type]
     sample_hz: PositiveFloat = 100.0
 
+
+def _controller_name(name: str) -> str:
+    problem = _name_problem(name, dots=False)
+    if problem is not None:
+        raise ValueError(f"{name!r} is not a controller name: {problem}; a controller name is 1-80 "
+                         "ASCII letters, digits, '_' or '-', starting with a letter or digit")
+    return name
+
+
+# Checked as a key, so that an error names ``controllers.<the name>`` and its line.
+ControllerName = Annotated[str, AfterValidator(_controller_name)]
 
 # New controller kinds join this union (discriminated by ``kind``).
 ControllerSpec = Annotated[Union[LqrSpec, TunedLqrSpec, NmpcSpec, PerPlaneLqrSpec],  # type: ignore[valid-type]
@@ -501,7 +531,8 @@ class RobustSpec(Strict):
             raise ValueError("needs at least one axis")
         for name, (lo, hi) in value.items():
             if name not in allowed:
-                raise ValueError(f"box.{name}: not one of {', '.join(allowed)}")
+                raise ValueError(f"box.{name}: not one of {', '.join(allowed)}"
+                                 f"{did_you_mean(name, allowed)}")
             if not lo < hi:
                 raise ValueError(f"box.{name}: needs low < high, got [{lo}, {hi}]")
         return value
@@ -541,7 +572,7 @@ class StudyConfig(OptionalSections):
     name: str
     description: str = ""
     model: ModelSpec = Field(default_factory=ModelSpec)
-    controllers: dict[str, ControllerSpec]
+    controllers: dict[ControllerName, ControllerSpec]
     scenarios: list[ScenarioSpec] = Field(default_factory=list)
     sweep: SweepSpec | None = None
     limits: list[LimitSpec] = Field(default_factory=list)
@@ -572,10 +603,12 @@ class StudyConfig(OptionalSections):
     @classmethod
     def _safe_name(cls, value: str) -> str:
         # The name becomes a folder under results/: no separators, no "..", nothing hidden.
-        if not _NAME.match(value) or ".." in value:
+        problem = _name_problem(value, dots=True)
+        if problem is not None:
             raise ValueError(
-                "must be 1-80 characters of letters, digits, '_', '-', '.', starting with a letter "
-                "or digit, without '..' (it names the results folder)"
+                f"{value!r} is not a study name: {problem}; a name is 1-80 ASCII "
+                "letters, digits, '_', '-' or '.', starting with a letter or digit, without '..' "
+                "(it names the results folder)"
             )
         return value
 
@@ -584,9 +617,6 @@ class StudyConfig(OptionalSections):
     def _some_controllers(cls, value):
         if not value:
             raise ValueError("needs at least one controller")
-        for name in value:
-            if not _NAME.match(name) or "." in name:
-                raise ValueError(f"controller name {name!r}: letters, digits, '_' and '-' only")
         return value
 
     @model_validator(mode="after")
@@ -607,12 +637,13 @@ class StudyConfig(OptionalSections):
             if name not in lqrs:
                 raise ValueError(
                     f"analysis.robust.controller: {name!r} is not one of the integral `kind: lqr` "
-                    f"controllers ({', '.join(lqrs) or 'none'})")
+                    f"controllers ({', '.join(lqrs) or 'none'}){did_you_mean(name or '', lqrs)}")
         for i, limit in enumerate(self.limits):
             if limit.controller is not None and limit.controller not in self.controllers:
                 raise ValueError(
-                    f"limits.{i}.controller: {limit.controller!r} is not one of "
-                    f"{', '.join(self.controllers)}"
+                    f"limits.{i}.controller: unknown controller {limit.controller!r}"
+                    f"{did_you_mean(limit.controller, self.controllers)}; the study's controllers "
+                    f"are {', '.join(self.controllers)}"
                 )
             if limit.criterion != "linear_stable" and not self.scenarios:
                 raise ValueError(f"limits.{i}.criterion: {limit.criterion} needs scenarios")

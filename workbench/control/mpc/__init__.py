@@ -17,8 +17,8 @@ shift and the fallbacks, and implements the closed loop's controller protocol.
 
 from workbench.control.mpc.backends import BACKENDS, MpcBackend
 from workbench.control.mpc.config import MPC_BACKENDS, MpcConfig
-from workbench.control.mpc.controller import MpcController, build_mpc
+from workbench.control.mpc.controller import MpcController, build_mpc, mpc_problem
 from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData
 
 __all__ = ["BACKENDS", "MPC_BACKENDS", "MpcBackend", "MpcConfig", "MpcController", "MpcProblem",
-           "Plan", "SolveResult", "StepData", "build_mpc"]
+           "Plan", "SolveResult", "StepData", "build_mpc", "mpc_problem"]

@@ -33,7 +33,7 @@ from workbench.control.mpc.qp import warm_up
 from workbench.models.base import Model, TrimPoint, heading_transform
 from workbench.sim.protocol import Controller, StepInfo
 
-__all__ = ["MpcController", "build_mpc"]
+__all__ = ["MpcController", "build_mpc", "mpc_problem"]
 
 
 class MpcController(Controller):
@@ -121,29 +121,32 @@ class MpcController(Controller):
             self._plan = None
             fallback = "lqr"
         limit = self.problem.torque_limit_Nm
-        u = np.clip(np.nan_to_num(u, nan=0.0), -limit, limit)
+        u = np.clip(np.where(np.isnan(u), 0.0, u), -limit, limit)  # ±inf clip to the limit
         self._u_prev = u
         if self.design.integral:
             self._z = self._z + self.dt_s * (self.design.C_int @ (np.asarray(x, float) - XR[: self.model.nx, 0]))
         return u, StepInfo(result.success, result.status, time.perf_counter() - start,
-                           result.iterations, fallback)
+                           result.iterations, fallback, result.preparation_s, result.feedback_s)
 
     # -- pieces ---------------------------------------------------------------------------------
     def _solve(self, data: StepData, rounds: int) -> SolveResult:
         """The back end's solve, repeated up to ``rounds`` times until the inputs settle (a cold
         start); one round is the real-time iteration. IPOPT converges in one."""
         plan, iterations = self._plan, 0
+        prepare_s = feedback_s = 0.0
         settled = 1e-6 * self.problem.torque_limit_Nm
         for _ in range(1 if self._backend.converges else rounds):
             result = self._backend.solve(plan, data)
             iterations += result.iterations
+            prepare_s += result.preparation_s
+            feedback_s += result.feedback_s
             if not result.success:
-                return SolveResult(False, result.status, iterations)
+                return SolveResult(False, result.status, iterations, None, prepare_s, feedback_s)
             change = float(np.max(np.abs(result.plan.U - plan.U)))
             plan = result.plan
             if change <= settled:
                 break
-        return SolveResult(True, result.status, iterations, plan)
+        return SolveResult(True, result.status, iterations, plan, prepare_s, feedback_s)
 
     def _preview(self, t: float, ref: np.ndarray) -> np.ndarray:
         """Reference over the horizon, (n_ref, N+1): positions then rates."""
@@ -187,6 +190,30 @@ class MpcController(Controller):
         return Plan(np.column_stack([X[:, 1:], X[:, -1]]), np.column_stack([U[:, 1:], u_last]))
 
 
+def mpc_problem(
+    model: Model,
+    *,
+    Q: np.ndarray,
+    R: np.ndarray,
+    integral: bool = True,
+    config: MpcConfig | None = None,
+    trim: TrimPoint | None = None,
+    compile_mode: str = "auto",
+) -> MpcProblem:
+    """The MPC's problem (its discrete LQR design included), without building a back end.
+
+    Parameters are those of :func:`build_mpc`. Exporting the controller as C needs this only.
+    """
+    cfg = MpcConfig() if config is None else config
+    design = design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=1.0 / cfg.dt_s, trim=trim)
+    return MpcProblem(
+        model=model, design=design, config=cfg,
+        torque_limit_Nm=cfg.torque_limit(model.drive.torque_limit_Nm),
+        tilt_indices=tuple(model.index(name) for name in model.tilt_states),
+        envelope=drive_envelope(model), compile_mode=compile_mode,
+    )
+
+
 def build_mpc(
     model: Model,
     *,
@@ -195,6 +222,7 @@ def build_mpc(
     integral: bool = True,
     config: MpcConfig | None = None,
     trim: TrimPoint | None = None,
+    compile_mode: str = "auto",
 ) -> MpcController:
     """Build an MPC controller ready to use (compiled pieces are memoized per structure).
 
@@ -209,19 +237,15 @@ def build_mpc(
     config : MpcConfig, optional
     trim : TrimPoint, optional
         Operating point (default: the model's static equilibrium).
+    compile_mode : {"auto", "jit", "none"}
+        Compile the ``rti`` back end's arithmetic to C (``auto``: when a compiler exists);
+        ``none`` evaluates it in CasADi's virtual machine — slower steps, no build time.
 
     Raises
     ------
     ValueError
         For bad weights or settings, or no trim point.
     """
-    cfg = MpcConfig() if config is None else config
     warm_up()
-    design = design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=1.0 / cfg.dt_s, trim=trim)
-    problem = MpcProblem(
-        model=model, design=design, config=cfg,
-        torque_limit_Nm=cfg.torque_limit(model.drive.torque_limit_Nm),
-        tilt_indices=tuple(model.index(name) for name in model.tilt_states),
-        envelope=drive_envelope(model),
-    )
-    return MpcController(problem)
+    return MpcController(mpc_problem(model, Q=Q, R=R, integral=integral, config=config, trim=trim,
+                                     compile_mode=compile_mode))

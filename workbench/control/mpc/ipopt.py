@@ -16,6 +16,7 @@ import numpy as np
 
 from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData, stage_function
 from workbench.control.mpc.qp import SLACK_CURVATURE
+from workbench.numerics.interrupts import held_interrupts
 from workbench.numerics.memo import Memo
 
 __all__ = ["IpoptNlp"]
@@ -145,7 +146,8 @@ class IpoptNlp:
             solver, warm = pc.cold_solver, {}
         else:
             solver, warm = pc.solver, self._shifted_multipliers()
-        sol = solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=pc.lbg, ubg=pc.ubg, **warm)
+        with held_interrupts():  # IPOPT would end on a Ctrl-C as a failed solve
+            sol = solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=pc.lbg, ubg=pc.ubg, **warm)
         stats = solver.stats()
         w = np.array(sol["x"]).ravel()
         X = w[: n * (N + 1)].reshape(n, N + 1, order="F")

@@ -90,6 +90,8 @@ class MpcProblem:
         State rows of the tilt angles that carry the soft bound.
     envelope : DriveEnvelope or None
         The motor's voltage rows (None: the flat bound only).
+    compile_mode : {"auto", "jit", "none"}
+        Whether the ``rti`` back end compiles its arithmetic to C.
     """
 
     model: Model
@@ -98,6 +100,7 @@ class MpcProblem:
     torque_limit_Nm: float
     tilt_indices: tuple[int, ...]
     envelope: DriveEnvelope | None = None
+    compile_mode: str = "auto"
 
     # Read several times in every step: computed once (the record is frozen).
     @functools.cached_property
@@ -198,12 +201,17 @@ class SolveResult:
         SQP iterations (RTI) or IPOPT iterations.
     plan : Plan or None
         The new plan when successful.
+    preparation_s, feedback_s : float
+        Time in the preparation (linearize and condense) and in the feedback (QP and check)
+        phases of the RTI back end [s]; 0 for the others.
     """
 
     success: bool
     status: str
     iterations: int
     plan: Plan | None = None
+    preparation_s: float = 0.0
+    feedback_s: float = 0.0
 
 
 def stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:
@@ -232,11 +240,14 @@ def stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) -
                        ["x", "u", "p", "r"], ["x_next"])
 
 
-def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarray) -> ca.Function:
+def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarray,
+                        inline: bool = False) -> ca.Function:
     """(x, u, p, r) -> (x_next, A, B): the step of :func:`stage_function` and its exact Jacobians.
 
-    The continuous Jacobian is one compiled SX function called at the four RK4 stages from an MX
-    graph (:func:`workbench.numerics.rk4.rk4_sensitivity`), so the generated code holds it once.
+    The continuous Jacobian is one compiled SX function called at the four RK4 stages
+    (:func:`workbench.numerics.rk4.rk4_sensitivity`): from an MX graph, so the generated code
+    holds it once, or with ``inline=True`` expanded into one SX expression, about 3× faster to
+    evaluate (no calls, common terms shared across the stages) for four times the code.
     """
     nx, nu = model.nx, model.nu
     n_ref = len(model.reference_states)
@@ -247,10 +258,11 @@ def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarr
     ps = ca.SX.sym("p", len(model.p))
     fs = model.f_smooth_p(xs, us, ps)
     jac = ca.Function("ode_jac", [xs, us, ps], [fs, ca.jacobian(fs, xs), ca.jacobian(fs, us)])
-    x = ca.MX.sym("x", nx + n_int)
-    u = ca.MX.sym("u", nu)
-    p = ca.MX.sym("p", len(model.p))
-    r = ca.MX.sym("r", n_ref)
+    sym = ca.SX.sym if inline else ca.MX.sym
+    x = sym("x", nx + n_int)
+    u = sym("u", nu)
+    p = sym("p", len(model.p))
+    r = sym("r", n_ref)
     C = ca.DM(C_int)
 
     def ode_jac(state, tau):

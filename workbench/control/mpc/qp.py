@@ -90,3 +90,7 @@ class BufferedCall:
             target[:] = np.ravel(value, order="F")
         self._eval()
         return self.res
+
+    def eval(self) -> None:
+        """Evaluate on the arguments as they are in :attr:`args` (results in :attr:`res`)."""
+        self._eval()

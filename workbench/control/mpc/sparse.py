@@ -19,7 +19,7 @@ from workbench.control.mpc.ocp_qp import OcpQpLayout, ocp_qp_layout
 from workbench.control.mpc.problem import (MpcProblem, Plan, SolveResult, StepData,
                                            drive_rate_linearization, stage_linearization)
 from workbench.control.mpc.qp import SLACK_CURVATURE, BufferedCall, kkt_problem, one_blas_thread
-from workbench.numerics.jit import function_options
+from workbench.numerics.jit import compile_function
 from workbench.numerics.memo import Memo
 
 __all__ = ["SparseRti"]
@@ -48,8 +48,8 @@ def _linearizer(lin: ca.Function, N: int) -> ca.Function:
     p = ca.MX.sym("p", lin.size1_in(2))
     REF = ca.MX.sym("REF", lin.size1_in(3), N + 1)
     x_next, A, B = lin.map(N)(X[:, :N], U, ca.repmat(p, 1, N), REF[:, :N])
-    return ca.Function("linearize", [X, U, p, REF], [A, B, x_next - X[:, 1:]],
-                       ["X", "U", "p", "REF"], ["A", "B", "d"], function_options("auto"))
+    return compile_function(ca.Function("linearize", [X, U, p, REF], [A, B, x_next - X[:, 1:]],
+                                        ["X", "U", "p", "REF"], ["A", "B", "d"]), "auto")
 
 
 def _hpipm(layout: OcpQpLayout, mode: str, iter_max: int) -> ca.Function:

@@ -1,0 +1,406 @@
+"""The condensed real-time iteration as two compiled functions: preparation and feedback.
+
+The split is acados's. **Preparation** needs only the previous plan (shifted) and the reference:
+it linearizes the multiple-shooting problem along the plan and condenses it onto the inputs. The
+measured state enters the condensed QP only through δx₀ = x̂ − X̄₀, and it enters linearly:
+
+    c_k = c̄_k + Φ_k δx₀               (prediction offset at δu = 0, Φ_k = A_{k−1} ⋯ A_0)
+    g   = ḡ + G_d δx₀,  bounds = b̄ − L_d δx₀,  H and the constraint rows do not depend on it.
+
+So the preparation hands the feedback a QP that is complete but for δx₀, and the **feedback**
+(what runs after the state arrives) forms g and the bounds, solves the QP, checks the answer's
+KKT conditions and updates the plan — one call each.
+
+Condensing costs O(N² n nu) instead of the O(N³ n) of forming Γᵀ Q̄ Γ: with the cost-to-go
+S_N = P, S_k = Q + A_kᵀ S_{k+1} A_k and the adjoint λ_N = P e_N, λ_k = Q e_k + A_kᵀ λ_{k+1},
+
+    H[:, j] = Γ_{j+1}ᵀ S_{j+1} B_j   (rows of stages i ≤ j; the rest by symmetry)
+    g_j     = B_jᵀ λ_{j+1} + R (U_j − u_trim)
+
+(e_k = X̄_k + c_k − x_ref,k, the prediction error at δu = 0), because the inputs of stage j reach
+stage k > j only through Φ(k, j+1) B_j.
+
+The QP is the one :mod:`workbench.control.mpc.condensed` documents: variables δu (stage-major)
+and the tilt slack s, the soft tilt rows, optional rate and motor-voltage rows, the torque box.
+The feedback's status code is 0 (ok) or one of :data:`STATUS_TEXT`, checked exactly as
+:func:`workbench.control.mpc.qp.kkt_problem` checks a QP answer, inside the compiled graph.
+
+The QP solver is a parameter: DAQP for the in-process back end, CasADi's own ``qrqp`` (plain C,
+no heap, an iteration cap) for exported code (:mod:`workbench.export.mpc_c`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from workbench.control.mpc.problem import MpcProblem, drive_rate_linearization, stage_linearization
+from workbench.control.mpc.qp import SLACK_CURVATURE
+from workbench.numerics.jit import compile_function
+
+__all__ = ["RtiStep", "STATUS_TEXT", "PREPARE_INPUTS", "POST_INPUTS", "build_rti_step",
+           "step_constants", "qp_solver"]
+
+# Status codes of the feedback (0 is success). The texts are kkt_problem's.
+STATUS_TEXT = {
+    1: "qp: non-finite solution",
+    2: "qp: infeasible answer",
+    3: "qp: not stationary",
+    4: "qp: complementarity violated",
+    5: "non-finite prediction",
+}
+
+PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "u_prev", "q", "R", "u_trim", "limits",
+                  "speed_gain", "bound")
+
+# KKT acceptance, as in kkt_problem: bounds exact to 1e-6, rows to 1e-3 (DAQP's scaled stopping
+# test leaves up to ~5e-4 there), stationarity relative to 1 + max |g|.
+_TOL = 1e-6
+_ROW_TOL = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class RtiStep:
+    """The two phases of one condensed RTI step.
+
+    Attributes
+    ----------
+    prepare : casadi.Function
+        Inputs :data:`PREPARE_INPUTS` (plan X (n×N+1), U (nu×N), parameters p, reference samples
+        REF, state reference XR, terminal weight P, previous input u_prev [N m], diag(Q) q, R,
+        trim input u_trim [N m], ``limits`` = (torque limit [N m], tilt limit [rad], rate step
+        [N m], tilt penalty, slack upper bound), the motor's ``speed_gain`` and ``bound`` [N m]);
+        outputs the QP (``H``, ``g0``, ``Gd``, ``A``, ``lba0``, ``uba0``, ``Ld``, ``lbx``,
+        ``ubx``) and the prediction pieces (``Xc`` = X̄_k + c̄_k; ``Phi`` and ``Gamma``: column
+        k − 1 holds vec Φ_k and vec Γ_k, k = 1..N).
+    feedback : casadi.Function
+        Inputs: the preparation's outputs, then ``X0`` (the plan's first state), ``U`` and the
+        measured state ``xhat``; outputs ``U_new``, ``X_new``, ``status`` (0 = ok), ``w``.
+    n_con : int
+        Number of constraint rows of the QP.
+    qp_data, post : casadi.Function
+        The feedback's two arithmetic halves around the QP solve (what exported C calls around
+        its own QP solver): the QP's δx₀-dependent data, and the answer's check and new plan.
+    """
+
+    prepare: ca.Function
+    feedback: ca.Function
+    n_con: int
+    qp_data: ca.Function
+    post: ca.Function
+
+
+_SX_STAGE_MAX = 5_000
+
+
+def _forward(lin_map_out, N: int, n: int, nu: int):
+    """c̄_k, Φ_k, Γ_k for k = 0..N (c̄_0 = 0, Φ_0 = I, Γ_0 = 0) by one mapaccum."""
+    M = N * nu
+    # A small stage is SX (straight-line generated code, twice as fast); a large one (3-D: 20 000
+    # multiply-adds) MX, whose generated loops compile in a fraction of the time.
+    sym = ca.SX.sym if n * n * M <= _SX_STAGE_MAX else ca.MX.sym
+    c = sym("c", n)
+    Phi = sym("Phi", n, n)
+    G = sym("G", n, M)
+    A = sym("A", n, n)
+    B = sym("B", n, nu)
+    d = sym("d", n)
+    sel = sym("sel", nu, M)  # places B_k in the stage's columns
+    state = ca.vertcat(c, ca.vec(Phi), ca.vec(G))
+    stage = ca.Function("forward", [state, A, B, d, sel],
+                        [ca.vertcat(A @ c + d, ca.vec(A @ Phi), ca.vec(A @ G + B @ sel))])
+    A_all, B_all, d_all = lin_map_out
+    selectors = ca.DM(np.hstack([np.kron(np.eye(N)[k], np.eye(nu)) for k in range(N)]))
+    start = ca.vertcat(ca.DM.zeros(n, 1), ca.vec(ca.DM.eye(n)), ca.DM.zeros(n * M, 1))
+    out = stage.mapaccum("forward_pass", N)(start, A_all, B_all, d_all, selectors)
+    out = ca.horzcat(start, out)  # column k: stage k = 0..N
+    cbar = out[:n, :]
+    Phi_cols = out[n:n + n * n, :]  # column k: vec Φ_k
+    G_cols = out[n + n * n:, :]  # column k: vec Γ_k
+    return cbar, Phi_cols, G_cols
+
+
+def _backward(A_all, B_all, ebar, Phi_cols, P, q, N: int, n: int, nu: int):
+    """For j = 0..N−1: v_j = S_{j+1} B_j, ḡ_j = B_jᵀ λ̄_{j+1}, G_d,j = B_jᵀ Λ_{j+1} (one mapaccum,
+    run backwards over the stages)."""
+    S = ca.SX.sym("S", n, n)
+    lam = ca.SX.sym("lam", n)
+    Lam = ca.SX.sym("Lam", n, n)
+    A = ca.SX.sym("A", n, n)
+    B = ca.SX.sym("B", n, nu)
+    e = ca.SX.sym("e", n)  # ē_j
+    Phi_vec = ca.SX.sym("Phi", n * n)  # vec Φ_j
+    Phi = ca.reshape(Phi_vec, n, n)
+    qd = ca.SX.sym("q", n)
+    Qm = ca.diag(qd)
+    state = ca.vertcat(ca.vec(S), lam, ca.vec(Lam))
+    # The update forms S_j, λ_j, Λ_j from stage j's Q-weighted terms; the outputs use the values
+    # of stage j + 1 (the state before the update).
+    stage = ca.Function(
+        "backward", [state, A, B, e, Phi_vec, qd],
+        [ca.vertcat(ca.vec(Qm + A.T @ S @ A), Qm @ e + A.T @ lam, ca.vec(Qm @ Phi + A.T @ Lam)),
+         ca.vec(S @ B), B.T @ lam, ca.vec(B.T @ Lam)])
+    eN = ebar[:, N]
+    PhiN = ca.reshape(Phi_cols[:, N], n, n)
+    start = ca.vertcat(ca.vec(P), P @ eN, ca.vec(P @ PhiN))
+    rev = list(range(N - 1, -1, -1))
+
+    def cols(M_, width):
+        return ca.horzcat(*[M_[:, k * width:(k + 1) * width] for k in rev])
+
+    acc = stage.mapaccum("backward_pass", N)
+    _, v, gb, gd = acc(start, cols(A_all, n), cols(B_all, nu), ebar[:, rev], Phi_cols[:, rev],
+                       ca.repmat(q, 1, N))
+    # Back in stage order j = 0..N−1.
+    back = list(range(N - 1, -1, -1))
+    return v[:, back], gb[:, back], gd[:, back]
+
+
+# Inline the four RK4 Jacobians when the expanded expression stays this small: 3× faster for the
+# planar model (3 000 operations); the 3-D model's (135 000) would take minutes to compile.
+_INLINE_MAX_OPS = 20_000
+
+
+def _linearization(problem: MpcProblem) -> ca.Function:
+    args = (problem.model, problem.config.dt_s, problem.integral, problem.design.C_int)
+    inline = stage_linearization(*args, inline=True)
+    return inline if inline.n_instructions() <= _INLINE_MAX_OPS else stage_linearization(*args)
+
+
+def _prepare(problem: MpcProblem) -> tuple[ca.Function, int]:
+    model, N, n, nu = problem.model, problem.N, problem.n, problem.nu
+    M = N * nu
+    lin = _linearization(problem)
+    n_ref = lin.size1_in(3)
+    X = ca.MX.sym("X", n, N + 1)
+    U = ca.MX.sym("U", nu, N)
+    p = ca.MX.sym("p", len(model.p))
+    REF = ca.MX.sym("REF", n_ref, N + 1)
+    XR = ca.MX.sym("XR", n, N + 1)
+    P = ca.MX.sym("P", n, n)
+    u_prev = ca.MX.sym("u_prev", nu)
+    q = ca.MX.sym("q", n)
+    R = ca.MX.sym("R", nu, nu)
+    u_trim = ca.MX.sym("u_trim", nu)
+    limits = ca.MX.sym("limits", 5)
+    speed_gain = ca.MX.sym("speed_gain", nu)
+    bound = ca.MX.sym("bound", nu)
+    lim, tilt_lim, rate_step, penalty, slack_ub = (limits[i] for i in range(5))
+
+    x_next, A_all, B_all = lin.map(N)(X[:, :N], U, ca.repmat(p, 1, N), REF[:, :N])
+    defects = x_next - X[:, 1:]
+    cbar, Phi_cols, G_cols = _forward((A_all, B_all, defects), N, n, nu)
+    ebar = X + cbar - XR  # column k: ē_k
+    v, gb, gd = _backward(A_all, B_all, ebar, Phi_cols, P, q, N, n, nu)
+
+    # H's upper block columns (rows of stages > j are zero in Γ_{j+1}), then symmetric.
+    Gs = ca.SX.sym("G", n * M)
+    vs = ca.SX.sym("v", n * nu)
+    column = ca.Function("h_column", [Gs, vs], [ca.vec(ca.reshape(Gs, n, M).T @ ca.reshape(vs, n, nu))])
+    Hu = ca.reshape(column.map(N)(G_cols[:, 1:], v), M, M)
+    blocks = ca.DM(np.kron(np.eye(N), np.ones((nu, nu))))
+    H = Hu + Hu.T - Hu * blocks + ca.kron(ca.DM.eye(N), R)
+    u_flat = ca.vec(U)
+    g0 = ca.vec(gb) + ca.vec(R @ (U - ca.repmat(u_trim, 1, N)))
+    Gd = ca.vertcat(*[ca.reshape(gd[:, j], nu, n) for j in range(N)])  # (M × n)
+
+    # Γ_k (k = 1..N) stacked stage-major (nN × M) and Φ_k likewise (nN × n), for the rows and the
+    # prediction update.
+    # Γ_k and Φ_k (k = 1..N) stay as the forward pass wrote them, one vec per column (stacking
+    # them stage-major would cost more than the whole pass: MX builds it from transposes).
+    Gamma = G_cols[:, 1:]
+    Phi = Phi_cols[:, 1:]
+    Xc = X[:, 1:] + cbar[:, 1:]
+
+    A_rows, lo_rows, hi_rows, L_rows = [], [], [], []
+    for tilt in problem.tilt_indices:
+        psi_rows = Gamma[tilt::n, :].T  # (N × M): row tilt of Γ_1..Γ_N
+        psi_nom = Xc[tilt, :].T
+        L = Phi[tilt::n, :].T
+        A_rows += [ca.horzcat(psi_rows, -ca.DM.ones(N, 1)), ca.horzcat(psi_rows, ca.DM.ones(N, 1))]
+        lo_rows += [-ca.inf * ca.DM.ones(N, 1), -tilt_lim - psi_nom]
+        hi_rows += [tilt_lim - psi_nom, ca.inf * ca.DM.ones(N, 1)]
+        L_rows += [L, L]
+    if problem.rate_limited:
+        D = ca.DM(np.kron(np.eye(N) - np.eye(N, k=-1), np.eye(nu)))
+        du_nom = u_flat - ca.vertcat(u_prev, u_flat[:-nu])
+        A_rows.append(ca.horzcat(D, ca.DM.zeros(M, 1)))
+        lo_rows.append(-rate_step - du_nom)
+        hi_rows.append(rate_step - du_nom)
+        L_rows.append(ca.DM.zeros(M, n))
+    if problem.envelope is not None:
+        omega, Dx = drive_rate_linearization(model, n).map(N)(X[:, :N], ca.repmat(p, 1, N))
+        env_rows, levels, L_env = [], [], []
+        for k in range(N):
+            Dk = Dx[:, k * n:(k + 1) * n]
+            Gk = ca.reshape(G_cols[:, k], n, M)
+            Phik = ca.reshape(Phi_cols[:, k], n, n)
+            sel = np.zeros((nu, M))
+            sel[:, k * nu:(k + 1) * nu] = np.eye(nu)
+            env_rows.append(ca.diag(speed_gain) @ (Dk @ Gk) + ca.DM(sel))
+            levels.append(U[:, k] + speed_gain * (omega[:, k] + Dk @ cbar[:, k]))
+            L_env.append(ca.diag(speed_gain) @ (Dk @ Phik))
+        level = ca.vertcat(*levels)
+        A_rows.append(ca.horzcat(ca.vertcat(*env_rows), ca.DM.zeros(M, 1)))
+        lo_rows.append(-ca.repmat(bound, N, 1) - level)
+        hi_rows.append(ca.repmat(bound, N, 1) - level)
+        L_rows.append(ca.vertcat(*L_env))
+    A_qp = ca.vertcat(*A_rows)
+    n_con = A_qp.size1()
+    H_qp = ca.blockcat([[2 * H, ca.DM.zeros(M, 1)], [ca.DM.zeros(1, M), 2 * SLACK_CURVATURE]])
+    g0_qp = ca.vertcat(2 * g0, penalty)
+    Gd_qp = ca.vertcat(2 * Gd, ca.DM.zeros(1, n))
+    lbx = ca.vertcat(-lim - u_flat, 0)
+    ubx = ca.vertcat(lim - u_flat, slack_ub)
+    inputs = [X, U, p, REF, XR, P, u_prev, q, R, u_trim, limits, speed_gain, bound]
+    outputs = [ca.densify(H_qp), g0_qp, ca.densify(Gd_qp), ca.densify(A_qp), ca.vertcat(*lo_rows),
+               ca.vertcat(*hi_rows), ca.densify(ca.vertcat(*L_rows)), lbx, ubx, Xc,
+               Phi, Gamma]
+    names = ["H", "g0", "Gd", "A", "lba0", "uba0", "Ld", "lbx", "ubx", "Xc", "Phi", "Gamma"]
+    return ca.Function("bb_rti_prepare", inputs, outputs, list(PREPARE_INPUTS), names), n_con
+
+
+def _any_positive(x: ca.MX) -> ca.MX:
+    return ca.mmax(x) > 0
+
+
+def _qp_data(prepare: ca.Function, n: int) -> ca.Function:
+    """(g0, Gd, lba0, uba0, Ld, X0, xhat) -> (g, lba, uba): the QP's δx₀-dependent data."""
+    g0 = ca.MX.sym("g0", prepare.sparsity_out("g0"))
+    Gd = ca.MX.sym("Gd", prepare.sparsity_out("Gd"))
+    lba0 = ca.MX.sym("lba0", prepare.sparsity_out("lba0"))
+    uba0 = ca.MX.sym("uba0", prepare.sparsity_out("uba0"))
+    Ld = ca.MX.sym("Ld", prepare.sparsity_out("Ld"))
+    X0 = ca.MX.sym("X0", n)
+    xhat = ca.MX.sym("xhat", n)
+    dx0 = xhat - X0
+    shift = Ld @ dx0
+    return ca.Function("bb_rti_qp_data", [g0, Gd, lba0, uba0, Ld, X0, xhat],
+                       [g0 + Gd @ dx0, lba0 - shift, uba0 - shift],
+                       ["g0", "Gd", "lba0", "uba0", "Ld", "X0", "xhat"], ["g", "lba", "uba"])
+
+
+POST_INPUTS = ("H", "g", "A", "lba", "uba", "lbx", "ubx", "Xc", "Phi", "Gamma", "X0", "U", "xhat",
+               "w", "lam_a", "lam_x")
+
+
+def _post(prepare: ca.Function, N: int, n: int, nu: int) -> ca.Function:
+    """The QP answer's KKT check (as kkt_problem) and the new plan: -> (U_new, X_new, status)."""
+    M = N * nu
+    sp = {name: prepare.sparsity_out(name) for name in ("H", "A", "lbx", "ubx", "Xc", "Phi", "Gamma")}
+    H, A = ca.MX.sym("H", sp["H"]), ca.MX.sym("A", sp["A"])
+    nv, n_con = sp["H"].size1(), sp["A"].size1()
+    g, lba, uba = ca.MX.sym("g", nv), ca.MX.sym("lba", n_con), ca.MX.sym("uba", n_con)
+    lbx, ubx = ca.MX.sym("lbx", nv), ca.MX.sym("ubx", nv)
+    Xc, Phi, Gamma = ca.MX.sym("Xc", sp["Xc"]), ca.MX.sym("Phi", sp["Phi"]), ca.MX.sym("Gamma", sp["Gamma"])
+    X0, U, xhat = ca.MX.sym("X0", n), ca.MX.sym("U", nu, N), ca.MX.sym("xhat", n)
+    w, lam_a, lam_x = ca.MX.sym("w", nv), ca.MX.sym("lam_a", n_con), ca.MX.sym("lam_x", nv)
+    finite = (ca.sum1(ca.fabs(w)) + ca.sum1(ca.fabs(lam_a)) + ca.sum1(ca.fabs(lam_x))) < ca.inf
+    Aw = A @ w
+    infeasible = _any_positive(ca.vertcat(lbx - _TOL - w, w - ubx - _TOL,
+                                          lba - _ROW_TOL - Aw, Aw - uba - _ROW_TOL))
+    scale = 1.0 + ca.mmax(ca.fabs(g))
+    not_stationary = ca.mmax(ca.fabs(H @ w + g + A.T @ lam_a + lam_x)) > _TOL * scale
+    slack = 1e-5 * scale
+    violated = _any_positive(ca.vertcat(
+        ca.logic_and(lam_x > slack, w < ubx - 1e-5),
+        ca.logic_and(lam_x < -slack, w > lbx + 1e-5)) - 0.5)
+    du = w[:M]
+    U_new = U + ca.reshape(du, nu, N)
+    Gs, Ps = ca.SX.sym("G", n * M), ca.SX.sym("Phi", n * n)
+    dus, dxs = ca.SX.sym("du", M), ca.SX.sym("dx", n)
+    stage = ca.Function("predict", [Gs, Ps, dus, dxs],
+                        [ca.reshape(Gs, n, M) @ dus + ca.reshape(Ps, n, n) @ dxs])
+    X_pred = Xc + stage.map(N)(Gamma, Phi, du, xhat - X0)
+    X_new = ca.horzcat(xhat, X_pred)
+    pred_finite = ca.sum1(ca.fabs(ca.vec(X_pred))) < ca.inf
+    status = ca.if_else(ca.logic_not(finite), 1,
+                        ca.if_else(infeasible, 2,
+                                   ca.if_else(not_stationary, 3,
+                                              ca.if_else(violated, 4,
+                                                         ca.if_else(pred_finite, 0, 5)))))
+    return ca.Function("bb_rti_post", [H, g, A, lba, uba, lbx, ubx, Xc, Phi, Gamma, X0, U, xhat,
+                                    w, lam_a, lam_x], [U_new, X_new, status],
+                       list(POST_INPUTS), ["U_new", "X_new", "status"])
+
+
+def _feedback(prepare: ca.Function, qp_data: ca.Function, qp: ca.Function, post: ca.Function,
+              n: int, nu: int, N: int) -> ca.Function:
+    """qp_data → QP → post as one Function (evaluated as built: it calls the QP solver)."""
+    ins = [ca.MX.sym(prepare.name_out(i), prepare.sparsity_out(i)) for i in range(prepare.n_out())]
+    named = dict(zip(prepare.name_out(), ins))
+    X0, U, xhat = ca.MX.sym("X0", n), ca.MX.sym("U", nu, N), ca.MX.sym("xhat", n)
+    g, lba, uba = qp_data(named["g0"], named["Gd"], named["lba0"], named["uba0"], named["Ld"], X0, xhat)
+    sol = qp(h=named["H"], g=g, a=named["A"], lba=lba, uba=uba, lbx=named["lbx"], ubx=named["ubx"])
+    U_new, X_new, status = post(named["H"], g, named["A"], lba, uba, named["lbx"], named["ubx"],
+                                named["Xc"], named["Phi"], named["Gamma"], X0, U, xhat,
+                                sol["x"], sol["lam_a"], sol["lam_x"])
+    names = list(prepare.name_out()) + ["X0", "U", "xhat"]
+    return ca.Function("bb_rti_feedback", ins + [X0, U, xhat], [U_new, X_new, status, sol["x"]],
+                       names, ["U_new", "X_new", "status", "w"])
+
+
+def qp_solver(name: str, nv: int, n_con: int, iteration_cap: int) -> ca.Function:
+    """The dense QP solver of the feedback: ``daqp`` (in process) or ``qrqp`` (exported C).
+
+    Parameters
+    ----------
+    name : {"daqp", "qrqp"}
+    nv, n_con : int
+        Variables and constraint rows.
+    iteration_cap : int
+        Active-set iterations at most: the step's run time is bounded; a capped solve fails its
+        KKT check and the controller falls back.
+    """
+    structure = {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(n_con, nv)}
+    if name == "daqp":
+        return ca.conic("mpc_qp", "daqp", structure,
+                        {"error_on_fail": False, "daqp": {"iter_limit": iteration_cap}})
+    if name == "qrqp":
+        return ca.conic("mpc_qp", "qrqp", structure,
+                        {"error_on_fail": False, "max_iter": iteration_cap, "print_iter": False,
+                         "print_header": False, "print_info": False, "print_lincomb": False})
+    raise ValueError(f"qp solver: {name!r} is not one of daqp, qrqp")
+
+
+def build_rti_step(problem: MpcProblem, qp: str = "daqp", iteration_cap: int = 1000,
+                   compile_mode: str = "none") -> RtiStep:
+    """Build the preparation and feedback functions of ``problem``'s condensed RTI step.
+
+    Parameters
+    ----------
+    problem : MpcProblem
+    qp : {"daqp", "qrqp"}
+        QP solver inside the feedback (see :func:`qp_solver`).
+    iteration_cap : int
+        The QP's iteration cap.
+    compile_mode : {"auto", "jit", "none"}
+        Compile the arithmetic (preparation, QP data, answer check) to C; the feedback, which
+        calls the QP solver, is evaluated as built around the compiled pieces.
+    """
+    prepare, n_con = _prepare(problem)
+    qp_data = _qp_data(prepare, problem.n)
+    post = _post(prepare, problem.N, problem.n, problem.nu)
+    solver = qp_solver(qp, problem.N * problem.nu + 1, n_con, iteration_cap)
+    fast = [compile_function(f, compile_mode) for f in (prepare, qp_data, post)]
+    feedback = _feedback(fast[0], fast[1], solver, fast[2], problem.n, problem.nu, problem.N)
+    return RtiStep(fast[0], feedback, n_con, fast[1], fast[2])
+
+
+def step_constants(problem: MpcProblem) -> dict[str, np.ndarray]:
+    """The preparation's inputs that are fixed for one controller (weights, trim, limits)."""
+    cfg = problem.config
+    nu = problem.nu
+    env = problem.envelope
+    rate_step = (cfg.torque_rate_limit_Nm_s * cfg.dt_s) if problem.rate_limited else 0.0
+    return {
+        "q": np.asarray(problem.q_diag, float),
+        "R": np.asarray(problem.design.R, float),
+        "u_trim": np.asarray(problem.design.trim.u, float),
+        "limits": np.array([problem.torque_limit_Nm, problem.tilt_limit_rad, rate_step,
+                            cfg.tilt_penalty, np.inf if problem.soft else 0.0]),
+        "speed_gain": np.zeros(nu) if env is None else np.asarray(env.speed_gain, float),
+        "bound": np.zeros(nu) if env is None else np.asarray(env.bound_Nm, float),
+    }
