@@ -166,6 +166,38 @@ int main(void)
 """
 
 
+_WITHOUT_INIT = r"""
+#include <stdio.h>
+#include "controller.h"
+int main(void)
+{
+    bb_real x[BB_NX] = {0}, ref[BB_NR] = {0}, u[BB_NU];
+    int status;
+    x[1] = 0.05;
+    status = bb_step(x, ref, 0.0, u);  /* no bb_init: the step sets the workspace up itself */
+    printf("%d %.17g\n", status, u[0]);
+    return 0;
+}
+"""
+
+
+@needs_cc
+def test_a_step_before_bb_init_sets_the_solver_up_instead_of_crashing(planar, tmp_path):
+    _, folder, mpc = planar
+    (tmp_path / "first.c").write_text(_WITHOUT_INIT)
+    subprocess.run(["cc", "-O2", "-std=c99", "-I", str(folder), str(tmp_path / "first.c"),
+                    str(folder / "libcontroller.a"), "-lm", "-o", str(tmp_path / "first")],
+                   check=True, capture_output=True)
+    out = subprocess.run([str(tmp_path / "first")], check=True, capture_output=True, text=True)
+    status, u = out.stdout.split()
+    x = np.zeros(mpc.model.nx)
+    x[1] = 0.05
+    mpc.reset(x)
+    u_py, _ = mpc.step(0.0, x, np.zeros(2))
+    assert int(status) & MPC_STATUS_BITS["qp_failed"] == 0
+    assert float(u) == pytest.approx(u_py[0], abs=1e-9)
+
+
 @needs_cc
 def test_bb_step_calls_no_allocator(planar, tmp_path):
     """Counted at run time: the allocator calls (DAQP's workspace, in bb_init) all happen before

@@ -77,11 +77,20 @@ def test_winners_name_the_best_or_a_tie_within_the_margin():
         _cases([{"controller": "mpc", "peak_torque_Nm": 30.0, "settling_time_s": 4.05,
                  "solve_time_median_ms": 0.8}]),
     ], ignore_index=True)
-    limits = [{"parameter": "scenarios.1.pitch_deg", "controller": c, "criterion": "upright",
-               "gain": "retuned", "value": v, "tolerance": 0.1} for c, v in (("lqr", 15.0), ("mpc", 24.0))]
+    def limit(parameter, controller, value, direction):
+        return {"parameter": parameter, "controller": controller, "criterion": "upright",
+                "gain": "retuned", "value": value, "tolerance": 0.1,
+                "crossings": [{"value": value, "direction": direction}]}
+
+    limits = [limit("scenarios.1.pitch_deg", "lqr", 15.0, "holds_below"),
+              limit("scenarios.1.pitch_deg", "mpc", 24.0, "holds_below"),
+              # upright above a value: the smaller limit is the better one
+              limit("model.torque_limit_Nm", "lqr", 22.0, "holds_above"),
+              limit("model.torque_limit_Nm", "mpc", 12.0, "holds_above")]
     res = _res(cases, limits, {"lqr": {"kind": "lqr"}, "mpc": {"kind": "nmpc", "dt_s": 0.02}})
     texts = [s.text for s in winners(res)]
     assert texts[0].startswith("**largest initial tilt kept upright: mpc wins**")
+    assert texts[1].startswith("**smallest torque limit kept upright: mpc wins**")
     assert any(t.startswith("**lowest peak torque (worst case): mpc wins**") for t in texts)
     # 4.0 s against 4.05 s is within 2 %: a tie, not a winner.
     assert any(t.startswith("**shortest settling (worst case): tie**") for t in texts)

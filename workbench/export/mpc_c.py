@@ -34,8 +34,8 @@ import numpy as np
 
 from workbench.control.feedback import reference_matrix
 from workbench.control.mpc.problem import MpcProblem
-from workbench.control.mpc.rti_step import (PREPARE_INPUTS, STATUS_TEXT, build_rti_step,
-                                            step_constants)
+from workbench.control.mpc.rti_step import (PREPARE_INPUTS, QP_ITERATION_LIMIT, STATUS_TEXT,
+                                            build_rti_step, step_constants)
 from workbench.export.lqr_c import CLibrary, _array, _number
 from workbench.models.base import Model, heading_transform
 
@@ -45,8 +45,8 @@ __all__ = ["mpc_c_library", "write_generated", "MPC_STATUS_BITS", "QP_ITERATION_
 MPC_STATUS_BITS = {"qp_failed": 1, "fallback_shifted_plan": 2, "fallback_lqr": 4, "saturated": 8,
                    "nonfinite_input": 16}
 # DAQP active-set iterations per QP at most (a solve that needs more fails its check and the
-# controller falls back); the Python back end uses the same cap.
-QP_ITERATION_CAP = 1000
+# controller falls back): the in-process back end's cap.
+QP_ITERATION_CAP = QP_ITERATION_LIMIT
 
 _VENDOR = Path(__file__).parent / "vendor" / "daqp"
 
@@ -131,7 +131,7 @@ def mpc_c_library(model: Model, problem: MpcProblem, *, name: str = "controller"
     if cfg.backend != "rti":
         raise ValueError(f"--controller: back end {cfg.backend!r} cannot be exported; only the "
                          "condensed real-time iteration (backend: rti) can")
-    step = build_rti_step(pb, iteration_cap=QP_ITERATION_CAP)
+    step = build_rti_step(pb)
     frame = _frame_function(model, pb)
     sizes = _Sizes(model.nx, model.nu, len(model.reference_states), pb.n - model.nx, pb.n, pb.N,
                    pb.N * pb.nu + 1, step.n_con, len(model.p))
@@ -197,7 +197,8 @@ typedef double bb_real;
 #define BB_STATUS_NONFINITE_INPUT 16       /* a NaN or infinite input: trim torque, nothing updated */
 
 /* Set up the QP solver's workspace (its only allocation) and reset; call once at start-up.
-   Returns 0, or -1 if the workspace could not be set up. */
+   Returns 0, or -1 if the workspace could not be set up (bb_step then returns the trim torque
+   with BB_STATUS_QP_FAILED | BB_STATUS_FALLBACK_LQR; it calls bb_init itself if it was not). */
 int bb_init(void);
 /* Forget the plan and the integral state before a new run (x0 documents the call). */
 void bb_reset(const bb_real x0[BB_NX]);
@@ -316,7 +317,7 @@ int bb_init(void)
     if (!ready) {{
         work.settings = 0;
         if (setup_daqp(&qp, &work, 0) < 0) {{
-            return -1;
+            return -1;  /* bb_step then returns the trim torque and says so */
         }}
         work.settings->iter_limit = {QP_ITERATION_CAP};
         work.settings->eq_reduction = DAQP_EQ_REDUCTION_OFF;
@@ -460,6 +461,13 @@ int bb_step_preview(const bb_real x[BB_NX], const bb_real preview[(BB_N + 1) * B
 {{
     double xhat[NA], change, start_u[BB_NU * BB_N];
     int i, j, k, round, rounds, code = 0, status = 0, solved;
+    if (!ready && bb_init() < 0) {{
+        /* no QP workspace (bb_init not called, or it failed): the trim torque, nothing updated */
+        for (i = 0; i < BB_NU; ++i) {{
+            u[i] = U_TRIM[i];
+        }}
+        return BB_STATUS_QP_FAILED | BB_STATUS_FALLBACK_LQR;
+    }}
     for (i = 0; i < BB_NX; ++i) {{
         if (!isfinite(x[i])) {{
             status |= BB_STATUS_NONFINITE_INPUT;

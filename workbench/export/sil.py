@@ -2,9 +2,11 @@
 library, at the study's nominal point.
 
 Both runs go through the same (Python) closed loop — plant, drive, delays and sensing of the
-study — so the only difference is the controller: the workbench's :class:`LqrController` or the
-built library called through ``ctypes``. In double precision the torques agree to rounding
-(≈ 1e-13 N·m); in ``float32`` the report shows the deviation and what it does to the metrics.
+study — so the only difference is the controller: the workbench's law (:class:`LqrController`,
+or the ``rti`` MPC without preview, as the library sees the reference) or the built library
+called through ``ctypes``. In double precision an LQR law's torques agree to rounding
+(≈ 1e-13 N·m) and the NMPC's to the agreement of two DAQP builds solving the same QPs (≈ 1e-12 N·m
+planar); in ``float32`` the report shows the deviation and what it does to the metrics.
 """
 
 from __future__ import annotations
@@ -72,7 +74,8 @@ def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, 
     Raises
     ------
     ValueError
-        For an unknown controller or one that is not an LQR law.
+        For an unknown controller, one that cannot be exported (not an LQR law or an ``rti``
+        NMPC), or ``float32`` for an NMPC; nothing is written then.
     workbench.export.library.BuildError
         When ``build`` and the compiler fails.
     """

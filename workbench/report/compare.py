@@ -69,7 +69,9 @@ def _winner_text(criterion: str, values: dict[str, float], leaders: list[str], u
     listing = ", ".join(f"{c} {fmt.format(v)}{unit}" if np.isfinite(v) else f"{c} never"
                         for c, v in values.items())
     if len(set(values.values())) == 1:
-        return f"**{criterion}: tie** (all {fmt.format(next(iter(values.values())))}{unit})."
+        value = next(iter(values.values()))
+        return (f"**{criterion}: tie** (all {fmt.format(value)}{unit})." if np.isfinite(value)
+                else f"**{criterion}: tie** (none).")
     if len(leaders) == len(values):
         return f"**{criterion}: tie** — all within {margin_text} ({listing})."
     if len(leaders) > 1:
@@ -90,23 +92,32 @@ def winners(res: StudyResults, controllers: list[str] | None = None) -> list[Sta
     if len(controllers) < 2:
         return []
     out: list[Statement] = []
-    searched: dict[str, dict[str, dict]] = {}
+    searched: dict[tuple[str, str], dict[str, dict]] = {}
     for lim in res.limits:
         if lim["criterion"] == "upright" and lim.get("value") is not None:
-            searched.setdefault(lim["parameter"], {})[lim["controller"]] = lim
-    for parameter, entries in searched.items():
+            searched.setdefault((lim["parameter"], lim["gain"]), {})[lim["controller"]] = lim
+    for (parameter, gain), entries in searched.items():
         if not all(c in entries for c in controllers):
             continue
+        # One crossing each, in the same direction: "holds below" a larger value is better,
+        # "holds above" a smaller one; anything else has no single best.
+        directions = {tuple(x["direction"] for x in entries[c]["crossings"]) for c in controllers}
+        if len(directions) != 1 or len(next(iter(directions))) != 1:
+            continue
+        higher = next(iter(directions))[0] == "holds_below"
         values = {c: float(entries[c]["value"]) for c in controllers}
         tol = max(float(entries[c]["tolerance"]) for c in controllers)
-        leaders, _ = _best(values, True, 2 * tol)
+        leaders, _ = _best(values, higher, 2 * tol)
         name = label_for(parameter)
         unit = ""
         if name.endswith("]") and "[" in name:
             name, unit = name[:name.rindex("[")].strip(), " " + name[name.rindex("[") + 1:-1]
-        out.append(Statement(_winner_text(f"largest {name} kept upright", values, leaders, unit,
+        what = f"{'largest' if higher else 'smallest'} {name} kept upright"
+        if len({e["gain"] for e in entries.values()}) == 1 and gain == "fixed":
+            what += " (fixed gain)"
+        out.append(Statement(_winner_text(what, values, leaders, unit,
                                           f"±{2 * tol:g}{unit} (twice the search tolerance)"),
-                             {**{f"{c}_limit": v for c, v in values.items()}}, "limits.json"))
+                             {f"{c}_limit": v for c, v in values.items()}, "limits.json"))
     cases = _scenario_rows(res)
     by = {c: cases[cases["controller"] == c] for c in controllers}
     if any(g.empty for g in by.values()):

@@ -306,7 +306,7 @@ def design_map_section(res: StudyResults) -> list[Block]:
                      c["value"]) for lim in res.limits if lim["parameter"] in (x, y)
                     and lim["controller"] == controller for c in lim["crossings"]]
             n_fell = int(sum(p.fell.sum() for p in panels))
-            n_all = int(sum(np.isfinite(p.metric).sum() for p in panels))
+            n_all = int(sum((np.isfinite(p.metric) | p.fell).sum() for p in panels))
             blocks.append(design_map_plot(
                 panels, x=x, y=y, metric=_MAP_METRIC, limits=lims,
                 nominal=(nominal_value(res, x), nominal_value(res, y)),

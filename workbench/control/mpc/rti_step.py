@@ -11,7 +11,8 @@ So the preparation hands the feedback a QP that is complete but for δx₀, and 
 (what runs after the state arrives) forms g and the bounds, solves the QP, checks the answer's
 KKT conditions and updates the plan — one call each.
 
-Condensing costs O(N² n nu) instead of the O(N³ n) of forming Γᵀ Q̄ Γ: with the cost-to-go
+Condensing costs O(N² n² nu) (the forward pass for Γ) and the Hessian O(N² n nu) more, instead
+of the O(N³ n nu²) of forming Γᵀ Q̄ Γ: with the cost-to-go
 S_N = P, S_k = Q + A_kᵀ S_{k+1} A_k and the adjoint λ_N = P e_N, λ_k = Q e_k + A_kᵀ λ_{k+1},
 
     H[:, j] = Γ_{j+1}ᵀ S_{j+1} B_j   (rows of stages i ≤ j; the rest by symmetry)
@@ -25,8 +26,8 @@ and the tilt slack s, the soft tilt rows, optional rate and motor-voltage rows, 
 The feedback's status code is 0 (ok) or one of :data:`STATUS_TEXT`, checked exactly as
 :func:`workbench.control.mpc.qp.kkt_problem` checks a QP answer, inside the compiled graph.
 
-The QP solver is a parameter: DAQP for the in-process back end, CasADi's own ``qrqp`` (plain C,
-no heap, an iteration cap) for exported code (:mod:`workbench.export.mpc_c`).
+The feedback solves the QP with CasADi's DAQP plugin in process; exported C
+(:mod:`workbench.export.mpc_c`) calls ``qp_data`` and ``post`` around DAQP's own C sources.
 """
 
 from __future__ import annotations
@@ -40,8 +41,8 @@ from workbench.control.mpc.problem import MpcProblem, drive_rate_linearization, 
 from workbench.control.mpc.qp import SLACK_CURVATURE
 from workbench.numerics.jit import compile_function
 
-__all__ = ["RtiStep", "STATUS_TEXT", "PREPARE_INPUTS", "POST_INPUTS", "build_rti_step",
-           "step_constants", "qp_solver"]
+__all__ = ["RtiStep", "STATUS_TEXT", "PREPARE_INPUTS", "POST_INPUTS", "QP_ITERATION_LIMIT",
+           "build_rti_step", "step_constants", "qp_solver"]
 
 # Status codes of the feedback (0 is success). The texts are kkt_problem's.
 STATUS_TEXT = {
@@ -54,6 +55,9 @@ STATUS_TEXT = {
 
 PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "u_prev", "q", "R", "u_trim", "limits",
                   "speed_gain", "bound")
+
+# DAQP active-set iterations per QP at most, in process and in exported C.
+QP_ITERATION_LIMIT = 1000
 
 # KKT acceptance, as in kkt_problem: bounds exact to 1e-6, rows to 1e-3 (DAQP's scaled stopping
 # test leaves up to ~5e-4 there), stationarity relative to 1 + max |g|.
@@ -206,8 +210,6 @@ def _prepare(problem: MpcProblem) -> tuple[ca.Function, int]:
     g0 = ca.vec(gb) + ca.vec(R @ (U - ca.repmat(u_trim, 1, N)))
     Gd = ca.vertcat(*[ca.reshape(gd[:, j], nu, n) for j in range(N)])  # (M × n)
 
-    # Γ_k (k = 1..N) stacked stage-major (nN × M) and Φ_k likewise (nN × n), for the rows and the
-    # prediction update.
     # Γ_k and Φ_k (k = 1..N) stay as the forward pass wrote them, one vec per column (stacking
     # them stage-major would cost more than the whole pass: MX builds it from transposes).
     Gamma = G_cols[:, 1:]
@@ -342,12 +344,11 @@ def _feedback(prepare: ca.Function, qp_data: ca.Function, qp: ca.Function, post:
                        names, ["U_new", "X_new", "status", "w"])
 
 
-def qp_solver(name: str, nv: int, n_con: int, iteration_cap: int) -> ca.Function:
-    """The dense QP solver of the feedback: ``daqp`` (in process) or ``qrqp`` (exported C).
+def qp_solver(nv: int, n_con: int, iteration_cap: int = QP_ITERATION_LIMIT) -> ca.Function:
+    """The feedback's dense QP solver: CasADi's DAQP plugin (a dual active-set method).
 
     Parameters
     ----------
-    name : {"daqp", "qrqp"}
     nv, n_con : int
         Variables and constraint rows.
     iteration_cap : int
@@ -355,27 +356,19 @@ def qp_solver(name: str, nv: int, n_con: int, iteration_cap: int) -> ca.Function
         KKT check and the controller falls back.
     """
     structure = {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(n_con, nv)}
-    if name == "daqp":
-        return ca.conic("mpc_qp", "daqp", structure,
-                        {"error_on_fail": False, "daqp": {"iter_limit": iteration_cap}})
-    if name == "qrqp":
-        return ca.conic("mpc_qp", "qrqp", structure,
-                        {"error_on_fail": False, "max_iter": iteration_cap, "print_iter": False,
-                         "print_header": False, "print_info": False, "print_lincomb": False})
-    raise ValueError(f"qp solver: {name!r} is not one of daqp, qrqp")
+    return ca.conic("mpc_qp", "daqp", structure,
+                    {"error_on_fail": False, "daqp": {"iter_limit": iteration_cap}})
 
 
-def build_rti_step(problem: MpcProblem, qp: str = "daqp", iteration_cap: int = 1000,
+def build_rti_step(problem: MpcProblem, iteration_cap: int = QP_ITERATION_LIMIT,
                    compile_mode: str = "none") -> RtiStep:
     """Build the preparation and feedback functions of ``problem``'s condensed RTI step.
 
     Parameters
     ----------
     problem : MpcProblem
-    qp : {"daqp", "qrqp"}
-        QP solver inside the feedback (see :func:`qp_solver`).
     iteration_cap : int
-        The QP's iteration cap.
+        The QP's iteration cap (see :func:`qp_solver`).
     compile_mode : {"auto", "jit", "none"}
         Compile the arithmetic (preparation, QP data, answer check) to C; the feedback, which
         calls the QP solver, is evaluated as built around the compiled pieces.
@@ -383,7 +376,7 @@ def build_rti_step(problem: MpcProblem, qp: str = "daqp", iteration_cap: int = 1
     prepare, n_con = _prepare(problem)
     qp_data = _qp_data(prepare, problem.n)
     post = _post(prepare, problem.N, problem.n, problem.nu)
-    solver = qp_solver(qp, problem.N * problem.nu + 1, n_con, iteration_cap)
+    solver = qp_solver(problem.N * problem.nu + 1, n_con, iteration_cap)
     fast = [compile_function(f, compile_mode) for f in (prepare, qp_data, post)]
     feedback = _feedback(fast[0], fast[1], solver, fast[2], problem.n, problem.nu, problem.N)
     return RtiStep(fast[0], feedback, n_con, fast[1], fast[2])
