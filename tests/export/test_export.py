@@ -100,8 +100,8 @@ def test_the_3d_library_turns_the_error_into_the_heading_frame(tmp_path, name):
 @needs_cc
 def test_a_non_finite_input_returns_the_trim_torque_and_says_so(planar_export):
     config, folder = planar_export
-    from workbench.export.sil import _nominal_lqr
-    _, controller = _nominal_lqr(config, "lqr")
+    from workbench.export.sil import _nominal_controller
+    _, controller = _nominal_controller(config, "lqr")
     library = LibraryController(folder, controller.dt_s, controller.trim)
     library.reset(controller.trim.x)
     x = np.array(controller.trim.x, float)

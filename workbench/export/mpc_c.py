@@ -75,7 +75,7 @@ def _frame_function(model: Model, pb: MpcProblem) -> ca.Function:
                     ca.DM.zeros(n - nx, N + 1))
     S, K = ca.DM(pb.design.S), ca.DM(pb.design.K)
     if model.heading is None:
-        P, Kh = S + 0 * yaw, K + 0 * yaw
+        P, Kh = S, K  # no heading: the design's own weight and gain
     else:
         T = heading_transform(model, yaw, n, module=ca)
         P, Kh = T.T @ S @ T, K @ T

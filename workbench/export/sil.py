@@ -62,9 +62,6 @@ def _nominal_controller(config: StudyConfig, controller_name: str, *, problem_on
     return model, built.controller
 
 
-# Kept for callers of the LQR-only name.
-_nominal_lqr = _nominal_controller
-
 
 def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, *,
                       precision: str = "double", build: bool = True) -> CLibrary:
