@@ -14,7 +14,8 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from bench import closed_loop, disk, embedded, hardware, horizons, mpc, spatial, studies, sweep
+from bench import (closed_loop, design, disk, embedded, hardware, horizons, mpc, spatial, studies,
+                   sweep)
 
 
 def _machine() -> dict:
@@ -64,7 +65,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench")
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--only", choices=["closed_loop", "mpc", "horizons", "spatial", "sweep",
-                                           "sweep_dask", "studies", "disk", "hardware", "embedded"],
+                                           "sweep_dask", "studies", "disk", "hardware", "embedded",
+                                           "design"],
                         default=None)
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args(argv)
@@ -77,7 +79,7 @@ def main(argv=None) -> int:
               "horizons": horizons.run,
               "spatial": spatial.run, "sweep": sweep.run, "sweep_dask": sweep.run_dask,
               "studies": studies.run, "disk": disk.run, "hardware": hardware.run,
-              "embedded": embedded.run}
+              "embedded": embedded.run, "design": design.run}
     for name, suite in suites.items():
         if args.only in (None, name):
             report["benchmarks"].append(suite())

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from workbench.report.analysis_sections import analysis_sections
 from workbench.report.compare import comparison_section
+from workbench.report.design_sections import design_sections
 from workbench.report.document import Block
 from workbench.report.hardware import hardware_sections
 from workbench.report.results_data import StudyResults, load_results
@@ -36,6 +37,7 @@ def study_blocks(res: StudyResults) -> list[Block]:
         *comparison_section(res),
         *requirements_section(res),
         *analysis_sections(res),
+        *design_sections(res),
         *design_map_section(res),
         *sweep_section(res),
         *pareto_section(res),

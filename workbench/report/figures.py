@@ -24,7 +24,9 @@ from workbench.report.document import Figure
 
 __all__ = ["Response", "label_for", "sweep_plot", "time_response_plot", "pareto_plot",
            "solve_time_plot", "pole_zero_plot", "stability_map_plot", "pareto_front",
-           "envelope_plot", "noise_gain_plot", "estimate_plot", "design_map_plot", "MapPanel"]
+           "envelope_plot", "noise_gain_plot", "estimate_plot", "design_map_plot", "MapPanel",
+           "optimization_history_plot", "objective_space_plot", "convergence_plot",
+           "probability_map_plot", "sensitivity_plot"]
 
 # Axis labels with units for metrics, swept parameters and scenario fields.
 _LABELS = {
@@ -68,12 +70,24 @@ _LABELS = {
     "voltage_limited_fraction": "time voltage-limited [–]",
     "supply_energy_J": "supply energy [J]",
     "estimation_rms_pitch_deg": "RMS tilt-estimate error [deg]",
+    "total_mass_kg": "total mass [kg]",
+    "physical_recovery_scale": "recoverable multiple of the initial offset [–]",
 }
+
+
+# Unit suffixes of Bryson maxima (``controllers.<name>.bryson.<maximum>``).
+_BRYSON_UNITS = (("_rad_times_s", "rad·s"), ("_deg_times_s", "deg·s"), ("_rad_s", "rad/s"),
+                 ("_deg_s", "deg/s"), ("_rad", "rad"), ("_deg", "deg"), ("_Nm", "N·m"))
 
 
 def label_for(name: str) -> str:
     """Axis label with unit for a metric column or a dotted parameter path."""
     leaf = name.rsplit(".", 1)[-1]
+    if ".bryson." in name:
+        for suffix, unit in _BRYSON_UNITS:
+            if leaf.endswith(suffix):
+                return f"Bryson maximum {leaf[:-len(suffix)].replace('_', ' ')} [{unit}]"
+        return f"Bryson maximum {leaf}"
     return _LABELS.get(name, _LABELS.get(leaf, name))
 
 
@@ -427,4 +441,120 @@ def estimate_plot(t_s: np.ndarray, truth_deg: np.ndarray, estimates: dict[str, n
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
+    return Figure(name, _png(fig), caption)
+
+
+def optimization_history_plot(index: np.ndarray, objective: np.ndarray, feasible: np.ndarray, *,
+                              label: str, maximize: bool, chosen: int | None, name: str,
+                              caption: str = "") -> Figure:
+    """One objective over the evaluations: feasible designs as dots, infeasible ones as grey
+    crosses, the best feasible value so far as a step line, the chosen design starred."""
+    index, objective = np.asarray(index, float), np.asarray(objective, float)
+    feasible = np.asarray(feasible, bool)
+    fig = _new()
+    ax = fig.add_subplot()
+    finite = np.isfinite(objective)
+    ax.plot(index[~feasible & finite], objective[~feasible & finite], "x", color="0.6", ms=5,
+            label="infeasible design")
+    ax.plot(index[feasible], objective[feasible], "o", color="C0", ms=3.5, alpha=0.7,
+            label="feasible design")
+    if feasible.any():
+        values = np.where(feasible, objective, -np.inf if maximize else np.inf)
+        best = np.maximum.accumulate(values) if maximize else np.minimum.accumulate(values)
+        shown = np.isfinite(best)
+        ax.step(index[shown], best[shown], where="post", color="C3", lw=1.5,
+                label="best feasible so far")
+    if chosen is not None:
+        ax.plot([index[chosen]], [objective[chosen]], "*", color="gold", mec="k", ms=14,
+                label="chosen design")
+    ax.set_xlabel("evaluation [–]")
+    ax.set_ylabel(label_for(label))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return Figure(name, _png(fig), caption or f"Optimization history of {label_for(label)}")
+
+
+def objective_space_plot(x: np.ndarray, y: np.ndarray, feasible: np.ndarray,
+                         front: np.ndarray, *, x_label: str, y_label: str,
+                         chosen: int | None, name: str, caption: str = "") -> Figure:
+    """Two objectives of every evaluated design: infeasible grey, feasible blue, the Pareto set
+    joined, the chosen design starred."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    feasible, front = np.asarray(feasible, bool), np.asarray(front, bool)
+    fig = _new()
+    ax = fig.add_subplot()
+    ok = np.isfinite(x) & np.isfinite(y)
+    ax.plot(x[~feasible & ok], y[~feasible & ok], "x", color="0.65", ms=5,
+            label="infeasible design")
+    ax.plot(x[feasible & ~front], y[feasible & ~front], "o", color="C0", ms=3.5, alpha=0.6,
+            label="feasible design")
+    if front.any():
+        order = np.argsort(x[front])
+        ax.plot(x[front][order], y[front][order], "k-", lw=1.2, marker="D", ms=5, mfc="none",
+                label="Pareto set")
+    if chosen is not None:
+        ax.plot([x[chosen]], [y[chosen]], "*", color="gold", mec="k", ms=15, label="chosen design")
+    ax.set_xlabel(label_for(x_label))
+    ax.set_ylabel(label_for(y_label))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return Figure(name, _png(fig), caption or f"{label_for(y_label)} against {label_for(x_label)}")
+
+
+def convergence_plot(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]], *,
+                     name: str, caption: str = "") -> Figure:
+    """Probability estimates against the number of samples (log axis), each with its 95 %
+    interval as a band; ``curves``: label → (n, estimate, low, high)."""
+    fig = _new()
+    ax = fig.add_subplot()
+    for i, (label, (n, p, lo, hi)) in enumerate(curves.items()):
+        ax.plot(n, p, marker="o", ms=3.5, color=f"C{i % 10}", label=label)
+        ax.fill_between(n, lo, hi, color=f"C{i % 10}", alpha=0.15)
+    ax.set_xscale("log", base=2)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("samples [–]")
+    ax.set_ylabel("probability [–]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return Figure(name, _png(fig), caption or "Convergence of the estimated probabilities")
+
+
+def probability_map_plot(x_values: np.ndarray, y_values: np.ndarray, probability: np.ndarray, *,
+                         x: str, y: str, name: str, caption: str) -> Figure:
+    """A probability (rows: ``y_values``, columns: ``x_values``) as a heat map with each cell's
+    value written in it; grey where there is none."""
+    fig = _new(7.5, 4.8)
+    ax = fig.add_subplot()
+    grid = np.ma.masked_invalid(np.asarray(probability, float))
+    mesh = ax.pcolormesh(_edges(np.asarray(x_values, float)), _edges(np.asarray(y_values, float)),
+                         grid, cmap="Reds", vmin=0.0, vmax=1.0, shading="flat")
+    mesh.cmap.set_bad("0.85")
+    for i, yv in enumerate(y_values):
+        for j, xv in enumerate(x_values):
+            value = probability[i][j]
+            if np.isfinite(value):
+                ax.text(xv, yv, f"{value:.2f}", ha="center", va="center", fontsize=7,
+                        color="white" if value > 0.6 else "black")
+    fig.colorbar(mesh, ax=ax, label="probability of falling [–]")
+    ax.set_xlabel(label_for(x))
+    ax.set_ylabel(label_for(y))
+    return Figure(name, _png(fig), caption)
+
+
+def sensitivity_plot(parameters: Sequence[str], series: dict[str, tuple[np.ndarray, np.ndarray]],
+                     *, ylabel: str, name: str, caption: str) -> Figure:
+    """Grouped bars per parameter with error bars; ``series``: label → (values, half-widths)."""
+    fig = _new(7.5, 3.8)
+    ax = fig.add_subplot()
+    n = max(len(series), 1)
+    width = 0.8 / n
+    positions = np.arange(len(parameters))
+    for i, (label, (values, half)) in enumerate(series.items()):
+        ax.bar(positions + (i - (n - 1) / 2) * width, values, width, yerr=half, capsize=3,
+               color=f"C{i % 10}", alpha=0.85, label=label)
+    ax.set_xticks(positions, [label_for(p) for p in parameters], fontsize=7, rotation=12)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7)
     return Figure(name, _png(fig), caption)

@@ -16,6 +16,8 @@ import pandas as pd
 
 from workbench.control.requirements import Requirements
 from workbench.report.compare import Statement, winners
+from workbench.report.design_sections import (optimize_statements, sensitivity_statements,
+                                              uncertainty_statements)
 from workbench.report.document import Block, Bullets, Heading
 from workbench.report.figures import label_for
 from workbench.report.results_data import StudyResults
@@ -160,8 +162,9 @@ def _controller_statements(res: StudyResults, cases: pd.DataFrame) -> list[State
 
 
 def findings(res: StudyResults) -> list[Statement]:
-    """The study's findings, the answer first (see module docstring): for a comparison the winner
-    per criterion, then the limits, then per controller and scenario what passed and where the
+    """The study's findings, the answer first (see module docstring): the design studies' answers
+    (optimize, uncertainty, sensitivity), for a comparison the winner per criterion, then the
+    limits, then per controller and scenario what passed and where the
     designs fall, then the best passing design."""
     out: list[Statement] = list(winners(res))
     for lim in res.limits:
@@ -175,7 +178,14 @@ def findings(res: StudyResults) -> list[Statement]:
             out += _best_design(res, cases)
         else:
             out += _controller_statements(res, cases)
-    return out
+    # The design studies answer the study's question (which design, how likely to fall, what
+    # matters): their sentences come first.
+    design: list[Statement] = []
+    for sentences, source in ((optimize_statements(res), "optimize.json"),
+                              (uncertainty_statements(res), "uncertainty.json"),
+                              (sensitivity_statements(res), "sensitivity.json")):
+        design += [Statement(text, {}, source) for text in sentences]
+    return design + out
 
 
 def _best_design(res: StudyResults, cases: pd.DataFrame) -> list[Statement]:

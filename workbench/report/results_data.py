@@ -17,7 +17,8 @@ from workbench.study.schema import ModelSpec
 __all__ = ["StudyResults", "load_results", "truthy"]
 
 # Analyses that write their own JSON next to cases.csv (``analysis:`` in the study YAML).
-_EXTRA_FILES = ("linear.json", "robust.json", "noise.json")
+_EXTRA_FILES = ("linear.json", "robust.json", "noise.json", "optimize.json", "uncertainty.json",
+                "sensitivity.json")
 
 
 def truthy(series: pd.Series) -> pd.Series:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable, Iterator
 
 from workbench.sim.estimators import Sensing
 from workbench.study.loader import apply_overrides
@@ -19,7 +20,7 @@ from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, Mode
                                     TimingSpec, build_sensing)
 from workbench.study.sweep import count_sweep_points, iter_sweep_points
 
-__all__ = ["Case", "expand", "iter_cases", "count_cases", "case_id", "group_key"]
+__all__ = ["Case", "expand", "iter_cases", "point_cases", "plan_tasks", "count_cases", "case_id", "group_key"]
 
 
 def case_id(payload: dict) -> str:
@@ -155,34 +156,49 @@ def iter_cases(config: StudyConfig):
     nominal_dump = config.model.model_dump(mode="json")
     for point in iter_sweep_points(config.sweep):
         at_point = apply_overrides(config, point) if point else config
-        scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
-        # The hash payload of every case at this point, from one dump of each spec.
-        model_dump = at_point.model.model_dump(mode="json")
-        sim_dump = at_point.execution.sim.model_dump(mode="json")
-        scenario_dumps = [s.model_dump(mode="json") for s in at_point.scenarios]
-        timing_dump = None if at_point.timing is None else at_point.timing.model_dump(mode="json")
-        sensing_dump = _sensing_dump(at_point.sensors, at_point.estimator)
-        for name, spec in at_point.controllers.items():
-            nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
-            design_model = config.model if nominal else None  # gain fixed at the study's model
-            controller_dump = {"name": name, **spec.model_dump(mode="json")}
-            for s in scenario_indices:
-                scenario = None if s is None else at_point.scenarios[s]
-                recovery = config.analysis.recoverable and scenario is not None
-                payload = _payload(model_dump, controller_dump,
-                                   None if s is None else scenario_dumps[s], sim_dump,
-                                   nominal_dump if nominal else None, recovery, timing_dump,
-                                   sensing_dump)
-                yield Case(
-                    case_id=case_id(payload), index=index, point=dict(point),
-                    controller_name=name, scenario_index=s, model=at_point.model,
-                    controller=spec, scenario=scenario, sim=at_point.execution.sim,
-                    design_model=design_model, physical_recovery=recovery,
-                    timing=at_point.timing, sensors=at_point.sensors,
-                    estimator=at_point.estimator,
-                    noise_seed=_noise_seed(at_point.sensors, point, s),
-                )
-                index += 1
+        cases = point_cases(config, at_point, point, index, nominal_dump)
+        index += len(cases)
+        yield from cases
+
+
+def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, float],
+                start_index: int = 0, nominal_dump: dict | None = None) -> list[Case]:
+    """The cases of one design point: every controller × scenario of ``at_point`` (the study
+    with ``point`` applied), indexed from ``start_index``; a gain fixed at the nominal design
+    (``design_at: nominal``) is designed at ``config``'s own model."""
+    if nominal_dump is None:
+        nominal_dump = config.model.model_dump(mode="json")
+    scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
+    # The hash payload of every case at this point, from one dump of each spec.
+    model_dump = at_point.model.model_dump(mode="json")
+    sim_dump = at_point.execution.sim.model_dump(mode="json")
+    scenario_dumps = [s.model_dump(mode="json") for s in at_point.scenarios]
+    timing_dump = None if at_point.timing is None else at_point.timing.model_dump(mode="json")
+    sensing_dump = _sensing_dump(at_point.sensors, at_point.estimator)
+    out: list[Case] = []
+    index = start_index
+    for name, spec in at_point.controllers.items():
+        nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
+        design_model = config.model if nominal else None  # gain fixed at the study's model
+        controller_dump = {"name": name, **spec.model_dump(mode="json")}
+        for s in scenario_indices:
+            scenario = None if s is None else at_point.scenarios[s]
+            recovery = config.analysis.recoverable and scenario is not None
+            payload = _payload(model_dump, controller_dump,
+                               None if s is None else scenario_dumps[s], sim_dump,
+                               nominal_dump if nominal else None, recovery, timing_dump,
+                               sensing_dump)
+            out.append(Case(
+                case_id=case_id(payload), index=index, point=dict(point),
+                controller_name=name, scenario_index=s, model=at_point.model,
+                controller=spec, scenario=scenario, sim=at_point.execution.sim,
+                design_model=design_model, physical_recovery=recovery,
+                timing=at_point.timing, sensors=at_point.sensors,
+                estimator=at_point.estimator,
+                noise_seed=_noise_seed(at_point.sensors, point, s),
+            ))
+            index += 1
+    return out
 
 
 # Fields of a controller spec that only change its weights: cases differing in these alone
@@ -194,7 +210,8 @@ def group_key(case: Case) -> str:
     """Cases with equal keys can share one compiled, vectorized loop."""
     model = case.model
     key = {
-        "model": [model.kind, model.friction_model().mode, model.coordinates, model.torque_limit_Nm]
+        # The torque limit is a loop input per case, like the parameters and the slope.
+        "model": [model.kind, model.friction_model().mode, model.coordinates]
         # A motor's numbers are loop inputs; only whether it has electrical dynamics is structure.
         + ([] if model.drive is None else ["motor", model.drive.inductance_H > 0]),
         # Everything but the weights fixes a controller's compiled structure.
@@ -208,3 +225,18 @@ def group_key(case: Case) -> str:
         key["sensing"] = _sensing_dump(case.sensors, case.estimator)
     return json.dumps(key, sort_keys=True)
 
+
+def plan_tasks(cases: Iterable[Case], chunk_size: int) -> Iterator[list[Case]]:
+    """Chunks of cases that share a compiled loop, in expansion order within each group; a
+    chunk is handed on as soon as it is full (the rest when the cases run out), so the cases are
+    never all held at once."""
+    groups: dict[str, list[Case]] = {}
+    for case in cases:
+        members = groups.setdefault(group_key(case), [])
+        members.append(case)
+        if len(members) == chunk_size:
+            yield members
+            groups[group_key(case)] = []
+    for members in groups.values():
+        if members:
+            yield members

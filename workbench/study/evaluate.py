@@ -20,7 +20,9 @@ from workbench.sim.closed_loop import Trajectory, simulate_batch
 from workbench.sim.metrics import (DRIVE_METRIC_NAMES, METRIC_NAMES, SENSING_METRIC_NAMES,
                                    DriveMetrics, Metrics, SensingMetrics, drive_metrics, metrics,
                                    sensing_metrics)
-from workbench.study.build import build_model, design_controller, sim_options
+from workbench.numerics.blas import one_blas_thread
+from workbench.numerics.memo import Memo
+from workbench.study.build import DesignedController, build_model, design_controller, sim_options
 from workbench.study.cases import Case
 from workbench.study.physical import scenario_recovery
 
@@ -243,30 +245,8 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
     start = time.perf_counter()
     rows: list[CaseRow] = []
     runnable: list[_Runnable] = []
-    for case in cases:
-        base = CaseRow(case.case_id, case.index, dict(case.point), case.controller_name,
-                       case.controller.kind,
-                       planar=PlanarComparison() if case.model.compare_planar else None,
-                       physical_recovery_scale=math.nan if case.physical_recovery else None,
-                       drive=DriveMetrics() if case.model.drive is not None else None,
-                       sensing=SensingMetrics() if case.sensing() is not None else None)
-        try:
-            model = build_model(case.model)
-            # design_at: nominal designs at the study's own model and runs that gain on this one.
-            design_model = model if case.design_model is None else build_model(case.design_model)
-            built = design_controller(case.controller, design_model)
-            pole = built.cl_max_real_pole
-            if design_model is not model and built.design is not None:
-                pole = -spectral_margin(model, built.design)  # the fixed gain at this plant
-            row = dataclasses.replace(base, cl_max_real_pole=pole, gain=built.gain)
-            if case.physical_recovery:
-                row = dataclasses.replace(row, physical_recovery_scale=_recovery_scale(case, model))
-            if case.scenario is not None:
-                runnable.append(_Runnable(case, model, built.controller, row))
-                continue
-        except Exception as err:  # noqa: BLE001 - failures are data
-            row = dataclasses.replace(base, error=_short(err))
-        rows.append(row)
+    with one_blas_thread():  # the designs' small matrices (see workbench.numerics.blas)
+        _design_all(cases, rows, runnable)
     kept: dict[str, StoredTrajectory] = {}
     if runnable:
         first = runnable[0].case
@@ -307,6 +287,51 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
                         kept[r.case.case_id] = times
     rows.sort(key=lambda row: row.index)
     return ChunkResult(rows, kept, time.perf_counter() - start)
+
+
+# Linear designs by (model, controller, design model): the scenarios of one design point are
+# different chunks (the scenario is loop structure) but one design. An LQR controller holds no
+# state across runs (each run resets it); an MPC holds compiled solvers and is built per case.
+_DESIGNS = Memo("linear designs", max_entries=1024)
+_LINEAR_KINDS = ("lqr", "lqr_tuned", "lqr_per_plane")
+
+
+def _design(case: Case, model) -> DesignedController:
+    """The case's controller designed at ``model`` (memoized for the linear kinds)."""
+    if case.controller.kind not in _LINEAR_KINDS:
+        return design_controller(case.controller, model)
+    where = case.model if case.design_model is None else case.design_model  # what ``model`` is
+    key = (where.model_dump_json(), case.controller.model_dump_json())
+    return _DESIGNS.get(key, lambda: design_controller(case.controller, model))
+
+
+def _design_all(cases: list[Case], rows: list[CaseRow], runnable: list[_Runnable]) -> None:
+    """Design every case's controller: a case with a scenario joins ``runnable``, one without
+    (or whose design failed) gets its row in ``rows``."""
+    for case in cases:
+        base = CaseRow(case.case_id, case.index, dict(case.point), case.controller_name,
+                       case.controller.kind,
+                       planar=PlanarComparison() if case.model.compare_planar else None,
+                       physical_recovery_scale=math.nan if case.physical_recovery else None,
+                       drive=DriveMetrics() if case.model.drive is not None else None,
+                       sensing=SensingMetrics() if case.sensing() is not None else None)
+        try:
+            model = build_model(case.model)
+            # design_at: nominal designs at the study's own model and runs that gain on this one.
+            design_model = model if case.design_model is None else build_model(case.design_model)
+            built = _design(case, design_model)
+            pole = built.cl_max_real_pole
+            if design_model is not model and built.design is not None:
+                pole = -spectral_margin(model, built.design)  # the fixed gain at this plant
+            row = dataclasses.replace(base, cl_max_real_pole=pole, gain=built.gain)
+            if case.physical_recovery:
+                row = dataclasses.replace(row, physical_recovery_scale=_recovery_scale(case, model))
+            if case.scenario is not None:
+                runnable.append(_Runnable(case, model, built.controller, row))
+                continue
+        except Exception as err:  # noqa: BLE001 - failures are data
+            row = dataclasses.replace(base, error=_short(err))
+        rows.append(row)
 
 
 def _recovery_scale(case: Case, model) -> float:

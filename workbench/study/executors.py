@@ -21,7 +21,7 @@ from workbench.numerics.jit import PARENT_FOLDER_ENV, build_folder, stop_compile
 from workbench.study.cases import Case
 from workbench.study.evaluate import KEEP_ALL, ChunkResult, TrajectoryKeep, run_chunk, run_wire_chunk
 
-__all__ = ["execute", "EXECUTORS", "dask_setup"]
+__all__ = ["execute", "executor_session", "ExecutorSession", "EXECUTORS", "dask_setup"]
 
 EXECUTORS = ("local", "dask")
 _SINGLE_THREADED = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -74,16 +74,52 @@ def execute(
     trajectories : TrajectoryKeep
         Which sampled trajectories the chunks return (see :mod:`workbench.study.retention`).
     """
+    with executor_session(executor, workers, scheduler) as session:
+        session.run(tasks, trajectories=trajectories, pad_to=pad_to, on_result=on_result)
+
+
+class ExecutorSession:
+    """Workers that stay up between batches of chunks (see :func:`executor_session`): an
+    optimizer's generations, one batch each, pay for starting processes and compiling their
+    loops once."""
+
+    def __init__(self, executor: str, workers: int, pool=None, client=None):
+        self.executor, self.workers = executor, workers
+        self._pool, self._client = pool, client
+
+    def run(self, tasks: Iterable[list[Case]], *, trajectories: TrajectoryKeep = KEEP_ALL,
+            pad_to: int | None = None, on_result: Callable[[ChunkResult], None]) -> None:
+        """Run the tasks on the session's workers (as :func:`execute`)."""
+        # One process uses both cores through the batch's threads; several processes get one each.
+        threads = 2 if self._pool is None and self._client is None else 1
+        kwargs = {"trajectories": trajectories, "pad_to": pad_to, "threads": threads}
+        if self._pool is None and self._client is None:
+            for task in tasks:
+                on_result(run_chunk(task, **kwargs))
+            return
+        wire = ([case.to_wire() for case in task] for task in tasks)
+        if self._pool is not None:
+            pool = self._pool
+            _bounded(lambda task: pool.submit(run_wire_chunk, task, **kwargs), wire,
+                     2 * self.workers, on_result)
+            return
+        _run_dask(self._client, wire, self._window, kwargs, on_result)
+
+    @property
+    def _window(self) -> int:
+        return 2 * max(self.workers, len(self._client.nthreads()))
+
+
+@contextlib.contextmanager
+def executor_session(executor: str = "local", workers: int = 1,
+                     scheduler: str | None = None) -> Iterator[ExecutorSession]:
+    """Start the workers of ``executor`` (as :func:`execute`), yield a session that runs batches
+    of chunks on them, stop them at the end (at once on Ctrl-C or an error)."""
     if executor not in EXECUTORS:
         raise ValueError(f"executor: {executor!r} is not one of {', '.join(EXECUTORS)}")
-    # One process uses both cores through the batch's threads; several processes get one each.
-    threads = 2 if executor == "local" and workers <= 1 else 1
-    kwargs = {"trajectories": trajectories, "pad_to": pad_to, "threads": threads}
     if executor == "local" and workers <= 1:
-        for task in tasks:
-            on_result(run_chunk(task, **kwargs))
+        yield ExecutorSession(executor, workers)
         return
-    wire = ([case.to_wire() for case in task] for task in tasks)
     if executor == "local":
         context = multiprocessing.get_context("spawn")
         # The environment holds while the pool runs: it starts workers as chunks arrive.
@@ -91,8 +127,7 @@ def execute(
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                        initializer=_start_worker)
             try:
-                _bounded(lambda task: pool.submit(run_wire_chunk, task, **kwargs), wire,
-                         2 * workers, on_result)
+                yield ExecutorSession(executor, workers, pool=pool)
             except BaseException:
                 # Ctrl-C (or a failure here): stop the workers now instead of letting shutdown
                 # finish every queued chunk first, which looks like an ignored Ctrl-C.
@@ -100,7 +135,8 @@ def execute(
                 raise
             pool.shutdown(wait=True)
         return
-    _execute_dask(wire, workers, scheduler, kwargs, on_result)
+    with _dask_client(workers, scheduler) as client:
+        yield ExecutorSession(executor, workers, client=client)
 
 
 def _start_worker() -> None:
@@ -184,9 +220,11 @@ def _bounded(submit: Callable, tasks: Iterable, window: int,
             on_result(future.result())
 
 
-def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | None, kwargs: dict,
-                  on_result: Callable[[ChunkResult], None]) -> None:
-    from distributed import Client, LocalCluster, as_completed as dask_completed
+@contextlib.contextmanager
+def _dask_client(workers: int, scheduler: str | None) -> Iterator:
+    """A Dask client: of the scheduler at ``scheduler``, or of a LocalCluster of ``workers``
+    single-threaded processes; closed at the end (quietly after Ctrl-C)."""
+    from distributed import Client, LocalCluster
 
     cluster = None
     if scheduler is None:
@@ -198,17 +236,7 @@ def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | Non
         client = Client(scheduler)
     stopped = False
     try:
-        window = 2 * max(workers, len(client.nthreads()) if scheduler is not None else workers)
-        pending = dask_completed()
-        in_flight = 0
-        for task in tasks:
-            pending.add(client.submit(run_wire_chunk, task, pure=False, **kwargs))
-            in_flight += 1
-            if in_flight >= window:
-                on_result(next(pending).result())
-                in_flight -= 1
-        for future in pending:
-            on_result(future.result())
+        yield client
     except BaseException:
         stopped = True
         raise
@@ -219,6 +247,22 @@ def _execute_dask(tasks: Iterable[list[str]], workers: int, scheduler: str | Non
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _run_dask(client, tasks: Iterable[list[str]], window: int, kwargs: dict,
+              on_result: Callable[[ChunkResult], None]) -> None:
+    from distributed import as_completed as dask_completed
+
+    pending = dask_completed()
+    in_flight = 0
+    for task in tasks:
+        pending.add(client.submit(run_wire_chunk, task, pure=False, **kwargs))
+        in_flight += 1
+        if in_flight >= window:
+            on_result(next(pending).result())
+            in_flight -= 1
+    for future in pending:
+        on_result(future.result())
 
 
 @contextlib.contextmanager

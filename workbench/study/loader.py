@@ -20,11 +20,12 @@ from typing import Annotated, Any, Union
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from workbench.study.paths import PathError, did_you_mean, set_path
+from workbench.control.bryson import BrysonMaxima
+from workbench.study.paths import PathError, did_you_mean, get_path, set_path
 from workbench.study.schema import StudyConfig
 from workbench.study.sweep import iter_sweep_points
 
-__all__ = ["StudyError", "load_study", "validate_study_dict", "apply_overrides",
+__all__ = ["StudyError", "load_study", "validate_study_dict", "apply_overrides", "design_value",
            "MAX_SWEEP_POINTS", "MAX_ALIAS_EXPANSION"]
 
 MAX_SWEEP_POINTS = 1_000_000
@@ -154,8 +155,8 @@ def _data_path(data: Any, loc: tuple) -> list[Any]:
         elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
             path.append(part)
             node = node[part]
-        elif isinstance(node, dict) and part == node.get("kind"):
-            continue
+        elif isinstance(node, dict) and part in (node.get("kind"), node.get("distribution")):
+            continue  # the tag of a union told apart by ``kind`` (``distribution``)
         elif isinstance(node, dict) and isinstance(part, str) and not part.startswith("function-"):
             path.append(part)
             node = None
@@ -283,6 +284,32 @@ def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfi
     return StudyConfig.model_validate(data)
 
 
+def design_value(config: StudyConfig, path: str) -> float | None:
+    """The study's own value at a dotted path (what a sweep, a design variable or a relative
+    uncertainty starts from), or None when the path holds no number.
+
+    The configuration holds every value the file gave or the schema defaulted; the robot's
+    parameters left out of ``model.params`` are :class:`~workbench.params.BallbotParams`'s, and
+    Bryson maxima left out are :class:`~workbench.control.bryson.BrysonMaxima`'s.
+    """
+    data = config.model_dump(mode="json")
+    try:
+        value = get_path(data, path)
+    except (PathError, KeyError, IndexError, TypeError):
+        value = None
+    parts = path.split(".")
+    if value is None and path.startswith("model.params.") and len(parts) == 3:
+        value = getattr(config.model.ballbot_params(), parts[2], None)
+    if value is None and len(parts) == 4 and parts[0] == "controllers" and parts[2] == "bryson":
+        value = getattr(BrysonMaxima(), parts[3], None)
+    if isinstance(value, bool):
+        return None
+    try:
+        return float(value) if value is not None else None
+    except (TypeError, ValueError):
+        return None
+
+
 def _values_to_check(spec, path: str) -> list[float]:
     """Every value a sweep component can give a path: the listed ones, or a range's ends (the
     schema's bounds are intervals, so the ends decide for everything between)."""
@@ -369,9 +396,68 @@ def _check_paths(config: StudyConfig, source: str, root) -> None:
                 line = _node_line(root, ["limits", i, "parameter"]) or 1
                 lines.append(f"{source}:{line} limits.{i}.parameter: {problem}")
                 break
+    lines += _design_section_problems(config, source, root)
     if lines:
         raise StudyError(lines)
     _check_points(config, iter_sweep_points(config.sweep), source, root)
+
+
+def _representative(spec) -> list[float]:
+    """Values of a distribution whose validity stands for its support: the ends of a bounded
+    one, the centre of an unbounded one (whose far tails no schema bound can admit)."""
+    kind = spec.distribution
+    if kind in ("uniform", "truncated_normal"):
+        return [spec.low, spec.high]
+    return [spec.mean] if kind == "normal" else [spec.median]
+
+
+def _design_section_problems(config: StudyConfig, source: str, root) -> list[str]:
+    """Paths of ``optimize.variables``, ``uncertainty.parameters`` and ``sensitivity.ranges``:
+    each must address a sweepable number that the study accepts at its values."""
+    checks: list[tuple[list, str, list[float]]] = []
+    if config.optimize is not None:
+        for path, variable in config.optimize.variables.items():
+            checks.append((["optimize", "variables", path], path, variable.values_to_check()))
+    if config.sensitivity is not None:
+        for path, bounds in config.sensitivity.ranges.items():
+            checks.append((["sensitivity", "ranges", path], path, list(bounds)))
+    lines = []
+    if config.uncertainty is not None:
+        for path, spec in config.uncertainty.parameters.items():
+            keys = ["uncertainty", "parameters", path]
+            values = _representative(spec)
+            if spec.relative:
+                base = design_value(config, path)
+                if base is None:
+                    line = _node_line(root, keys) or 1
+                    lines.append(f"{source}:{line} {'.'.join(keys)}: relative: the study has no "
+                                 f"number at {path} to scale")
+                    continue
+                values = [base * v for v in values]
+            elif config.uncertainty.at == "sweep" and path in _swept_paths(config.sweep):
+                line = _node_line(root, keys) or 1
+                lines.append(f"{source}:{line} {'.'.join(keys)}: swept too, so an absolute "
+                             "distribution would replace every swept value; use relative: true")
+                continue
+            checks.append((keys, path, values))
+    quantities = []
+    if config.optimize is not None:
+        quantities += [(["optimize", "objectives", i], q) for i, q in enumerate(config.optimize.objectives)]
+        quantities += [(["optimize", "constraints", i], q) for i, q in enumerate(config.optimize.constraints)]
+    if config.sensitivity is not None:
+        quantities += [(["sensitivity", "metrics", i], q) for i, q in enumerate(config.sensitivity.metrics)]
+    for keys, q in quantities:
+        if q.parameter is not None and design_value(config, q.parameter) is None:
+            where = ".".join(map(str, keys)) + ".parameter"
+            lines.append(f"{source}:{_node_line(root, keys) or 1} {where}: {q.parameter!r} holds "
+                         "no number in this study")
+    for keys, path, values in checks:
+        for value in dict.fromkeys(values):
+            problem = _path_problem(config, path, value)
+            if problem:
+                lines.append(f"{source}:{_node_line(root, keys) or 1} {'.'.join(keys)}: {problem}")
+                break
+    return lines
 
 
 SWEEPABLE_SECTIONS = ("model", "controllers", "scenarios", "timing", "sensors", "estimator")

@@ -421,7 +421,7 @@ class ResultStore:
                 f.unlink()
         for name in ("cases.csv", "cases.parquet", "trajectories.csv", "trajectories.npz",
                      "limits.json", "manifest.json", "config.resolved.yaml", "report.md",
-                     "report.html"):
+                     "report.html", "optimize.json", "uncertainty.json", "sensitivity.json"):
             (self.dir / name).unlink(missing_ok=True)
         # The report of the results just removed goes with them: an old report.html and
         # figures/ beside a folder without cases.csv would describe a run that is gone.

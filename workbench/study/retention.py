@@ -218,13 +218,16 @@ def trajectory_keep(config: StudyConfig, cases: Iterable[Case] | CaseSurvey) -> 
     return TrajectoryKeep(drawn, execution.trajectory_rate_Hz)
 
 
-def misses_requirements(table: pd.DataFrame, torque_limit_Nm: np.ndarray,
+def misses_requirements(table, torque_limit_Nm: np.ndarray,
                         requirements: Requirements = Requirements()) -> np.ndarray:
-    """Per row of a cases table: whether the run fell, failed, or missed a requirement the report
+    """Per row of a cases table (a DataFrame, or a mapping of column name to array; one torque
+    limit per row): whether the run fell, failed, or missed a requirement the report
     judges from its metrics (the peak commanded torque within ``torque_limit_Nm`` [N m, per
     row]; for velocity pulses the pitch overshoot and the settling window)."""
+    n = len(np.asarray(torque_limit_Nm, float))
+
     def column(name, fill):
-        return table[name].to_numpy() if name in table else np.full(len(table), fill)
+        return np.asarray(table[name]) if name in table else np.full(n, fill)
 
     error = pd.Series(column("error", ""), dtype=object).fillna("").astype(str).to_numpy() != ""
     fell = pd.Series(column("fell", False)).astype(str).str.lower().eq("true").to_numpy()

@@ -13,7 +13,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from workbench.numerics.interrupts import interrupted, noting_interrupts
-from workbench.study.cases import Case, count_cases, group_key, iter_cases
+from workbench.study.cases import Case, count_cases, group_key, iter_cases, plan_tasks
+from workbench.study.design_studies import (DESIGN_DOCUMENTS, has_design_sections,
+                                            run_design_sections)
 from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
 from workbench.study.executors import execute
 from workbench.study.limits import find_limits, limit_searches
@@ -71,7 +73,7 @@ class _Progress:
 
     total: int = 0
     saved: int | None = None  # None until the folder's finished chunks are known
-    phase: str = "cases"  # then "limits", then "analyses"
+    phase: str = "cases"  # then "limits", "analyses", "design"
 
     def interrupted(self, out_dir: Path, *, run_cases: bool, fresh: bool) -> RunInterrupted:
         again = "run the same command without --fresh" if fresh else "run the same command again"
@@ -87,26 +89,14 @@ class _Progress:
         elif self.phase == "limits":
             text = (f"interrupted while searching the limits; all {self.total} cases are saved "
                     f"in {out_dir}, the limits are not; {again} to search them")
+        elif self.phase == "design":
+            text = (f"interrupted in the optimize/uncertainty/sensitivity sections; all "
+                    f"{self.total} cases and the limits are saved in {out_dir}, and the designs "
+                    f"evaluated so far in its points/ folder; {again} to resume from them")
         else:
             text = (f"interrupted while writing the analyses; all {self.total} cases and the "
                     f"limits are saved in {out_dir}; {again} to finish")
         return RunInterrupted(text, out_dir=out_dir, saved=self.saved, total=self.total)
-
-
-def plan_tasks(cases: Iterable[Case], chunk_size: int) -> Iterator[list[Case]]:
-    """Chunks of cases that share a compiled loop, in expansion order within each group; a
-    chunk is handed on as soon as it is full (the rest when the cases run out), so the cases are
-    never all held at once."""
-    groups: dict[str, list[Case]] = {}
-    for case in cases:
-        members = groups.setdefault(group_key(case), [])
-        members.append(case)
-        if len(members) == chunk_size:
-            yield members
-            groups[group_key(case)] = []
-    for members in groups.values():
-        if members:
-            yield members
 
 
 def _keep_failures(config: StudyConfig, survey: CaseSurvey, store: ResultStore,
@@ -351,6 +341,18 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
         store.write_json("robust.json", _uninterrupted(robust_record(config)), allow_nan=False)
     elif run_cases:
         (store.dir / "robust.json").unlink(missing_ok=True)
+    if run_cases and has_design_sections(config):
+        tracker.phase = "design"
+
+        def write(name: str, document: dict) -> None:
+            store.write_json(name, _uninterrupted(document))
+
+        run_design_sections(config, store.dir, write, executor=executor, workers=workers,
+                            scheduler=scheduler, fresh=fresh, progress=progress)
+    if run_cases:
+        for section, name in DESIGN_DOCUMENTS.items():
+            if getattr(config, section) is None:
+                (store.dir / name).unlink(missing_ok=True)  # from an earlier config of the study
     wall = time.perf_counter() - start
     store.write_manifest(resolved, n_cases=n_cases, wall_s=wall, executor=executor,
                          workers=workers, resumed=n_cases - n_todo, limits_only=not run_cases)

@@ -23,6 +23,7 @@ from workbench.models import MODEL_KINDS, ModelLayout, model_layout
 from workbench.models.friction import FRICTION_MODES, FrictionModel, resolve_friction
 from workbench.params import BallbotParams, Drive, Motor, param_names
 from workbench.sim.closed_loop import SimOptions
+from workbench.sim.metrics import DRIVE_METRIC_NAMES, METRIC_NAMES, SENSING_METRIC_NAMES
 from workbench.sim.scenarios import SCENARIO_KINDS
 from workbench.sim.estimators import EstimatorConfig, Sensing
 from workbench.sim.sensors import Encoder, Imu, Sensors
@@ -47,10 +48,32 @@ __all__ = [
     "TimingSpec",
     "SensorsSpec",
     "EstimatorSpec",
+    "QuantitySpec",
+    "ObjectiveSpec",
+    "ConstraintSpec",
+    "VariableSpec",
+    "AlgorithmSpec",
+    "OptimizeSpec",
+    "DistributionSpec",
+    "UncertaintySpec",
+    "SensitivitySpec",
     "CRITERIA",
+    "POINT_CRITERIA",
+    "QUANTITY_METRICS",
+    "DERIVED_QUANTITIES",
 ]
 
 CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements", "recoverable")
+# What a design point is judged by in the optimize / uncertainty sections, from its cases' rows
+# (see workbench.study.points): the linearization's stability with the controller's gain, no fall
+# in any scenario, and no fall, failure or missed requirement in any scenario.
+POINT_CRITERIA = ("linear_stable", "upright", "meets_requirements")
+# Per-case numbers a quantity can read from a design point's rows (cases.csv columns).
+QUANTITY_METRICS = tuple(m for m in (*METRIC_NAMES, *DRIVE_METRIC_NAMES, *SENSING_METRIC_NAMES)
+                         if m not in ("fell", "estimator_diverged")) + ("cl_max_real_pole",
+                                                                        "physical_recovery_scale")
+# Quantities of the robot's parameters alone.
+DERIVED_QUANTITIES = ("total_mass_kg",)
 _NAME_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.")
 
 
@@ -564,10 +587,320 @@ class AnalysisSpec(OptionalSections):
     noise: NoiseSpec | None = None
 
 
+class QuantitySpec(Strict):
+    """A number per design point: exactly one of
+
+    ``metric``
+        a per-case metric (a ``cases.csv`` column, e.g. ``peak_torque_Nm``) of ``controller``'s
+        runs in ``scenarios`` (indices; default all), combined by ``aggregate``;
+    ``parameter``
+        the value of a dotted path at the point (e.g. ``model.params.body_mass``);
+    ``limit``
+        the stability limit ``limits[limit]`` searched again at the point (its first crossing;
+        for ``controller``'s gain);
+    ``derived``
+        a quantity of the robot's parameters: ``total_mass_kg`` (body + ball + wheels).
+    """
+
+    metric: str | None = None
+    parameter: str | None = None
+    limit: Annotated[int, Field(ge=0)] | None = None
+    derived: Literal[DERIVED_QUANTITIES] | None = None  # type: ignore[valid-type]
+    controller: str | None = None
+    scenarios: list[Annotated[int, Field(ge=0)]] | None = None
+    aggregate: Literal["max", "min", "mean"] = "max"
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "QuantitySpec":
+        given = [k for k in ("metric", "parameter", "limit", "derived") if getattr(self, k) is not None]
+        if len(given) != 1 and not self._may_be_empty():
+            raise ValueError("give exactly one of metric, parameter, limit or derived"
+                             + (f" (got {', '.join(given)})" if given else ""))
+        if self.metric is not None and self.metric not in QUANTITY_METRICS:
+            raise ValueError(f"metric: {self.metric!r} is not one of {', '.join(QUANTITY_METRICS)}"
+                             f"{did_you_mean(self.metric, QUANTITY_METRICS)}")
+        return self
+
+    def _may_be_empty(self) -> bool:
+        return False
+
+    @property
+    def has_quantity(self) -> bool:
+        """Whether a quantity is named (a constraint may name a criterion instead)."""
+        return any(getattr(self, k) is not None for k in ("metric", "parameter", "limit", "derived"))
+
+    @property
+    def label(self) -> str:
+        """A short human name, e.g. ``max peak_torque_Nm (lqr)`` or ``model.params.body_mass``."""
+        if self.metric is not None:
+            where = self.controller or ""
+            if self.scenarios is not None:
+                where += f"{', ' if where else ''}scenarios {', '.join(map(str, self.scenarios))}"
+            return f"{self.aggregate} {self.metric}" + (f" ({where})" if where else "")
+        if self.parameter is not None:
+            return self.parameter
+        if self.limit is not None:
+            return f"limit {self.limit}" + (f" ({self.controller})" if self.controller else "")
+        return str(self.derived)
+
+
+class ObjectiveSpec(QuantitySpec):
+    """A quantity to ``minimize`` or ``maximize``."""
+
+    sense: Literal["minimize", "maximize"] = "minimize"
+
+
+class ConstraintSpec(QuantitySpec):
+    """What a design must satisfy: a ``criterion`` of ``POINT_CRITERIA`` for ``controller`` (every
+    controller when left out) in every scenario, or a quantity with ``max`` and/or ``min``."""
+
+    criterion: Literal[POINT_CRITERIA] | None = None  # type: ignore[valid-type]
+    max: FiniteFloat | None = None
+    min: FiniteFloat | None = None
+
+    def _may_be_empty(self) -> bool:
+        return self.criterion is not None and not self.has_quantity
+
+    @model_validator(mode="after")
+    def _criterion_or_bound(self) -> "ConstraintSpec":
+        if self.criterion is not None:
+            if self.has_quantity or self.max is not None or self.min is not None:
+                raise ValueError("give either a criterion or a quantity with max/min, not both")
+            return self
+        if self.max is None and self.min is None:
+            raise ValueError("a quantity constraint needs max, min or both")
+        if self.max is not None and self.min is not None and not self.min <= self.max:
+            raise ValueError(f"needs min <= max, got min {self.min} and max {self.max}")
+        return self
+
+    @property
+    def label(self) -> str:
+        if self.criterion is not None:
+            return self.criterion + (f" ({self.controller})" if self.controller else "")
+        bounds = []
+        if self.min is not None:
+            bounds.append(f">= {self.min:g}")
+        if self.max is not None:
+            bounds.append(f"<= {self.max:g}")
+        return f"{QuantitySpec.label.fget(self)} {' and '.join(bounds)}"
+
+
+class VariableSpec(Strict):
+    """A design variable: a continuous ``range`` [min, max] or a list of ``choices``."""
+
+    range: tuple[FiniteFloat, FiniteFloat] | None = None
+    choices: list[FiniteFloat] | None = None
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> "VariableSpec":
+        if (self.range is None) == (self.choices is None):
+            raise ValueError("give either range: [min, max] or choices: [...]")
+        if self.range is not None and not self.range[0] < self.range[1]:
+            raise ValueError(f"range: needs min < max, got [{self.range[0]}, {self.range[1]}] "
+                             "(an empty range; use choices for a fixed value)")
+        if self.choices is not None:
+            if not self.choices:
+                raise ValueError("choices: needs at least one value")
+            if len(set(self.choices)) != len(self.choices):
+                raise ValueError("choices: values must differ")
+        return self
+
+    def values_to_check(self) -> list[float]:
+        """The values whose validity decides every value of the variable (a range's ends)."""
+        return list(self.range) if self.range is not None else list(self.choices)
+
+
+class AlgorithmSpec(Strict):
+    """The optimizer: ``differential_evolution`` (scipy; one objective) or ``nsga2`` (pymoo;
+    one or more objectives, a Pareto set). Default: the first for one objective, else the second.
+    At most ``population`` × (``generations`` + 1) designs are evaluated."""
+
+    kind: Literal["differential_evolution", "nsga2"] | None = None
+    population: Annotated[int, Field(ge=4, le=2000)] = 16
+    generations: Annotated[int, Field(ge=1, le=10_000)] = 20
+
+
+class OptimizeSpec(Strict):
+    """Design optimization over study parameters (``optimize.json``).
+
+    Each design is the study at the variables' values; its cases (every controller × scenario)
+    run through the ordinary case pipeline. The best design (one objective) or the Pareto set
+    (several) is re-run at the end (``verification``). ``choose`` picks the design the rest of the
+    study (``uncertainty.at: optimum``) and the report use from a Pareto set: the member nearest
+    the ideal point with each objective scaled to [0, 1] over the set.
+    """
+
+    variables: dict[str, VariableSpec]
+    objectives: list[ObjectiveSpec]
+    constraints: list[ConstraintSpec] = Field(default_factory=list)
+    algorithm: AlgorithmSpec = Field(default_factory=AlgorithmSpec)
+    seed: Annotated[int, Field(ge=0)] = 0
+    choose: Literal["compromise"] = "compromise"
+
+    @field_validator("variables")
+    @classmethod
+    def _some_variables(cls, value):
+        if not value:
+            raise ValueError("needs at least one design variable")
+        return value
+
+    @field_validator("objectives")
+    @classmethod
+    def _some_objectives(cls, value):
+        if not value:
+            raise ValueError("needs at least one objective")
+        return value
+
+    @model_validator(mode="after")
+    def _algorithm_fits(self) -> "OptimizeSpec":
+        if self.algorithm.kind == "differential_evolution" and len(self.objectives) > 1:
+            raise ValueError(f"algorithm.kind: differential_evolution takes one objective, got "
+                             f"{len(self.objectives)}; use nsga2 for a Pareto front")
+        return self
+
+    @property
+    def algorithm_kind(self) -> str:
+        """The algorithm, default resolved."""
+        if self.algorithm.kind is not None:
+            return self.algorithm.kind
+        return "differential_evolution" if len(self.objectives) == 1 else "nsga2"
+
+
+class _Distribution(Strict):
+    """Base of the distributions: ``relative`` draws a factor on the design's own value."""
+
+    relative: bool = False
+
+
+class UniformSpec(_Distribution):
+    """Uniform on [low, high]."""
+
+    distribution: Literal["uniform"]
+    low: FiniteFloat
+    high: FiniteFloat
+
+    @model_validator(mode="after")
+    def _support(self) -> "UniformSpec":
+        if not self.low < self.high:
+            raise ValueError(f"no support: needs low < high, got [{self.low}, {self.high}]")
+        return self
+
+
+class NormalSpec(_Distribution):
+    """Normal with ``mean`` and standard deviation ``std`` > 0."""
+
+    distribution: Literal["normal"]
+    mean: FiniteFloat
+    std: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class TruncatedNormalSpec(_Distribution):
+    """A normal (``mean``, ``std``) restricted to [low, high]."""
+
+    distribution: Literal["truncated_normal"]
+    mean: FiniteFloat
+    std: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    low: FiniteFloat
+    high: FiniteFloat
+
+    @model_validator(mode="after")
+    def _support(self) -> "TruncatedNormalSpec":
+        if not self.low < self.high:
+            raise ValueError(f"no support: needs low < high, got [{self.low}, {self.high}]")
+        return self
+
+
+class LognormalSpec(_Distribution):
+    """Lognormal: ln X normal with median ``median`` > 0 and standard deviation ``sigma`` > 0."""
+
+    distribution: Literal["lognormal"]
+    median: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    sigma: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+DistributionSpec = Annotated[Union[UniformSpec, NormalSpec, TruncatedNormalSpec, LognormalSpec],
+                             Field(discriminator="distribution")]
+
+
+class UncertaintySpec(Strict):
+    """Monte Carlo over uncertain parameters (``uncertainty.json``): independent distributions,
+    ``samples`` draws (seeded), at the nominal design, at every sweep point, or at the design
+    ``optimize`` chose. Per controller and criterion the probability with a Wilson 95 % interval,
+    quantiles of ``metrics`` and a convergence record."""
+
+    parameters: dict[str, DistributionSpec]  # type: ignore[valid-type]
+    samples: Annotated[int, Field(ge=1, le=1_000_000)] = 1000
+    seed: Annotated[int, Field(ge=0)] = 0
+    at: Literal["nominal", "sweep", "optimum"] = "nominal"
+    metrics: list[Literal[QUANTITY_METRICS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: ["max_pitch_deg", "peak_torque_Nm"])
+
+    @field_validator("parameters")
+    @classmethod
+    def _some_parameters(cls, value):
+        if not value:
+            raise ValueError("needs at least one uncertain parameter")
+        return value
+
+
+class SensitivitySpec(Strict):
+    """Global sensitivity of ``metrics`` to parameter ``ranges`` (``sensitivity.json``), through
+    SALib: Sobol first-order and total indices from Saltelli sampling (``samples`` base points,
+    a power of two; samples × (parameters + 2) runs) and/or Morris screening (``samples``
+    trajectories of parameters + 1 runs), with bootstrap intervals at ``confidence``."""
+
+    ranges: dict[str, tuple[FiniteFloat, FiniteFloat]]
+    metrics: list[QuantitySpec]
+    methods: list[Literal["sobol", "morris"]] = Field(default_factory=lambda: ["sobol"])
+    samples: Annotated[int, Field(ge=2, le=1_048_576)] = 256
+    seed: Annotated[int, Field(ge=0)] = 0
+    resamples: Annotated[int, Field(ge=10, le=100_000)] = 1000
+    confidence: Annotated[float, Field(gt=0.5, lt=1.0)] = 0.95
+    morris_levels: Annotated[int, Field(ge=2, le=20)] = 4
+
+    @field_validator("ranges")
+    @classmethod
+    def _ordered(cls, value):
+        if not value:
+            raise ValueError("needs at least one parameter")
+        for path, (lo, hi) in value.items():
+            if not lo < hi:
+                raise ValueError(f"{path}: empty range, needs min < max, got [{lo}, {hi}]")
+        return value
+
+    @field_validator("metrics")
+    @classmethod
+    def _some_metrics(cls, value):
+        if not value:
+            raise ValueError("needs at least one metric")
+        for i, quantity in enumerate(value):
+            if quantity.limit is not None:
+                raise ValueError(f"{i}: a limit is not a sensitivity metric (searching it at "
+                                 "every sample is too costly); use metric, parameter or derived")
+        return value
+
+    @field_validator("methods")
+    @classmethod
+    def _some_methods(cls, value):
+        if not value:
+            raise ValueError("needs at least one method (sobol, morris)")
+        if len(set(value)) != len(value):
+            raise ValueError("each method once")
+        return value
+
+    @model_validator(mode="after")
+    def _power_of_two(self) -> "SensitivitySpec":
+        n = self.samples
+        if "sobol" in self.methods and n & (n - 1):
+            raise ValueError(f"samples: Saltelli's sequence needs a power of two, got {n} "
+                             f"(e.g. {1 << (n.bit_length() - 1)} or {1 << n.bit_length()})")
+        return self
+
+
 class StudyConfig(OptionalSections):
     """A whole study."""
 
-    _SECTIONS = ("timing", "sensors", "estimator")
+    _SECTIONS = ("timing", "sensors", "estimator", "optimize", "uncertainty", "sensitivity")
 
     name: str
     description: str = ""
@@ -581,6 +914,9 @@ class StudyConfig(OptionalSections):
     timing: TimingSpec | None = None  # type: ignore[valid-type]
     sensors: SensorsSpec | None = None
     estimator: EstimatorSpec | None = None  # type: ignore[valid-type]
+    optimize: OptimizeSpec | None = None
+    uncertainty: UncertaintySpec | None = None
+    sensitivity: SensitivitySpec | None = None
 
     def loop_timing(self) -> LoopTiming | None:
         """The delays of the loop (None: none)."""
@@ -653,4 +989,51 @@ class StudyConfig(OptionalSections):
                         f"limits.{i}.scenarios: index {index} out of range "
                         f"(the study has {len(self.scenarios)} scenarios)"
                     )
+        self._check_design_sections()
         return self
+
+    def _check_design_sections(self) -> None:
+        """The optimize / uncertainty / sensitivity sections against the rest of the study."""
+        quantities: list[tuple[str, QuantitySpec]] = []
+        if self.optimize is not None:
+            quantities += [(f"optimize.objectives.{i}", q)
+                           for i, q in enumerate(self.optimize.objectives)]
+            quantities += [(f"optimize.constraints.{i}", q)
+                           for i, q in enumerate(self.optimize.constraints)]
+        if self.sensitivity is not None:
+            quantities += [(f"sensitivity.metrics.{i}", q)
+                           for i, q in enumerate(self.sensitivity.metrics)]
+        names = list(self.controllers)
+        for where, q in quantities:
+            if q.controller is not None and q.controller not in self.controllers:
+                raise ValueError(f"{where}.controller: unknown controller {q.controller!r}"
+                                 f"{did_you_mean(q.controller, names)}; the study's controllers "
+                                 f"are {', '.join(names)}")
+            needs_one = q.metric is not None or q.limit is not None
+            if needs_one and q.controller is None and len(names) > 1:
+                raise ValueError(f"{where}.controller: needed, the study has {len(names)} "
+                                 f"controllers ({', '.join(names)})")
+            if q.limit is not None:
+                if q.limit >= len(self.limits):
+                    raise ValueError(f"{where}.limit: index {q.limit} out of range (the study "
+                                     f"has {len(self.limits)} limits)")
+                if self.limits[q.limit].criterion == "recoverable":
+                    raise ValueError(f"{where}.limit: limit {q.limit} is the robot's "
+                                     "(recoverable), not a controller's; it cannot be a quantity")
+            runs = (q.metric is not None and q.metric != "cl_max_real_pole") or (
+                isinstance(q, ConstraintSpec) and q.criterion in ("upright", "meets_requirements"))
+            if runs and not self.scenarios:
+                raise ValueError(f"{where}: {q.metric or q.criterion} needs scenarios")
+            if q.metric == "physical_recovery_scale" and not self.analysis.recoverable:
+                raise ValueError(f"{where}.metric: physical_recovery_scale needs "
+                                 "analysis.recoverable: true")
+            for index in q.scenarios or []:
+                if index >= len(self.scenarios):
+                    raise ValueError(f"{where}.scenarios: index {index} out of range (the study "
+                                     f"has {len(self.scenarios)} scenarios)")
+        if self.uncertainty is not None:
+            at = self.uncertainty.at
+            if at == "optimum" and self.optimize is None:
+                raise ValueError("uncertainty.at: optimum needs an optimize section")
+            if at == "sweep" and self.sweep is None:
+                raise ValueError("uncertainty.at: sweep needs a sweep section")

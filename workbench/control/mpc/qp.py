@@ -2,41 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
-import functools
-from collections.abc import Iterator
-
 import casadi as ca
 import numpy as np
 
-__all__ = ["BufferedCall", "SLACK_CURVATURE", "kkt_problem", "one_blas_thread"]
+from workbench.numerics.blas import one_blas_thread, warm_up
+
+__all__ = ["BufferedCall", "SLACK_CURVATURE", "kkt_problem", "one_blas_thread", "warm_up"]
 
 # A small quadratic term on the tilt slack keeps the QP strictly convex; 1 per rad² is negligible
 # next to the exact penalty ρ = 1e4 per rad, and (unlike 1e-6) leaves DAQP well conditioned.
 SLACK_CURVATURE = 1.0
-
-
-@functools.lru_cache(maxsize=1)
-def _blas_controller():
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def warm_up() -> None:
-    """Scan the loaded BLAS libraries now (milliseconds): not inside the first timed solve."""
-    _blas_controller()
-
-
-@contextlib.contextmanager
-def one_blas_thread() -> Iterator[None]:
-    """Run the block with one BLAS thread.
-
-    Waking OpenBLAS's pool for 250×50 products costs 4–16 ms spikes, far more than the products
-    themselves.
-    """
-    with _blas_controller().limit(limits=1, user_api="blas"):
-        yield
 
 
 def kkt_problem(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol: float = 1e-6) -> str:
