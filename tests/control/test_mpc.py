@@ -13,6 +13,7 @@ from workbench.control.mpc import MpcConfig, SolveResult, build_mpc
 from workbench.sim.closed_loop import simulate
 from workbench.sim.metrics import metrics
 from workbench.sim.scenarios import InitialTilt, VelocityPulse
+from tests.conftest import as_the_studies_build_it
 
 SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
                     theta_int_rad_times_s=30)
@@ -20,7 +21,10 @@ SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_d
 
 @pytest.fixture(scope="module")
 def model():
-    return planar_model()
+    # The same model as planar_model() (checked by the helper), built as the studies build it so
+    # that the MPC compilations here (RTI, sparse and IPOPT at the default 2-s horizon, ...) are
+    # shared with test_mpc_horizon.py and the studies instead of being compiled again.
+    return as_the_studies_build_it(planar_model())
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +86,8 @@ def test_more_sqp_iterations_do_not_change_the_converged_answer(model, weights):
 def test_prediction_model_knows_the_slope():
     """On a 5° slope the MPC (designed and predicting on the slope) holds the leaning trim:
     u = −(M_s + M_b) g R_s sin γ (hand derivation, as for the planar trim)."""
-    sloped = planar_model(slope=math.radians(5))
+    # The same model as planar_model(slope=5°) (checked), on the shared compiled structure.
+    sloped = as_the_studies_build_it(planar_model(slope=math.radians(5)), slope_deg=5)
     Q, R = bryson_weights(sloped, SOFT, integral=True)
     traj = simulate(sloped, build_mpc(sloped, Q=Q, R=R), InitialTilt(pitch_deg=2, duration_s=15))
     assert not traj.fell

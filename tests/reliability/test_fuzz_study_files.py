@@ -17,9 +17,11 @@ from __future__ import annotations
 import contextlib
 import io
 import itertools
+import os
 import re
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -226,12 +228,20 @@ SMOKE = {
 
 @pytest.mark.slow
 def test_console_script_smoke(tmp_path):
-    for name, (text, expect, key) in SMOKE.items():
+    def call(name, text):
         path = tmp_path / f"{name}.yaml"
         path.write_text(text)
         argv = ["validate", str(path)] if name != "valid" else ["run", str(path), "--dry-run"]
-        proc = subprocess.run(_console() + argv, capture_output=True, text=True, timeout=120,
-                              cwd=tmp_path)
+        return path, subprocess.run(_console() + argv, capture_output=True, text=True,
+                                    timeout=120, cwd=tmp_path)
+
+    # The calls are independent (one file each; none writes anything, as checked at the end), so
+    # they run side by side, one per core (each is mostly the interpreter start and the import);
+    # every result is then checked exactly as before, in the same order.
+    with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
+        calls = {name: pool.submit(call, name, text) for name, (text, _, _) in SMOKE.items()}
+    for name, (text, expect, key) in SMOKE.items():
+        path, proc = calls[name].result()
         assert "Traceback" not in proc.stderr, proc.stderr
         assert proc.returncode == expect, (name, proc.returncode, proc.stderr)
         if key is not None:

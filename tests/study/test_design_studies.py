@@ -192,3 +192,72 @@ def test_bad_sections_are_refused_naming_the_key(tmp_path, section, expected):
     with pytest.raises(StudyError) as err:
         load_study(path)
     assert expected in str(err.value)
+
+
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_two_workers_give_the_same_documents(finished, tmp_path, executor):
+    # The sections run on the study's executor: a process pool or a Dask cluster of 2 workers
+    # evaluates the same designs, samples and points as one process.
+    study, folder = finished
+    run_study(load_study(study), tmp_path, progress=False, executor=executor, workers=2)
+    assert _documents(tmp_path / "design") == _documents(folder)
+
+
+def test_probability_of_falling_over_a_sweep_is_mapped(tmp_path):
+    study = tmp_path / "map.yaml"
+    study.write_text("""
+name: map
+model: {kind: planar, torque_limit_Nm: 12}
+controllers:
+  soft: {kind: lqr, integral: true, bryson: {pitch_deg: 30, theta_rad: 10, theta_dot_rad_s: 50, pitch_rate_deg_s: 60, theta_int_rad_times_s: 30}}
+scenarios: [{kind: initial_tilt, pitch_deg: 9, duration_s: 2}]
+execution: {chunk_size: 16}
+sweep:
+  grid: {model.params.body_mass: [30, 60], model.params.com_height: [0.4, 0.8]}
+uncertainty:
+  at: sweep
+  parameters:
+    model.params.body_mass: {distribution: uniform, low: 0.8, high: 1.2, relative: true}
+  samples: 24
+""")
+    run_study(load_study(study), tmp_path / "out", progress=False)
+    folder = tmp_path / "out" / "map"
+    document = json.loads((folder / "uncertainty.json").read_text())
+    assert len(document["points"]) == 4
+    falls = {}
+    for point in document["points"]:
+        upright = next(r for r in point["probabilities"] if r["criterion"] == "upright")
+        falls[tuple(point["point"].values())] = 1 - upright["probability"]
+    build_report(folder)
+    assert (folder / "figures" / "fall_probability_soft.png").stat().st_size > 1000
+    text = (folder / "report.md").read_text()
+    worst = max(falls.values())
+    assert f"Over the sweep, `soft` falls with probability up to {worst:.3f}" in text
+
+
+def test_a_limit_as_objective_is_the_limit_searched_at_the_design(tmp_path):
+    # Maximize the fixed-gain COM-height limit over a Bryson maximum: the best design's
+    # objective is exactly that limit searched again at the design.
+    from workbench.study.executors import executor_session
+    from workbench.study.limits import find_limit
+    from workbench.study.loader import apply_overrides, validate_study_dict
+    from workbench.study.optimize import run_optimize
+    from workbench.study.points import PointEvaluator
+
+    config = validate_study_dict({
+        "name": "lim", "model": {"kind": "planar"},
+        "controllers": {"lqr": {"kind": "lqr", "integral": True, "design_at": "nominal"}},
+        "limits": [{"parameter": "model.params.com_height", "range": [0.2, 4.0],
+                    "criterion": "linear_stable", "gain": "fixed", "scan_points": 11}],
+        "optimize": {"variables": {"controllers.lqr.bryson.pitch_deg": {"range": [5, 40]}},
+                     "objectives": [{"sense": "maximize", "limit": 0}],
+                     "algorithm": {"population": 5, "generations": 2}}})
+    with executor_session() as session:
+        document = run_optimize(config, PointEvaluator(config, session),
+                                PointEvaluator(config, session))
+    best = document["best"]
+    at_best = apply_overrides(config, best["point"])
+    again = find_limit(at_best, at_best.limits[0], "lqr")
+    assert best["objectives"][0] == pytest.approx(again["value"], rel=1e-12)
+    values = [e["objectives"][0] for e in document["evaluations"] if e["feasible"]]
+    assert best["objectives"][0] == max(values) and len(set(values)) > 1

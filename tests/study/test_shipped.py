@@ -1,11 +1,12 @@
 """Every shipped study validates and runs."""
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
 import pytest
-
-from workbench.cli import main
 
 STUDIES = sorted((Path(__file__).resolve().parents[2] / "studies").glob("*.yaml"))
 
@@ -15,20 +16,50 @@ def test_there_are_shipped_studies():
     assert {"mass", "com_height", "slope", "design_trade"} <= names
 
 
+# The studies are independent (separate output folders), so they run side by side in a pool of
+# worker processes, one per core, the longest first; each test waits for its own study. A worker
+# makes exactly the calls this module used to make in-process — ``main(["validate", path])``
+# then ``main(["run", path, "--out", out, "--quiet"])`` — and returns both exit codes, which are
+# asserted to be 0 as before. Nothing about the run changes: the same CLI entry point, arguments
+# and results folder, only which process makes the calls. (Fresh interpreters, "spawn": a fork
+# of this process would copy its threads' locks mid-state.)
+def _validate_and_run(path: str, out: str) -> tuple[int, int | None]:
+    from workbench.cli import main
+
+    validated = main(["validate", path])
+    return validated, main(["run", path, "--out", out, "--quiet"]) if validated == 0 else None
+
+
+# Longest first, so that the short ones fill the other core meanwhile: lqr_vs_mpc (~75 s), then
+# any study not listed here (a new one may be long), then the rest from the longest (measured).
+_FIRST, _LAST = ("lqr_vs_mpc",), ("drive_trade", "design_trade", "planar_vs_3d", "mass", "robust",
+                                  "com_height", "slope")
+
+
+def _start_order(path: Path) -> tuple:
+    name = path.stem
+    if name in _FIRST:
+        return (0, 0, name)
+    return (2, _LAST.index(name), name) if name in _LAST else (1, 0, name)
+
+
 @pytest.fixture(scope="module")
 def shipped_runs(tmp_path_factory):
     """Each shipped study run once (the slow ones are checked by several tests)."""
-    runs = {}
+    workers = max(1, min(len(STUDIES), os.cpu_count() or 1))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    outs = {path.stem: tmp_path_factory.mktemp(path.stem) for path in STUDIES}
+    runs = {path.stem: pool.submit(_validate_and_run, str(path), str(outs[path.stem]))
+            for path in sorted(STUDIES, key=_start_order)}
 
     def run(path):
-        if path.stem not in runs:
-            out = tmp_path_factory.mktemp(path.stem)
-            assert main(["validate", str(path)]) == 0
-            assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
-            runs[path.stem] = next(out.iterdir())
-        return runs[path.stem]
+        validated, ran = runs[path.stem].result()
+        assert validated == 0, (path.stem, "validate", validated)
+        assert ran == 0, (path.stem, "run", ran)
+        return next(outs[path.stem].iterdir())
 
-    return run
+    yield run
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 @pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)

@@ -81,7 +81,11 @@ def optimize_statements(res: StudyResults) -> list[str]:
                 f"every constraint ({'; '.join(doc['constraints']) or 'none'})."]
     chosen = doc["chosen"]
     verification = doc["verification"][0] if doc["verification"] else None
-    values = ", ".join(_value_text(s, v) for s, v in zip(specs, chosen["objectives"]))
+    # Objectives that are design variables are in the design's own text already.
+    shown = [(s, v) for s, v in zip(specs, chosen["objectives"])
+             if s.get("parameter") not in chosen["point"]]
+    values = ", ".join(_value_text(s, v) for s, v in shown)
+    values = f" ({values})" if values else ""
     checked = ""
     if verification is not None:
         checked = (" Re-run from scratch it " + ("meets every constraint"
@@ -89,10 +93,10 @@ def optimize_statements(res: StudyResults) -> list[str]:
                    + f" (objectives within {verification['objective_difference']:.2g}).")
     if len(specs) == 1:
         return [f"Best design ({names[0]}, {doc['feasible_evaluations']} of {n} designs "
-                f"feasible): **{point_text(chosen['point'])}** ({values}).{checked}"]
+                f"feasible): **{point_text(chosen['point'])}**{values}.{checked}"]
     return [f"Pareto set ({' and '.join(names)}): {len(doc['pareto'])} designs of {n} "
             f"({doc['feasible_evaluations']} feasible); the chosen compromise: "
-            f"**{point_text(chosen['point'])}** ({values}).{checked}"]
+            f"**{point_text(chosen['point'])}**{values}.{checked}"]
 
 
 def optimize_section(res: StudyResults) -> list[Block]:
@@ -158,6 +162,16 @@ def _probability_text(record: dict) -> str:
     return f"{record['probability']:.3f} (95 % interval {low:.3f}–{high:.3f}, {record['judged']} samples)"
 
 
+def _never_or_always(record: dict, verb: str) -> str | None:
+    """``falls in none of 1000 samples (at most 0.004 at 95 %)`` when the estimate is 0 or 1."""
+    n, low, high = record["judged"], *record["interval"]
+    if record["probability"] == 0.0:
+        return f"{verb} in none of {n} samples (probability at most {high:.3f} at 95 %)"
+    if record["probability"] == 1.0:
+        return f"{verb} in all {n} samples (probability at least {low:.3f} at 95 %)"
+    return None
+
+
 def _spread(res: StudyResults) -> str:
     parts = []
     for path, d in res.extras["uncertainty.json"]["parameters"].items():
@@ -192,10 +206,13 @@ def uncertainty_statements(res: StudyResults) -> list[str]:
                             if r["controller"] == record["controller"]
                             and r["criterion"] == "meets_requirements"
                             and r["probability"] is not None), None)
-            text = (f"Under the parameter uncertainty {where}, `{record['controller']}` falls "
-                    f"with probability {_probability_text(fall)}")
+            falls = (_never_or_always(fall, "falls")
+                     or f"falls with probability {_probability_text(fall)}")
+            text = f"Under the parameter uncertainty {where}, `{record['controller']}` {falls}"
             if passing is not None:
-                text += f"; it meets every requirement with probability {passing['probability']:.3f}"
+                low, high = passing["interval"]
+                text += (f"; it meets every requirement with probability "
+                         f"{passing['probability']:.3f} ({low:.3f}–{high:.3f})")
             out.append(text + ".")
         return out
     for controller in res.config["controllers"]:

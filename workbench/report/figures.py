@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import matplotlib
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -526,9 +527,9 @@ def probability_map_plot(x_values: np.ndarray, y_values: np.ndarray, probability
     fig = _new(7.5, 4.8)
     ax = fig.add_subplot()
     grid = np.ma.masked_invalid(np.asarray(probability, float))
+    cmap = matplotlib.colormaps["Reds"].with_extremes(bad="0.85")
     mesh = ax.pcolormesh(_edges(np.asarray(x_values, float)), _edges(np.asarray(y_values, float)),
-                         grid, cmap="Reds", vmin=0.0, vmax=1.0, shading="flat")
-    mesh.cmap.set_bad("0.85")
+                         grid, cmap=cmap, vmin=0.0, vmax=1.0, shading="flat")
     for i, yv in enumerate(y_values):
         for j, xv in enumerate(x_values):
             value = probability[i][j]

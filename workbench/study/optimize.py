@@ -208,10 +208,11 @@ class _Problem:
     def evaluate(self, coordinates: np.ndarray) -> list[Evaluation]:
         """The evaluations of a batch of coordinates (rows), new designs run as one batch."""
         points = [self.space.point(z) for z in np.atleast_2d(coordinates)]
-        new = []
+        new, seen = [], set()
         for point in points:
             key = point_key(point)
-            if key not in self._by_point and key not in {point_key(p) for p in new}:
+            if key not in self._by_point and key not in seen:
+                seen.add(key)
                 new.append(point)
         if new:
             for point, result in zip(new, self.evaluator.evaluate(new)):

@@ -30,7 +30,7 @@ from workbench.study.cases import Case, plan_tasks, point_cases
 from workbench.study.evaluate import KEEP_NONE, ChunkResult
 from workbench.study.executors import ExecutorSession
 from workbench.study.loader import apply_overrides, design_value
-from workbench.study.results import ResultStore, _rows_csv, _stable_row
+from workbench.study.results import ResultStore, chunk_text
 from workbench.study.retention import misses_requirements
 from workbench.study.schema import (POINT_CRITERIA, QUANTITY_METRICS, QuantitySpec,
                                     StudyConfig)
@@ -213,9 +213,8 @@ class PointEvaluator:
     def _on_result(self, result: ChunkResult) -> None:
         if self._store is not None:
             self._store.write_chunk(result)
-        rows = [_stable_row(row.table_row()) for row in result.rows]
-        if rows:
-            self._take(_rows_csv(rows))  # the text the chunk file holds
+        if result.rows:
+            self._take(chunk_text(result.rows))  # the text the chunk file holds
         self.cases_run += len(result.rows)
 
     def _at_point(self, point: dict[str, float]) -> tuple[StudyConfig | None, str]:

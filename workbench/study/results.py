@@ -53,12 +53,12 @@ import pandas as pd
 import yaml
 
 if TYPE_CHECKING:
-    from workbench.study.evaluate import ChunkResult
+    from workbench.study.evaluate import CaseRow, ChunkResult
 
 __all__ = ["ResultStore", "ResultsConflict", "atomic_write_text", "atomic_write_bytes",
            "config_hash", "config_differences", "stable_number", "stable_values",
            "split_wall_clock", "SIGNIFICANT_DIGITS", "MEASURED_DIGITS", "MEASURED_COLUMNS",
-           "WALL_CLOCK_KEYS"]
+           "WALL_CLOCK_KEYS", "chunk_text"]
 
 # Significant digits of every number written to a result table or JSON document. Fixed digits
 # make the text a function of the value, so a re-run writes the same bytes. 11 digits: the
@@ -173,6 +173,11 @@ def _csv_cell(value) -> str:
     if isinstance(value, float):
         return "" if math.isnan(value) else repr(value)
     return str(value)
+
+
+def chunk_text(rows: list["CaseRow"]) -> str:
+    """The text of a chunk file of these rows (what :meth:`ResultStore.write_chunk` writes)."""
+    return _rows_csv([_stable_row(row.table_row()) for row in rows])
 
 
 def _rows_csv(rows: list[dict]) -> str:
