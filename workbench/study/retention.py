@@ -19,11 +19,11 @@ over all of them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from workbench.control.requirements import Requirements
 from workbench.models import model_layout
@@ -218,6 +218,11 @@ def trajectory_keep(config: StudyConfig, cases: Iterable[Case] | CaseSurvey) -> 
     return TrajectoryKeep(drawn, execution.trajectory_rate_Hz)
 
 
+def _missing(value) -> bool:
+    """None or NaN (an empty cell as pandas reads it)."""
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
 def misses_requirements(table, torque_limit_Nm: np.ndarray,
                         requirements: Requirements = Requirements()) -> np.ndarray:
     """Per row of a cases table (a DataFrame, or a mapping of column name to array; one torque
@@ -229,8 +234,10 @@ def misses_requirements(table, torque_limit_Nm: np.ndarray,
     def column(name, fill):
         return np.asarray(table[name]) if name in table else np.full(n, fill)
 
-    error = pd.Series(column("error", ""), dtype=object).fillna("").astype(str).to_numpy() != ""
-    fell = pd.Series(column("fell", False)).astype(str).str.lower().eq("true").to_numpy()
+    # Element by element, not through pandas: this runs once per design point of the design
+    # studies, where building Series costs more than the point's runs' bookkeeping.
+    error = np.array([not _missing(v) and str(v) != "" for v in column("error", "")], bool)
+    fell = np.array([str(v).lower() == "true" for v in column("fell", False)], bool)
     with np.errstate(invalid="ignore"):
         torque = np.asarray(column("peak_torque_Nm", np.nan), float)
         over = ~(torque <= np.asarray(torque_limit_Nm, float) + 1e-9)
