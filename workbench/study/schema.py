@@ -587,6 +587,16 @@ class AnalysisSpec(OptionalSections):
     noise: NoiseSpec | None = None
 
 
+def _at_least_one(field: str, what: str):
+    """A field validator refusing an empty ``field`` with "needs at least one <what>"."""
+    def check(cls, value):
+        if not value:
+            raise ValueError(f"needs at least one {what}")
+        return value
+
+    return field_validator(field)(classmethod(check))
+
+
 class QuantitySpec(Strict):
     """A number per design point: exactly one of
 
@@ -737,19 +747,8 @@ class OptimizeSpec(Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     choose: Literal["compromise"] = "compromise"
 
-    @field_validator("variables")
-    @classmethod
-    def _some_variables(cls, value):
-        if not value:
-            raise ValueError("needs at least one design variable")
-        return value
-
-    @field_validator("objectives")
-    @classmethod
-    def _some_objectives(cls, value):
-        if not value:
-            raise ValueError("needs at least one objective")
-        return value
+    _some_variables = _at_least_one("variables", "design variable")
+    _some_objectives = _at_least_one("objectives", "objective")
 
     @model_validator(mode="after")
     def _algorithm_fits(self) -> "OptimizeSpec":
@@ -772,18 +771,23 @@ class _Distribution(Strict):
     relative: bool = False
 
 
-class UniformSpec(_Distribution):
-    """Uniform on [low, high]."""
+class _Bounded(_Distribution):
+    """A distribution on [low, high], which must hold some support."""
 
-    distribution: Literal["uniform"]
     low: FiniteFloat
     high: FiniteFloat
 
     @model_validator(mode="after")
-    def _support(self) -> "UniformSpec":
+    def _support(self) -> "_Bounded":
         if not self.low < self.high:
             raise ValueError(f"no support: needs low < high, got [{self.low}, {self.high}]")
         return self
+
+
+class UniformSpec(_Bounded):
+    """Uniform on [low, high]."""
+
+    distribution: Literal["uniform"]
 
 
 class NormalSpec(_Distribution):
@@ -794,20 +798,12 @@ class NormalSpec(_Distribution):
     std: Annotated[float, Field(gt=0, allow_inf_nan=False)]
 
 
-class TruncatedNormalSpec(_Distribution):
+class TruncatedNormalSpec(_Bounded):
     """A normal (``mean``, ``std``) restricted to [low, high]."""
 
     distribution: Literal["truncated_normal"]
     mean: FiniteFloat
     std: Annotated[float, Field(gt=0, allow_inf_nan=False)]
-    low: FiniteFloat
-    high: FiniteFloat
-
-    @model_validator(mode="after")
-    def _support(self) -> "TruncatedNormalSpec":
-        if not self.low < self.high:
-            raise ValueError(f"no support: needs low < high, got [{self.low}, {self.high}]")
-        return self
 
 
 class LognormalSpec(_Distribution):
@@ -835,12 +831,7 @@ class UncertaintySpec(Strict):
     metrics: list[Literal[QUANTITY_METRICS]] = Field(  # type: ignore[valid-type]
         default_factory=lambda: ["max_pitch_deg", "peak_torque_Nm"])
 
-    @field_validator("parameters")
-    @classmethod
-    def _some_parameters(cls, value):
-        if not value:
-            raise ValueError("needs at least one uncertain parameter")
-        return value
+    _some_parameters = _at_least_one("parameters", "uncertain parameter")
 
 
 class SensitivitySpec(Strict):

@@ -83,23 +83,16 @@ def sobol_indices(names: list[str], bounds: list[tuple[float, float]],
     """
     problem = _problem(names, bounds)
     x = sobol_sample.sample(problem, samples, calc_second_order=False, scramble=True, seed=seed)
-    y = _columns(function(x))
-    out = []
-    for j in range(y.shape[1]):
-        column = y[:, j]
-        problem_record = _undefined(column)
-        if problem_record is not None:
-            out.append({**problem_record, "evaluations": int(x.shape[0])})
-            continue
+
+    def analyze(column: np.ndarray) -> dict:
         # A Generator, not the int: SALib's Sobol analysis seeds its bootstrap only when
         # ``if seed:`` holds, so a seed of 0 would draw from the global state.
         result = sobol_analyze.analyze(problem, column, calc_second_order=False,
                                        num_resamples=resamples, conf_level=confidence,
                                        seed=np.random.default_rng(seed))
-        out.append({"status": "ok", "evaluations": int(x.shape[0]),
-                    "S1": _floats(result["S1"]), "S1_conf": _floats(result["S1_conf"]),
-                    "ST": _floats(result["ST"]), "ST_conf": _floats(result["ST_conf"])})
-    return out
+        return {key: _floats(result[key]) for key in ("S1", "S1_conf", "ST", "ST_conf")}
+
+    return _per_output(x, function, analyze)
 
 
 def morris_screening(names: list[str], bounds: list[tuple[float, float]],
@@ -110,20 +103,24 @@ def morris_screening(names: list[str], bounds: list[tuple[float, float]],
     the arguments): per parameter ``mu``, ``mu_star``, ``mu_star_conf`` (half-width), ``sigma``."""
     problem = _problem(names, bounds)
     x = morris_sample.sample(problem, trajectories, num_levels=levels, seed=seed)
+
+    def analyze(column: np.ndarray) -> dict:
+        result = morris_analyze.analyze(problem, x, column, num_resamples=resamples,
+                                        conf_level=confidence, num_levels=levels, seed=seed)
+        return {key: _floats(result[key]) for key in ("mu", "mu_star", "mu_star_conf", "sigma")}
+
+    return _per_output(x, function, analyze)
+
+
+def _per_output(x: np.ndarray, function: Callable[[np.ndarray], np.ndarray],
+                analyze: Callable[[np.ndarray], dict]) -> list[dict]:
+    """``function`` at the samples ``x``, then per output the analysis, or why there is none."""
     y = _columns(function(x))
     out = []
     for j in range(y.shape[1]):
-        column = y[:, j]
-        problem_record = _undefined(column)
-        if problem_record is not None:
-            out.append({**problem_record, "evaluations": int(x.shape[0])})
-            continue
-        result = morris_analyze.analyze(problem, x, column, num_resamples=resamples,
-                                        conf_level=confidence, num_levels=levels, seed=seed)
-        out.append({"status": "ok", "evaluations": int(x.shape[0]),
-                    "mu": _floats(result["mu"]), "mu_star": _floats(result["mu_star"]),
-                    "mu_star_conf": _floats(result["mu_star_conf"]),
-                    "sigma": _floats(result["sigma"])})
+        problem = _undefined(y[:, j])
+        record = problem if problem is not None else {"status": "ok", **analyze(y[:, j])}
+        out.append({**record, "evaluations": int(x.shape[0])})
     return out
 
 
