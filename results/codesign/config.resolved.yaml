@@ -134,24 +134,24 @@ uncertainty:
   parameters:
     model.params.body_mass:
       relative: true
-      distribution: uniform
       low: 0.9
       high: 1.1
+      distribution: uniform
     model.params.com_height:
       relative: true
-      distribution: uniform
       low: 0.9
       high: 1.1
+      distribution: uniform
     model.params.ball_mass:
       relative: true
-      distribution: uniform
       low: 0.9
       high: 1.1
+      distribution: uniform
     model.params.body_pitch_inertia:
       relative: true
-      distribution: uniform
       low: 0.9
       high: 1.1
+      distribution: uniform
   samples: 1000
   seed: 2
   at: optimum
