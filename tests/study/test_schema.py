@@ -28,6 +28,8 @@ BAD = [
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, hold_s: -1}\n", 5, "scenarios.0", "hold_s: must be > 0"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nscenarios:\n  - {kind: velocity_pulse, rate: 3}\n", 5, "scenarios.0.rate", "unknown key 'rate' (did you mean 'rate_rad_s'?)"),
     ("name: ok\nmodel: {slope_deg: 95}\ncontrollers:\n  lqr: {kind: lqr}\n", 2, "model.slope_deg", "less than 90"),
+    # A bisection cannot halve a bracket below the float spacing: it would never end.
+    ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nlimits:\n  - {parameter: model.params.ball_radius, range: [0.25, 0.5], criterion: linear_stable, tolerance: 5.0e-324}\n", 5, "limits.0", "below the resolution of the range"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr, q_diag: [1, 1, 1, 1, 1]}\n", 3, "controllers.lqr", "go together"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nsweep: {grid: {model.params.bodymass: [1, 2]}}\n", 4, "sweep.grid.model.params.bodymass", "unknown parameter bodymass"),
     ("name: ok\ncontrollers:\n  lqr: {kind: lqr}\nlimits:\n  - {parameter: model.params.com_height, range: [3, 1], criterion: upright}\n", 5, "limits.0", "min < max"),

@@ -88,7 +88,7 @@ def optimize_statements(res: StudyResults) -> list[str]:
     values = f" ({values})" if values else ""
     checked = ""
     if verification is not None:
-        checked = (" Re-run from scratch it " + ("meets every constraint"
+        checked = (" Re-run, it " + ("meets every constraint"
                    if verification["constraints_satisfied"] else "**misses a constraint**")
                    + f" (objectives within {verification['objective_difference']:.2g}).")
     if len(specs) == 1:
@@ -131,7 +131,7 @@ def optimize_section(res: StudyResults) -> list[Block]:
                         for s, value in zip(objectives, v["objectives"])})
             row["constraints met on re-run"] = v["constraints_satisfied"]
             rows.append(row)
-        blocks.append(Table(pd.DataFrame(rows), caption="Chosen design first; re-run from scratch "
+        blocks.append(Table(pd.DataFrame(rows), caption="Chosen design first; each re-run "
                                                         "through the case pipeline"))
     if len(objectives) == 1:
         values = np.array([e["objectives"][0] for e in evaluations], float)
@@ -288,10 +288,14 @@ def uncertainty_section(res: StudyResults) -> list[Block]:
         return []
     blocks: list[Block] = [Heading("Probability of falling"),
                            Paragraph(" ".join(uncertainty_statements(res)))]
-    blocks.append(Paragraph(f"Uncertain parameters (independent): {_spread(res)}. "
-                            f"{doc['samples']} samples (seed {doc['seed']}) per design; each "
-                            "sample runs every scenario through the case pipeline. Intervals: "
-                            "Wilson score, 95 %."))
+    invalid = sum(p.get("invalid_samples", 0) for p in doc["points"])
+    blocks.append(Paragraph(
+        f"Uncertain parameters (independent): {_spread(res)}. {doc['samples']} samples (seed "
+        f"{doc['seed']}) per design; each sample runs every scenario through the case pipeline "
+        "with the controllers designed for the design itself (the robot as built, on a plant "
+        "that differs from it). Intervals: Wilson score, 95 %."
+        + (f" {invalid} samples make the study invalid (e.g. a negative mass from a normal "
+           "tail) and are not counted." if invalid else "")))
     if not doc["points"]:
         return blocks
     blocks.append(Table(_probability_table(doc)))

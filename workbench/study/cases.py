@@ -52,8 +52,9 @@ class Case(Strict):
     sim : SimSpec
         Closed-loop simulation settings.
     design_model : ModelSpec or None
-        For a gain fixed at the nominal design (``design_at: nominal``): the study's own model,
-        at which the gain is designed; None: designed at ``model``.
+        The model the controller is designed at when it is not ``model``: for a gain fixed at
+        the nominal design (``design_at: nominal``) the study's own model; for an uncertainty
+        sample the base design's; None: designed at ``model``.
     physical_recovery : bool
         Also judge whether the robot could return to balance from the scenario's initial state
         with any torque sequence (``analysis.recoverable``).
@@ -162,12 +163,16 @@ def iter_cases(config: StudyConfig):
 
 
 def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, float],
-                start_index: int = 0, nominal_dump: dict | None = None) -> list[Case]:
+                start_index: int = 0, nominal_dump: dict | None = None,
+                designed_at: ModelSpec | None = None) -> list[Case]:
     """The cases of one design point: every controller × scenario of ``at_point`` (the study
-    with ``point`` applied), indexed from ``start_index``; a gain fixed at the nominal design
-    (``design_at: nominal``) is designed at ``config``'s own model."""
+    with ``point`` applied), indexed from ``start_index``. A gain fixed at the nominal design
+    (``design_at: nominal``) is designed at ``config``'s own model; with ``designed_at`` every
+    other controller is designed at that model and run on this point's (an uncertainty
+    sample: the robot built to its base design, on a plant that differs from it)."""
     if nominal_dump is None:
         nominal_dump = config.model.model_dump(mode="json")
+    designed_dump = None if designed_at is None else designed_at.model_dump(mode="json")
     scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
     # The hash payload of every case at this point, from one dump of each spec.
     model_dump = at_point.model.model_dump(mode="json")
@@ -179,14 +184,15 @@ def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, flo
     index = start_index
     for name, spec in at_point.controllers.items():
         nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
-        design_model = config.model if nominal else None  # gain fixed at the study's model
+        design_model = config.model if nominal else designed_at  # None: at this point's model
+        design_dump = nominal_dump if nominal else designed_dump
         controller_dump = {"name": name, **spec.model_dump(mode="json")}
         for s in scenario_indices:
             scenario = None if s is None else at_point.scenarios[s]
             recovery = config.analysis.recoverable and scenario is not None
             payload = _payload(model_dump, controller_dump,
                                None if s is None else scenario_dumps[s], sim_dump,
-                               nominal_dump if nominal else None, recovery, timing_dump,
+                               design_dump, recovery, timing_dump,
                                sensing_dump)
             out.append(Case(
                 case_id=case_id(payload), index=index, point=dict(point),

@@ -16,14 +16,16 @@ would be. The optimizers are gradient-free and global:
     generations, constraints by its feasibility-first ranking; a choice variable is a continuous
     index rounded to the nearest choice.
 
-Constraints are violations ≥ 0 (0: satisfied): a criterion's is the fraction of the
-controller's cases that miss it; a bound's the distance past it relative to max(|bound|, 1).
+Constraints are violations ≥ 0 (0: satisfied): an ``upright`` or ``meets_requirements``
+criterion's is the fraction of the controller's runs that miss it, ``linear_stable``'s is 1 plus
+the unstable pole's real part; a bound's is the distance past it relative to max(|bound|, 1).
 A design whose objective has no value (NaN: a failed case, a metric a fall does not define) is
 infeasible. The results are taken from the record of every evaluation, not from the optimizer's
 last population: the best feasible design (one objective) or the non-dominated feasible designs
 (several; ``chosen`` is the member nearest the ideal point with every objective scaled to [0, 1]
-over the set). The best design(s) are then re-run from scratch through the case pipeline
-(``verification``).
+over the set). The best design(s) are then re-run through the case pipeline, their runs
+simulated and their limits searched again (``verification``; the designs themselves are a
+deterministic function of the design and may come from the process's memo).
 
 Each optimizer is deterministic for its seed and the evaluations are, so a run replayed after a
 kill meets its earlier evaluations in the points folder and ends with the same document.
@@ -102,7 +104,9 @@ class Evaluation:
     index : int
         Order of first request.
     batch : int
-        The optimizer's batch (generation) it was first requested in.
+        The optimizer's request it was first asked for in (NSGA-II asks once per generation;
+        scipy's differential evolution twice, the constraints and then the objective of the
+        feasible trials).
     point : dict of str to float
     objectives : list of float
         In the objectives' own sense (not negated); NaN: no value.
@@ -322,17 +326,20 @@ def _run_nsga2(problem: _Problem) -> str:
 
 
 def _verify(problem: _Problem, chosen: list[Evaluation], verifier: PointEvaluator) -> list[dict]:
-    """Re-run the chosen designs from scratch and judge them again."""
+    """Re-run the chosen designs (their cases simulated again, ``limit`` quantities searched
+    again) and judge them again."""
+    again = _Problem(problem.config, verifier, problem.space)  # its own limit searches
     results = verifier.evaluate([e.point for e in chosen])
     out = []
     for evaluation, result in zip(chosen, results):
-        objectives, violations = problem.judge(result)
+        objectives, violations = again.judge(result)
         same = [abs(a - b) if math.isfinite(a) and math.isfinite(b) else
                 (0.0 if (math.isnan(a) and math.isnan(b)) else math.inf)
                 for a, b in zip(objectives, evaluation.objectives)]
         out.append({"index": evaluation.index, "point": dict(evaluation.point),
                     "objectives": objectives, "violations": violations,
-                    "constraints_satisfied": all(v == 0 for v in violations) and not result.error,
+                    "constraints_satisfied": (all(v == 0 for v in violations) and not result.error
+                                              and all(math.isfinite(f) for f in objectives)),
                     "objective_difference": max(same) if same else 0.0})
     return out
 

@@ -17,6 +17,7 @@ same numbers.
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from workbench.study.build import build_model
 from workbench.study.cases import Case, plan_tasks, point_cases
 from workbench.study.evaluate import KEEP_NONE, ChunkResult
 from workbench.study.executors import ExecutorSession
@@ -71,6 +73,14 @@ class PointResult:
     columns: dict[str, np.ndarray] = field(repr=False)
     error: str = ""
 
+    @functools.cached_property
+    def torque_limit_Nm(self) -> float:
+        """The drive limit the requirements judge the commanded torque by [N m]: the flat
+        limit, or with a motor its envelope's standstill peak (as the report's)."""
+        if self.config.model.drive is None:
+            return float(self.config.model.torque_limit_Nm)
+        return float(build_model(self.config.model).drive.torque_limit_Nm)
+
     @property
     def rows(self) -> pd.DataFrame:
         """The rows as a table."""
@@ -89,8 +99,8 @@ class PointResult:
     def holds(self, criterion: str, controller: str | None = None) -> bool | None:
         """Whether ``criterion`` (:data:`~workbench.study.schema.POINT_CRITERIA`) holds for
         ``controller`` (every controller when None) at this point, or None when it cannot judge
-        it (``linear_stable`` of a controller without a linear gain; a run criterion without
-        scenarios).
+        it (a point whose values make the study invalid; ``linear_stable`` of an MPC, which has
+        no linear gain; a run criterion without scenarios).
 
         ``linear_stable``: every case's closed-loop linearization has its poles in the left
         half-plane (``cl_max_real_pole`` < 0; with a gain fixed at the nominal design, that gain
@@ -103,13 +113,18 @@ class PointResult:
         if criterion not in POINT_CRITERIA:
             raise ValueError(f"criterion: {criterion!r} is not one of {', '.join(POINT_CRITERIA)}")
         if self.error:
-            return False
+            return None  # no robot to judge: the values make the study invalid
         rows = self.select(controller)
         failed = rows["error"] != ""
         if criterion == "linear_stable":
-            poles = rows["cl_max_real_pole"]
+            # An MPC's row carries its terminal LQR's pole, not the loop's: no linear gain to
+            # judge (as the limit search's CriterionNotApplicable).
+            linear = rows["controller_kind"] != "nmpc"
+            if not linear.any():
+                return None
+            poles, failed = rows["cl_max_real_pole"][linear], failed[linear]
             if (~failed).any() and np.all(np.isnan(poles[~failed])):
-                return None  # no linear gain to judge
+                return None
             return bool(np.all(~failed) and np.all(poles < 0))
         missed = self.run_misses(criterion, controller)
         if missed is None:
@@ -125,7 +140,7 @@ class PointResult:
         failed = runs["error"] != ""
         if criterion == "upright":
             return failed | np.array([v is not False for v in runs["fell"]], bool)
-        limit = np.full(len(runs["case_id"]), self.config.model.torque_limit_Nm)
+        limit = np.full(len(runs["case_id"]), self.torque_limit_Nm)
         unstable = ~(runs["cl_max_real_pole"] < 0)
         return np.asarray(misses_requirements(runs, limit), bool) | unstable
 
@@ -228,14 +243,26 @@ class PointEvaluator:
                                  + " ".join(line.strip() for line in first[:3])[:300])
         return self._at[key]
 
-    def evaluate(self, points: list[dict[str, float]]) -> list[PointResult]:
-        """The results at ``points`` (in their order); cases not seen before run first."""
+    def evaluate(self, points: list[dict[str, float]],
+                 designed_at: dict[str, float] | None = None) -> list[PointResult]:
+        """The results at ``points`` (in their order); cases not seen before run first.
+
+        ``designed_at``: a point whose robot the controllers are designed for, run on each of
+        ``points`` (uncertainty samples of that base design; see
+        :func:`~workbench.study.cases.point_cases`); None: each point's own.
+        """
+        design_model = None
+        if designed_at is not None:
+            at_base, problem = self._at_point(designed_at)
+            if at_base is None:
+                raise ValueError(f"designed_at: {problem}")
+            design_model = at_base.model
         cases_of: list[list[Case]] = []
         todo: dict[str, Case] = {}
         for point in points:
             at_point, error = self._at_point(point)
             cases = [] if at_point is None else point_cases(self.config, at_point, point, 0,
-                                                            self._nominal_dump)
+                                                            self._nominal_dump, design_model)
             cases_of.append(cases)
             for case in cases:
                 if case.case_id not in self._rows:
@@ -271,7 +298,8 @@ class PointEvaluator:
 def _typed(records: list[dict]) -> dict[str, np.ndarray]:
     """Rows read as text, as columns: numbers as floats, ``fell`` as True, False or None, the
     rest as str."""
-    names = ["case_id", "controller", "scenario_index", "error", "fell", "cl_max_real_pole"]
+    names = ["case_id", "controller", "controller_kind", "scenario_index", "error", "fell",
+             "cl_max_real_pole"]
     names += [key for record in records for key in record if key not in names]
     columns = {}
     for column in dict.fromkeys(names):

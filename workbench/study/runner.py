@@ -189,7 +189,9 @@ def estimate_limit_seconds(config: StudyConfig) -> float:
     total = 0.0
     for limit, name in limit_searches(config):
         lo, hi = limit.range
-        evaluations = limit.scan_points + math.ceil(math.log2(max((hi - lo) / limit.abs_tolerance, 2)))
+        ratio = (hi - lo) / limit.abs_tolerance
+        bisections = math.ceil(math.log2(max(ratio, 2))) if math.isfinite(ratio) else 64
+        evaluations = limit.scan_points + bisections
         if limit.criterion == "linear_stable":
             per = 2e-3
         elif limit.criterion == "recoverable":

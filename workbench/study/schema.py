@@ -8,6 +8,7 @@ stability limits to find and how to execute. Units are SI unless the key says ot
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from typing import Annotated, Any, Literal, Union
@@ -29,6 +30,7 @@ from workbench.sim.estimators import EstimatorConfig, Sensing
 from workbench.sim.sensors import Encoder, Imu, Sensors
 from workbench.sim.timing import LoopTiming
 from workbench.study.paths import did_you_mean
+from workbench.study.results import MEASURED_COLUMNS
 
 __all__ = [
     "StudyConfig",
@@ -68,10 +70,11 @@ CRITERIA = ("linear_stable", "upright", "settles", "meets_requirements", "recove
 # (see workbench.study.points): the linearization's stability with the controller's gain, no fall
 # in any scenario, and no fall, failure or missed requirement in any scenario.
 POINT_CRITERIA = ("linear_stable", "upright", "meets_requirements")
-# Per-case numbers a quantity can read from a design point's rows (cases.csv columns).
+# Per-case numbers a quantity can read from a design point's rows (cases.csv columns): results
+# only, never the measured solve times (a cached row and a fresh run would differ).
 QUANTITY_METRICS = tuple(m for m in (*METRIC_NAMES, *DRIVE_METRIC_NAMES, *SENSING_METRIC_NAMES)
-                         if m not in ("fell", "estimator_diverged")) + ("cl_max_real_pole",
-                                                                        "physical_recovery_scale")
+                         if m not in ("fell", "estimator_diverged", *MEASURED_COLUMNS)) + (
+                             "cl_max_real_pole", "physical_recovery_scale")
 # Quantities of the robot's parameters alone.
 DERIVED_QUANTITIES = ("total_mass_kg",)
 _NAME_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-.")
@@ -489,6 +492,14 @@ class LimitSpec(Strict):
             raise ValueError(f"range: needs min < max, got [{lo}, {hi}]")
         if self.gain == "fixed" and self.parameter.startswith("controllers."):
             raise ValueError("gain: fixed cannot be combined with a controller parameter")
+        if not math.isfinite(hi - lo):
+            raise ValueError(f"range: [{lo:g}, {hi:g}] is wider than a float can hold")
+        if self.tolerance is not None and self.tolerance < 1e-12 * max(hi - lo, abs(lo), abs(hi)):
+            # Below the spacing of floats across the range a bisection cannot halve the bracket
+            # any more and would never reach the tolerance.
+            raise ValueError(f"tolerance: {self.tolerance:g} is below the resolution of the range "
+                             f"[{lo:g}, {hi:g}]; give at least "
+                             f"{1e-12 * max(hi - lo, abs(lo), abs(hi)):.3g}")
         if self.criterion == "recoverable" and self.controller is not None:
             raise ValueError("controller: the recoverable criterion is the robot's (any torque "
                              "sequence within the drive's limits), not a controller's; leave it out")
@@ -726,7 +737,7 @@ class AlgorithmSpec(Strict):
     At most ``population`` × (``generations`` + 1) designs are evaluated."""
 
     kind: Literal["differential_evolution", "nsga2"] | None = None
-    population: Annotated[int, Field(ge=4, le=2000)] = 16
+    population: Annotated[int, Field(ge=5, le=2000)] = 16  # scipy's DE needs at least 5
     generations: Annotated[int, Field(ge=1, le=10_000)] = 20
 
 

@@ -6,12 +6,13 @@ uniform numbers is drawn and mapped through each distribution's inverse CDF, and
 serves every base point (the nominal design, each sweep point, or the design ``optimize``
 chose): the points differ only in the design, not in the luck of the draw. Every sample is an
 ordinary design point (:mod:`workbench.study.points`), so its cases run in the sweep's compiled
-chunks and a killed run resumes.
+chunks and a killed run resumes. A sample is the robot built to its base design: the
+controllers are designed at the base point and run on the sample's plant.
 
 Per base point, controller and criterion (``linear_stable``, ``upright``,
 ``meets_requirements``) the estimate is k / n with a Wilson score interval (scipy's
-``binomtest(...).proportion_ci(method="wilson")``); samples a criterion cannot judge (no linear
-gain) are counted apart. The convergence record gives the estimate and interval after the first
+``binomtest(...).proportion_ci(method="wilson")``); samples a criterion cannot judge (an MPC's
+``linear_stable``; values that make the study invalid) are counted apart. The convergence record gives the estimate and interval after the first
 2, 4, 8, ... samples (and all of them).
 """
 
@@ -118,6 +119,11 @@ def summarize(results: list[PointResult], controllers: list[str], scenarios: lis
                 record.update(probability=None, interval=None,
                               message=f"{criterion} cannot judge {controller} (no linear gain)"
                               if criterion == "linear_stable" else f"{criterion}: no runs")
+            invalid = sum(1 for r in results if r.error)
+            if invalid:
+                record["message"] = (record.get("message", "") + (" " if "message" in record else "")
+                                     + f"{invalid} samples make the study invalid and are "
+                                     "not counted")
             probabilities.append(record)
             if m:
                 steps = {"n": [], "probability": [], "interval": []}
@@ -169,7 +175,8 @@ def run_uncertainty(config: StudyConfig, evaluator: PointEvaluator,
         results: list[PointResult] = []
         for start in range(0, len(points), _BATCH_POINTS):
             batch = points[start:start + _BATCH_POINTS]
-            results += evaluator.evaluate(batch)
+            # The robot built to the base design, on each sample's plant.
+            results += evaluator.evaluate(batch, designed_at=base)
             if progress is not None:
                 progress(len(batch))
         invalid = sum(1 for r in results if r.error)
