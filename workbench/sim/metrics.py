@@ -131,6 +131,8 @@ class Metrics:
 
 
 METRIC_NAMES = tuple(Metrics.__dataclass_fields__)
+# The metrics that are measured wall-clock times, not functions of the case.
+MEASURED_METRIC_NAMES = ("solve_time_median_ms", "solve_time_max_ms")
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from workbench.sim.metrics import MEASURED_METRIC_NAMES
+
 if TYPE_CHECKING:
     from workbench.study.evaluate import CaseRow, ChunkResult
 
@@ -72,7 +74,7 @@ SIGNIFICANT_DIGITS = 11
 # Measured times scatter by percents between runs: more digits would be noise.
 MEASURED_DIGITS = 2
 # cases.csv columns that are measured (perf_counter around each MPC solve), not computed.
-MEASURED_COLUMNS = ("solve_time_median_ms", "solve_time_max_ms")
+MEASURED_COLUMNS = MEASURED_METRIC_NAMES
 # Keys of JSON documents whose values are measured times; they move to manifest.json.
 WALL_CLOCK_KEYS = ("wall_s", "solve_time_s")
 

@@ -24,13 +24,13 @@ from workbench.models import MODEL_KINDS, ModelLayout, model_layout
 from workbench.models.friction import FRICTION_MODES, FrictionModel, resolve_friction
 from workbench.params import BallbotParams, Drive, Motor, param_names
 from workbench.sim.closed_loop import SimOptions
-from workbench.sim.metrics import DRIVE_METRIC_NAMES, METRIC_NAMES, SENSING_METRIC_NAMES
+from workbench.sim.metrics import (DRIVE_METRIC_NAMES, MEASURED_METRIC_NAMES, METRIC_NAMES,
+                                   SENSING_METRIC_NAMES)
 from workbench.sim.scenarios import SCENARIO_KINDS
 from workbench.sim.estimators import EstimatorConfig, Sensing
 from workbench.sim.sensors import Encoder, Imu, Sensors
 from workbench.sim.timing import LoopTiming
 from workbench.study.paths import did_you_mean
-from workbench.study.results import MEASURED_COLUMNS
 
 __all__ = [
     "StudyConfig",
@@ -73,7 +73,7 @@ POINT_CRITERIA = ("linear_stable", "upright", "meets_requirements")
 # Per-case numbers a quantity can read from a design point's rows (cases.csv columns): results
 # only, never the measured solve times (a cached row and a fresh run would differ).
 QUANTITY_METRICS = tuple(m for m in (*METRIC_NAMES, *DRIVE_METRIC_NAMES, *SENSING_METRIC_NAMES)
-                         if m not in ("fell", "estimator_diverged", *MEASURED_COLUMNS)) + (
+                         if m not in ("fell", "estimator_diverged", *MEASURED_METRIC_NAMES)) + (
                              "cl_max_real_pole", "physical_recovery_scale")
 # Quantities of the robot's parameters alone.
 DERIVED_QUANTITIES = ("total_mass_kg",)
