@@ -137,17 +137,20 @@ class Evaluation:
 
 
 def _criterion_violation(result: PointResult, spec: ConstraintSpec) -> float:
+    if spec.criterion != "linear_stable":
+        # The share of runs that miss it: graded, so that the feasibility rules can rank
+        # designs (one pass over the runs; ``holds`` is "none missed").
+        missed = None if result.error else result.run_misses(spec.criterion, spec.controller)
+        if missed is None:
+            return 1.0  # a criterion that cannot be judged cannot be met
+        return float(np.count_nonzero(missed)) / len(missed)
     holds = result.holds(spec.criterion, spec.controller)
     if holds:
         return 0.0
-    if result.error or holds is None:
-        return 1.0  # a criterion that cannot be judged cannot be met
-    if spec.criterion == "linear_stable":
-        poles = result.select(spec.controller)["cl_max_real_pole"]
-        return 1.0 if not np.all(np.isfinite(poles)) else float(1.0 + max(np.max(poles), 0.0))
-    # The share of runs that miss it: graded, so that the feasibility rules can rank designs.
-    missed = result.run_misses(spec.criterion, spec.controller)
-    return 1.0 if missed is None else float(np.count_nonzero(missed)) / len(missed)
+    if holds is None:
+        return 1.0
+    poles = result.select(spec.controller)["cl_max_real_pole"]
+    return 1.0 if not np.all(np.isfinite(poles)) else float(1.0 + max(np.max(poles), 0.0))
 
 
 def _bound_violation(value: float, spec: ConstraintSpec) -> float:

@@ -102,6 +102,7 @@ def summarize(results: list[PointResult], controllers: list[str], scenarios: lis
               metrics: list[str]) -> dict:
     """Probabilities, quantiles and convergence of one base point's samples (module docstring)."""
     n = len(results)
+    invalid = sum(1 for r in results if r.error)
     probabilities, convergence = [], []
     for controller in controllers:
         for criterion in POINT_CRITERIA:
@@ -119,7 +120,6 @@ def summarize(results: list[PointResult], controllers: list[str], scenarios: lis
                 record.update(probability=None, interval=None,
                               message=f"{criterion} cannot judge {controller} (no linear gain)"
                               if criterion == "linear_stable" else f"{criterion}: no runs")
-            invalid = sum(1 for r in results if r.error)
             if invalid:
                 record["message"] = (record.get("message", "") + (" " if "message" in record else "")
                                      + f"{invalid} samples make the study invalid and are "
