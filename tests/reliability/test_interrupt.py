@@ -21,6 +21,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -206,3 +207,26 @@ def test_dask_workers_drop_only_the_cancellation_warnings_of_a_ctrl_c():
     assert not keep.filter(record("Async instruction for <Task cancelled name=\"execute('x')\"> "
                                   "ended with CancelledError"))
     assert keep.filter(record("Compute Failed: run_wire_chunk raised ValueError"))
+
+
+def test_a_process_started_while_workers_start_begins_deaf_to_ctrl_c():
+    """A worker the pool starts is deaf to SIGINT from its first instruction: a Ctrl-C that
+    reached it before the pool's initializer ran printed a half-started worker's traceback."""
+    from workbench.study.executors import _deaf_children
+
+    probe = "import signal; print(int(signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])))"
+    with _deaf_children():
+        inside = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    outside = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert (inside.stdout.strip(), outside.stdout.strip()) == ("1", "0")
+
+
+@needs_sigint
+def test_a_ctrl_c_while_workers_start_is_deferred_not_lost():
+    from workbench.study.executors import _deaf_children
+
+    with pytest.raises(KeyboardInterrupt):
+        with _deaf_children():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # no other thread here: the signal waits for the mask
+        time.sleep(1.0)  # reached only if the Ctrl-C was lost

@@ -100,8 +100,12 @@ class ExecutorSession:
         wire = ([case.to_wire() for case in task] for task in tasks)
         if self._pool is not None:
             pool = self._pool
-            _bounded(lambda task: pool.submit(run_wire_chunk, task, **kwargs), wire,
-                     2 * self.workers, on_result)
+            def submit(task):
+                # The pool starts a worker inside submit when none is idle.
+                with _deaf_children():
+                    return pool.submit(run_wire_chunk, task, **kwargs)
+
+            _bounded(submit, wire, 2 * self.workers, on_result)
             return
         _run_dask(self._client, wire, self._window, kwargs, on_result)
 
@@ -139,14 +143,33 @@ def executor_session(executor: str = "local", workers: int = 1,
         yield ExecutorSession(executor, workers, client=client)
 
 
+@contextlib.contextmanager
+def _deaf_children() -> Iterator[None]:
+    """Processes started inside begin with SIGINT blocked; this process loses no Ctrl-C.
+
+    A Ctrl-C at the terminal reaches the whole process group, workers that are still starting
+    too: before the pool's initializer runs, Python would turn it into a KeyboardInterrupt and
+    print the traceback of a half-started worker. The blocked mask is inherited through fork
+    and exec; here the calling thread only defers the signal (another thread, or this one on
+    leaving, handles it).
+    """
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
 def _start_worker() -> None:
     """Initializer of a pool worker: this process decides what an interrupt does.
 
     A Ctrl-C at the terminal reaches the whole process group; a worker that raised
     KeyboardInterrupt in the middle of a chunk would print its traceback and break the pool.
-    The parent stops the workers with SIGTERM instead (:func:`_stop_pool`).
+    The parent stops the workers with SIGTERM instead (:func:`_stop_pool`). The worker started
+    with SIGINT blocked (:func:`_deaf_children`): ignored now, a pending one is discarded.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     signal.signal(signal.SIGTERM, _stop_worker)
 
 
