@@ -225,8 +225,12 @@ def test_a_process_started_while_workers_start_begins_deaf_to_ctrl_c():
 def test_a_ctrl_c_while_workers_start_is_deferred_not_lost():
     from workbench.study.executors import _deaf_children
 
+    finished_inside = False
     with pytest.raises(KeyboardInterrupt):
-        with _deaf_children():
+        with noting_interrupts(), _deaf_children():
             os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.05)  # no other thread here: the signal waits for the mask
+            time.sleep(0.05)
+            # Not raised inside: there it could separate a started worker from the pool's record.
+            finished_inside = True
         time.sleep(1.0)  # reached only if the Ctrl-C was lost
+    assert finished_inside

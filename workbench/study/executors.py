@@ -17,6 +17,7 @@ import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from workbench.numerics.interrupts import held_interrupts
 from workbench.numerics.jit import PARENT_FOLDER_ENV, build_folder, stop_compilers
 from workbench.study.cases import Case
 from workbench.study.evaluate import KEEP_ALL, ChunkResult, TrajectoryKeep, run_chunk, run_wire_chunk
@@ -151,13 +152,18 @@ def _deaf_children() -> Iterator[None]:
     too: before the pool's initializer runs, Python would turn it into a KeyboardInterrupt and
     print the traceback of a half-started worker. The blocked mask is inherited through fork
     and exec; here the calling thread only defers the signal (another thread, or this one on
-    leaving, handles it).
+    leaving, handles it), and a KeyboardInterrupt comes after the block.
     """
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    # The mask alone does not keep a KeyboardInterrupt out of this thread: another thread takes
+    # the signal and Python raises it here, possibly between a worker's start and the pool's
+    # record of it — a worker nobody stops, which the interpreter then waits for at exit. So
+    # the interrupt is also held until the pool holds its workers.
+    with held_interrupts():
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def _start_worker() -> None:
