@@ -151,7 +151,10 @@ def _noise_covariances(model: Model, sensors: Sensors, config: EstimatorConfig,
     # A floor keeps the bias states' Riccati equation well posed when no walk is specified.
     walk = max(imu.gyro_bias_walk, 1e-7) ** 2 * imu.period_s
     QN = np.diag([config.torque_noise_Nm ** 2] * model.nu + [walk] * ng)
-    RN = np.diag([max(imu.gyro_sigma, 1e-9) ** 2] * ng + [max(imu.accel_sigma, 1e-9) ** 2] * na
+    # A noiseless IMU is floored at 1e-6 rad/s and m/s² per sample (a thousand times below a
+    # good MEMS part's): with 1e-9, the measurement covariance spanned 1e-18 to the encoders'
+    # 1e-7, and whether the Riccati solver found the stabilizing solution depended on the CPU.
+    RN = np.diag([max(imu.gyro_sigma, 1e-6) ** 2] * ng + [max(imu.accel_sigma, 1e-6) ** 2] * na
                  + [q ** 2 / 12] * ne)
     return QN, RN
 
