@@ -209,3 +209,31 @@ def test_config_validation():
         MpcConfig(dt_s=0)
     with pytest.raises(ValueError, match="two steps"):
         MpcConfig(horizon_s=0.02, dt_s=0.02)
+
+
+@pytest.mark.parametrize("backend", ["rti", "rti_sparse"])
+def test_tabulated_horizons_change_no_number_of_the_run(model, weights, backend, monkeypatch):
+    """The previews and state references tabulated when the reference arrives are exactly the
+    ones each step formed before: the same run without the table is equal bit for bit (a
+    velocity step inside the run, and a horizon reaching past its end)."""
+    from workbench.control.mpc import controller as mpc_module
+
+    Q, R = weights
+    mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend=backend, horizon_s=1.0))
+    scenario = VelocityPulse(rate_rad_s=3, hold_s=1.0, after_s=0.5)
+    tabulated = simulate(model, mpc, scenario)
+    assert mpc._horizons is not None and len(mpc._horizons.index) == tabulated.t.size
+    monkeypatch.setattr(mpc_module._Horizons, "LIMIT", 0)
+    formed = simulate(model, mpc, scenario)
+    assert mpc._horizons is None
+    assert np.array_equal(tabulated.x, formed.x) and np.array_equal(tabulated.u, formed.u)
+    # A reference still moving at its end: past it, positions integrate the last rate.
+    t = np.arange(60) * mpc.dt_s
+    rate = np.where(t > 0.3, 2.0, 0.0)
+    monkeypatch.undo()
+    mpc.set_reference(t, np.column_stack([np.cumsum(rate) * mpc.dt_s, rate]))
+    table = mpc._horizons
+    for k, time_s in enumerate(t):
+        REF = mpc._preview(float(time_s), np.zeros(2))  # as a step forms it
+        assert np.array_equal(table.REF[k], REF) and np.array_equal(table.XR[k], mpc._x_ref(REF))
+    assert table.REF[-1][0, -1] > table.REF[-1][0, 0] + 1.0  # 1 s past the end at 2 rad/s

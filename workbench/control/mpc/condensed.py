@@ -26,6 +26,16 @@ __all__ = ["CondensedRti"]
 
 
 _PIECES = Memo("condensed RTI steps")
+# Position of P among the varying inputs (X, U, REF, XR, P, u_prev): an array nobody changes in
+# place (the design's, or a fresh heading-frame one), so an identical object needs no copy.
+_P_SLOT = 4
+
+
+def _shaped(buffer: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A flat input buffer seen as its matrix, column-major (CasADi's layout); a column vector as
+    1-D, as callers hold it. Assigning into the view is one copy, without a flat temporary."""
+    rows, cols = size
+    return buffer if cols == 1 else buffer.reshape((rows, cols), order="F")
 
 
 class _Chained:
@@ -38,11 +48,18 @@ class _Chained:
         for index, value in fixed.items():
             self._prepare.args[index][:] = np.ravel(value, order="F")
         self._varying = [i for i in range(step.prepare.n_in()) if i not in fixed]
+        # Each varying input's buffer seen in its own shape, column-major (CasADi's layout):
+        # one copy into it, no flattened temporary.
+        prep = step.prepare
+        self._views = [_shaped(self._prepare.args[i], prep.size_in(i)) for i in self._varying]
+        self._last: list = [None] * len(self._varying)
         fb = step.feedback
         self._buffer, self._eval = fb.buffer()
         n_prep = step.prepare.n_out()
         self._inputs = [np.zeros(fb.nnz_in(i)) for i in range(n_prep, fb.n_in())]
         self.outputs = [np.zeros(fb.nnz_out(i)) for i in range(fb.n_out())]
+        self._feedback_views = [_shaped(array, fb.size_in(n_prep + i))
+                                for i, array in enumerate(self._inputs)]
         for i, array in enumerate(self._prepare.res):
             self._buffer.set_arg(i, memoryview(array))
         for i, array in enumerate(self._inputs):
@@ -52,14 +69,16 @@ class _Chained:
 
     def prepare(self, *values: np.ndarray) -> None:
         """The preparation on the varying inputs (X, U, REF, XR, P, u_prev, in order)."""
-        args = self._prepare.args
-        for index, value in zip(self._varying, values):
-            args[index][:] = np.ravel(value, order="F")
+        for slot, (view, value) in enumerate(zip(self._views, values)):
+            if value is self._last[slot]:
+                continue  # the very array written last time (the terminal weight without heading)
+            view[...] = value
+            self._last[slot] = value if slot == _P_SLOT else None
         self._prepare.eval()
 
     def feedback(self, X0: np.ndarray, U: np.ndarray, xhat: np.ndarray) -> list[np.ndarray]:
-        for target, value in zip(self._inputs, (X0, U, xhat)):
-            target[:] = np.ravel(value, order="F")
+        for view, value in zip(self._feedback_views, (X0, U, xhat)):
+            view[...] = value
         self._eval()
         return self.outputs
 

@@ -57,6 +57,8 @@ class MpcController(Controller):
         self._heading = None if self.model.heading is None else self.model.index(self.model.heading[0])
         self._ref_t: np.ndarray | None = None
         self._ref = np.zeros((0, 0))
+        self._horizons: _Horizons | None = None
+        self._trim_x = self.design.trim.x[:, None]
         self.reset(design.trim.x)
 
     @property
@@ -81,9 +83,14 @@ class MpcController(Controller):
         self._u_prev = np.array(self.design.trim.u, dtype=float)
 
     def set_reference(self, t: np.ndarray, reference: np.ndarray) -> None:
-        """Reference samples (len(t), n_ref) for preview over the horizon (``simulate`` calls it)."""
+        """Reference samples (len(t), n_ref) for preview over the horizon (``simulate`` calls it).
+
+        The previews and state references of the steps at the sample times ``t`` are formed here,
+        all at once (see :class:`_Horizons`); a step at another time forms its own.
+        """
         self._ref_t = np.asarray(t, float)
         self._ref = np.asarray(reference, float).T
+        self._horizons = _Horizons.tabulate(self)
 
     def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Solve (or fall back) and return the torque to apply now."""
@@ -94,9 +101,8 @@ class MpcController(Controller):
             # heading frame (the stage cost weighs both ball axes alike, so it needs no turning).
             T = heading_transform(self.model, float(x[self._heading]), self.problem.n)
             P, K = T.T @ self.design.S @ T, self.design.K @ T
-        REF = self._preview(t, ref)
+        REF, XR = self._horizon(t, ref)
         xhat = np.concatenate([np.asarray(x, float), self._z])
-        XR = self._x_ref(REF)
         cold = self._plan is None
         if cold:
             self._plan = self._reference_guess(xhat, XR)
@@ -121,7 +127,8 @@ class MpcController(Controller):
             self._plan = None
             fallback = "lqr"
         limit = self.problem.torque_limit_Nm
-        u = np.clip(np.where(np.isnan(u), 0.0, u), -limit, limit)  # ±inf clip to the limit
+        # ±inf clip to the limit (np.minimum/maximum: np.clip's dispatch costs more than this).
+        u = np.minimum(np.maximum(np.where(np.isnan(u), 0.0, u), -limit), limit)
         self._u_prev = u
         if self.design.integral:
             self._z = self._z + self.dt_s * (self.design.C_int @ (np.asarray(x, float) - XR[: self.model.nx, 0]))
@@ -142,11 +149,23 @@ class MpcController(Controller):
             feedback_s += result.feedback_s
             if not result.success:
                 return SolveResult(False, result.status, iterations, None, prepare_s, feedback_s)
+            if rounds == 1:  # the real-time iteration: nothing to compare
+                plan = result.plan
+                break
             change = float(np.max(np.abs(result.plan.U - plan.U)))
             plan = result.plan
             if change <= settled:
                 break
         return SolveResult(True, result.status, iterations, plan, prepare_s, feedback_s)
+
+    def _horizon(self, t: float, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(REF, XR): the reference over the horizon and the state reference, tabulated or formed."""
+        if self._horizons is not None:
+            k = self._horizons.index.get(t)
+            if k is not None:
+                return self._horizons.REF[k], self._horizons.XR[k]
+        REF = self._preview(t, ref)
+        return REF, self._x_ref(REF)
 
     def _preview(self, t: float, ref: np.ndarray) -> np.ndarray:
         """Reference over the horizon, (n_ref, N+1): positions then rates."""
@@ -170,7 +189,7 @@ class MpcController(Controller):
     def _x_ref(self, REF: np.ndarray) -> np.ndarray:
         nx = self.model.nx
         XR = np.zeros((self.problem.n, self.problem.N + 1))
-        XR[:nx] = self.design.trim.x[:, None] + self._E @ REF
+        XR[:nx] = self._trim_x + self._E @ REF
         return XR
 
     def _reference_guess(self, xhat: np.ndarray, XR: np.ndarray) -> Plan:
@@ -186,8 +205,63 @@ class MpcController(Controller):
         # iteration's continuity defect corrects it (that is what multiple shooting is for).
         lim = self.problem.torque_limit_Nm
         X, U = plan.X, plan.U
-        u_last = np.clip(self.design.trim.u - K @ (X[:, -1] - XR[:, -1]), -lim, lim)
-        return Plan(np.column_stack([X[:, 1:], X[:, -1]]), np.column_stack([U[:, 1:], u_last]))
+        X_next, U_next = np.empty_like(X), np.empty_like(U)
+        X_next[:, :-1] = X[:, 1:]
+        X_next[:, -1] = X[:, -1]
+        U_next[:, :-1] = U[:, 1:]
+        U_next[:, -1] = np.minimum(np.maximum(
+            self.design.trim.u - K @ (X[:, -1] - XR[:, -1]), -lim), lim)
+        return Plan(X_next, U_next)
+
+
+class _Horizons:
+    """The previews and state references of the steps at the reference's own sample times.
+
+    A step at one of them reads its two arrays here: forming them per step (interpolation,
+    stacking, the state reference) was a third of the step's Python time. Every element is the
+    per-step formula's own arithmetic, elementwise (E selects: its products are exact), so a
+    tabulated step sees exactly the numbers a formed one would.
+
+    Attributes
+    ----------
+    index : dict
+        Sample time [s] -> row.
+    REF : numpy.ndarray, shape (K, n_ref, N+1)
+    XR : numpy.ndarray, shape (K, n, N+1)
+    """
+
+    # Elements at most (32 MB); a longer run forms its horizons per step.
+    LIMIT = 4_000_000
+
+    def __init__(self, index: dict, REF: np.ndarray, XR: np.ndarray):
+        self.index, self.REF, self.XR = index, REF, XR
+
+    @classmethod
+    def tabulate(cls, mpc: MpcController) -> _Horizons | None:
+        """The table of ``mpc``'s reference (as :meth:`MpcController._preview` and ``_x_ref``
+        form each), None when it would be too large."""
+        t_ref, ref = mpc._ref_t, mpc._ref
+        N, n, nx = mpc.problem.N, mpc.problem.n, mpc.model.nx
+        K, n_ref = t_ref.size, ref.shape[0]
+        if K == 0 or K * (N + 1) * (n + n_ref) > cls.LIMIT:
+            return None
+        half = n_ref // 2
+        times = t_ref[:, None] + np.arange(N + 1) * mpc.dt_s  # row k: t_k + tau
+        REF = np.stack([np.interp(times, t_ref, row) for row in ref], axis=1)
+        beyond = times > t_ref[-1]
+        if np.any(beyond):
+            late = (times - t_ref[-1])[:, None, :]
+            past = beyond[:, None, :]
+            REF[:, :half] = np.where(past, ref[:half, -1, None] + ref[half:, -1, None] * late,
+                                     REF[:, :half])
+            REF[:, half:] = np.where(past, ref[half:, -1, None], REF[:, half:])
+        XR = np.zeros((K, n, N + 1))
+        XR[:, :nx] = mpc._trim_x + np.matmul(mpc._E, REF)
+        REF.flags.writeable = XR.flags.writeable = False  # steps share them
+        index: dict[float, int] = {}
+        for k, time_s in enumerate(t_ref.tolist()):
+            index.setdefault(time_s, k)
+        return cls(index, REF, XR)
 
 
 def mpc_problem(
