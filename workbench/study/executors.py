@@ -155,9 +155,9 @@ def _deaf_children() -> Iterator[None]:
     leaving, handles it), and a KeyboardInterrupt comes after the block.
     """
     # The mask alone does not keep a KeyboardInterrupt out of this thread: another thread takes
-    # the signal and Python raises it here, possibly between a worker's start and the pool's
-    # record of it — a worker nobody stops, which the interpreter then waits for at exit. So
-    # the interrupt is also held until the pool holds its workers.
+    # the signal and Python raises it here, in the middle of the pool's bookkeeping of the
+    # worker it is starting (a run then hung after printing its last line). So the interrupt
+    # is also held until submit has returned.
     with held_interrupts():
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
