@@ -26,9 +26,6 @@ __all__ = ["CondensedRti"]
 
 
 _PIECES = Memo("condensed RTI steps")
-# Position of P among the varying inputs (X, U, REF, XR, P, u_prev): an array nobody changes in
-# place (the design's, or a fresh heading-frame one), so an identical object needs no copy.
-_P_SLOT = 4
 
 
 def _shaped(buffer: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -52,7 +49,6 @@ class _Chained:
         # one copy into it, no flattened temporary.
         prep = step.prepare
         self._views = [_shaped(self._prepare.args[i], prep.size_in(i)) for i in self._varying]
-        self._last: list = [None] * len(self._varying)
         fb = step.feedback
         self._buffer, self._eval = fb.buffer()
         n_prep = step.prepare.n_out()
@@ -69,11 +65,8 @@ class _Chained:
 
     def prepare(self, *values: np.ndarray) -> None:
         """The preparation on the varying inputs (X, U, REF, XR, P, u_prev, in order)."""
-        for slot, (view, value) in enumerate(zip(self._views, values)):
-            if value is self._last[slot]:
-                continue  # the very array written last time (the terminal weight without heading)
+        for view, value in zip(self._views, values):
             view[...] = value
-            self._last[slot] = value if slot == _P_SLOT else None
         self._prepare.eval()
 
     def feedback(self, X0: np.ndarray, U: np.ndarray, xhat: np.ndarray) -> list[np.ndarray]:
