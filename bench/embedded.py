@@ -69,10 +69,14 @@ def _cross_sizes_nmpc(folder: Path) -> dict:
     double-precision FPU: summed section sizes, and where an allocator is referenced."""
     totals = {"text_bytes": 0, "data_bytes": 0, "bss_bytes": 0}
     allocating = []
-    sources = [folder / "controller.c", folder / "rti_generated.c", *sorted((folder / "daqp" / "src").glob("*.c"))]
+    sources = [folder / "controller.c", folder / "rti_core.c", folder / "rti_generated.c",
+               *sorted((folder / "daqp" / "src").glob("*.c"))]
     for source in sources:
         obj = source.with_suffix(".m7.o")
-        subprocess.run(["arm-none-eabi-gcc", *_FLAGS_DOUBLE, "-I", str(folder / "daqp" / "include"),
+        # As the exported Makefile: DAQP's sources without their one upstream unused parameter.
+        quiet = ["-Wno-unused-parameter"] if source.parent.name == "src" else []
+        subprocess.run(["arm-none-eabi-gcc", *_FLAGS_DOUBLE, *quiet, "-I", str(folder),
+                        "-I", str(folder / "daqp" / "include"),
                         "-c", str(source), "-o", str(obj)], check=True, capture_output=True)
         text = subprocess.run(["arm-none-eabi-size", str(obj)], check=True, capture_output=True,
                               text=True).stdout.splitlines()[1].split()

@@ -6,9 +6,12 @@ step, |u| ≤ 30 N m, soft |ψ| ≤ 20°, the same Q, R (soft Bryson design) and
 terminal cost for all three. Closed loop: 3 s from a 10° tilt on the nonlinear plant (1 kHz RK4,
 controller at 50 Hz). do-mpc gets the identical discrete-time model (the workbench's RK4 step as
 its ``discrete`` dynamics) and the identical cost, bounds and soft constraint, solved by IPOPT.
-Baseline: the workbench's IPOPT back end. The ``rti`` row's preparation and feedback phases and
-the Python-side overhead of ``MpcController.step`` are reported separately; the exported C row is
-the same controller through ``workbench export`` (its time measured inside the library).
+Baseline: the workbench's IPOPT back end. The ``rti`` row is one compiled call per step; its
+preparation and feedback phases (timed inside the C) and the rest of ``MpcController.step``
+(Python, the foreign call, the C outside the phases) are reported separately; the
+``rti_phases`` row is the same controller as the Python sequence of its compiled phases; the
+exported C row is the same controller through ``workbench export`` (``-O2``, its time measured
+inside the library).
 TinyMPC solves the OCP linearized at upright with box bounds and one cached Riccati
 factorization (less work per step; its tilt box is hard). Also: solve time of both fast back
 ends (condensed ``rti``, sparse ``rti_sparse``) against the horizon N, with the steps that failed
@@ -148,6 +151,10 @@ def run() -> dict:
     results, costs, times = {}, {}, {}
     controllers = {
         "workbench_rti": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=1.0)),
+        # The same rti controller as the Python sequence of its compiled phases (the fast path
+        # before the whole step was one compiled call; the reference it is tested against).
+        "workbench_rti_phases": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=1.0),
+                                          whole_step=False),
         "workbench_rti_sparse": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse", horizon_s=1.0)),
         "workbench_ipopt": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt", horizon_s=1.0)),
     }
@@ -174,13 +181,14 @@ def run() -> dict:
                       for i in traj.step_info]
             phases = {"rti_preparation_median_ms": statistics.median(prep),
                       "rti_feedback_median_ms": statistics.median(feedback),
+                      # Python, the foreign call and the C outside the two timed phases.
                       "rti_python_overhead_median_us": 1e3 * statistics.median(python),
                       "rti_max_over_median": max(times[name]) / statistics.median(times[name])}
     base = statistics.median(times["workbench_ipopt"])
     for name in controllers:
         results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])
     if "do_mpc" in times:
-        for name in ("workbench_rti", "workbench_rti_exported_c"):
+        for name in ("workbench_rti", "workbench_rti_phases", "workbench_rti_exported_c"):
             if name in times:
                 phases[f"do_mpc_over_{name}"] = (statistics.median(times["do_mpc"])
                                                  / statistics.median(times[name]))

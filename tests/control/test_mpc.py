@@ -169,7 +169,9 @@ def test_long_horizon_condensing_breaks_down_where_the_sparse_qp_does_not(model,
 
 def test_shifted_plan_fallback_after_a_failed_solve(model, weights, monkeypatch):
     Q, R = weights
-    mpc = build_mpc(model, Q=Q, R=R)
+    # The Python sequence of phases, whose solve a test can replace (the compiled step's
+    # fallbacks are checked against it in test_mpc_compiled_step.py).
+    mpc = build_mpc(model, Q=Q, R=R, whole_step=False)
     original_solve, original_step = mpc._backend.solve, mpc.step
     sample = {"k": -1}
 

@@ -14,6 +14,7 @@ from workbench.control.lqr import design_lqr
 from workbench.export.library import LibraryController, build_library
 from workbench.export.mpc_c import MPC_STATUS_BITS
 from workbench.control.mpc import build_mpc
+from workbench.control.mpc.controller import MpcController
 from workbench.export.sil import (_WithoutPreview, _nominal_controller, export_controller,
                                   software_in_the_loop)
 from workbench.sim.closed_loop import simulate
@@ -42,7 +43,8 @@ def planar(tmp_path_factory):
     folder = tmp_path_factory.mktemp("mpc_c")
     export_controller(config, "mpc", folder)
     _, controller = _nominal_controller(config, "mpc")
-    return config, folder, controller
+    # The reference is the Python sequence of phases: the in-process whole step is this C.
+    return config, folder, MpcController(controller.problem, whole_step=False)
 
 
 def _library(folder, controller):
@@ -106,6 +108,7 @@ def test_a_hard_infeasible_problem_falls_back_in_c_as_in_python(planar, tmp_path
     config, _, _ = planar
     export_controller(config, "hard", tmp_path)
     _, hard = _nominal_controller(config, "hard")
+    hard = MpcController(hard.problem, whole_step=False)
     library = _library(tmp_path, hard)
     x = hard.model.state(psi=math.radians(18))  # beyond the hard 10° bound: no feasible plan
     hard.reset(x)
@@ -239,9 +242,9 @@ def test_the_3d_nmpc_in_c_equals_the_python_controller(tmp_path, monkeypatch):
     theirs = simulate(model, library, scenario)
     assert len(library.statuses) == 50 and not any(s & 7 for s in library.statuses)
     assert not metrics(theirs).fell
-    # Two builds of DAQP (CasADi's and the vendored sources) solve the same QPs: the first step
-    # agrees to 1e-11 N·m; 50 steps of closed loop (plant, integral, plan) carry the rounding to
-    # 1.6e-9 N·m (measured), hence the looser bound here than for single steps below.
+    # The Python controller is uncompiled (CasADi's virtual machine, its own operation order) and
+    # the library is built at -O1: 50 steps of closed loop (plant, integral, plan) carry their
+    # rounding differences, hence the looser bound here than for single steps below.
     assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) <= 1e-8
     rng = np.random.default_rng(3)
     for _ in range(6):  # single cold steps at random tilted, turning states

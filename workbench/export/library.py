@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from workbench.export.lqr_c import CLibrary
-from workbench.export.mpc_c import write_generated
 from workbench.models.base import TrimPoint
 from workbench.sim.protocol import Controller, StepInfo
 
@@ -30,14 +29,17 @@ class BuildError(RuntimeError):
 
 
 def write_library(library: CLibrary, out_dir: Path) -> Path:
-    """Write the library's files into ``out_dir`` (created), with its generated C and vendored
-    sources; returns it."""
+    """Write the library's files into ``out_dir`` (created), with its vendored sources in
+    ``out_dir/daqp``; returns it."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for name, text in library.files.items():
         (out_dir / name).write_text(text)
-    if library.generated:
-        write_generated(library.generated, library.vendor, out_dir)
+    if library.vendor is not None:
+        target = out_dir / "daqp"
+        if target.exists():
+            shutil.rmtree(target)
+        shutil.copytree(library.vendor, target)
     return out_dir
 
 

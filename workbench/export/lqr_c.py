@@ -44,8 +44,6 @@ class CLibrary:
     precision : {"double", "float32"}
     dt_s : float
         Sample period the law was designed for [s].
-    generated : tuple of casadi.Function
-        Functions to generate as C into ``rti_generated.c`` (the NMPC's; none for an LQR law).
     vendor : Path or None
         Vendored C sources to copy into the folder's ``daqp/`` (the NMPC's QP solver).
     """
@@ -57,7 +55,6 @@ class CLibrary:
     nz: int
     precision: str
     dt_s: float
-    generated: tuple = ()
     vendor: Path | None = None
 
 

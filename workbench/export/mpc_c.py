@@ -1,104 +1,38 @@
-"""The NMPC (real-time iteration) as a standalone C library: CasADi-generated arithmetic, DAQP.
+"""The NMPC (real-time iteration) as a standalone C library: the workbench's own compiled step.
 
-The exported ``bb_step`` computes what :class:`workbench.control.mpc.MpcController` with the
-``rti`` back end computes each period, from the same CasADi graphs
-(:mod:`workbench.control.mpc.rti_step`) generated as plain C:
+The exported library is the very C the in-process ``rti`` back end runs
+(:mod:`workbench.control.mpc.rti_c`: ``rti_core.c`` and the CasADi-generated
+``rti_generated.c``, DAQP's C sources in ``daqp/``), bound once to static arrays: the
+controller's constants (parameters, weights, gains, limits at the study's nominal point) as one
+``static const`` array, its plan, integral state and flags as static arrays, its context (work
+arrays and DAQP's workspace) in ``.bss``. ``controller.c`` adds what a robot needs around it:
+``bb_init``/``bb_reset``, the reference over the horizon from the reference now (rates held,
+positions integrated) or the caller's preview, and a guard that answers a NaN or infinite input
+with the trim torque and updates nothing.
 
-1. the reference over the horizon (held rates, integrated positions — or the caller's preview
-   with ``bb_step_preview``), the state reference and, for the 3-D model, the terminal weight and
-   the LQR gain turned into the heading frame (``bb_rti_frame``);
-2. on a sample without a plan (the first, or after the LQR fallback) the reference trajectory
-   as the guess and up to ``cold_start_iterations`` SQP iterations until the inputs settle;
-   otherwise one real-time iteration on the shifted plan;
-3. each iteration: ``bb_rti_prepare`` (linearize and condense along the plan), ``bb_rti_qp_data``
-   (the QP for the measured state), DAQP (C sources vendored from DAQP 0.11, its workspace set up
-   once in ``bb_init``; an iteration cap bounds the solve), ``bb_rti_post`` (the KKT check of the
-   answer, as the Python back end checks it, and the new plan);
-4. on success the first input and the plan shifted by one step (the appended input is the
-   terminal LQR's); on a failed QP the previous plan shifted once more while it lasts, then the
-   discrete LQR — each counted in the status bits; the torque clipped to the limit.
-
-All arrays are static: ``bb_step`` allocates nothing (DAQP allocates its workspace once, in
-``bb_init``; a test counts allocator calls around ``bb_step``) and its run time is bounded by
-the iteration counts. Double precision only: the condensed QP of an unstable model needs it.
+``bb_step`` allocates nothing (DAQP allocates its workspace once, in ``bb_init``; a test counts
+allocator calls around ``bb_step``) and its run time is bounded by the iteration counts. Double
+precision only: the condensed QP of an unstable model needs it.
 """
 
 from __future__ import annotations
 
-import shutil
-from dataclasses import dataclass
-from pathlib import Path
-
-import casadi as ca
 import numpy as np
 
-from workbench.control.feedback import reference_matrix
 from workbench.control.mpc.problem import MpcProblem
-from workbench.control.mpc.rti_step import (PREPARE_INPUTS, QP_ITERATION_LIMIT, STATUS_TEXT,
-                                            build_rti_step, step_constants)
-from workbench.export.lqr_c import CLibrary, _array, _number
-from workbench.models.base import Model, heading_transform
+from workbench.control.mpc.rti_c import (DAQP_SOURCES, ERROR_CODE, RTI_STATUS_BITS,
+                                         pack_constants, rti_c_source)
+from workbench.control.mpc.rti_step import QP_ITERATION_LIMIT, STATUS_TEXT
+from workbench.export.lqr_c import CLibrary, _number
+from workbench.models.base import Model
 
-__all__ = ["mpc_c_library", "write_generated", "MPC_STATUS_BITS", "QP_ITERATION_CAP"]
+__all__ = ["mpc_c_library", "MPC_STATUS_BITS", "QP_ITERATION_CAP"]
 
-# Status bits of bb_step's return value.
-MPC_STATUS_BITS = {"qp_failed": 1, "fallback_shifted_plan": 2, "fallback_lqr": 4, "saturated": 8,
-                   "nonfinite_input": 16}
+# Status bits of bb_step's return value: the compiled step's, and the guard's.
+MPC_STATUS_BITS = {**RTI_STATUS_BITS, "nonfinite_input": 16}
 # DAQP active-set iterations per QP at most (a solve that needs more fails its check and the
 # controller falls back): the in-process back end's cap.
 QP_ITERATION_CAP = QP_ITERATION_LIMIT
-
-_VENDOR = Path(__file__).parent / "vendor" / "daqp"
-
-
-@dataclass(frozen=True)
-class _Sizes:
-    nx: int
-    nu: int
-    nr: int
-    nz: int
-    n: int
-    N: int
-    nv: int
-    n_con: int
-    n_p: int
-
-
-def _frame_function(model: Model, pb: MpcProblem) -> ca.Function:
-    """(yaw, REF) -> (XR, P, K): the state reference over the horizon and, turned into the
-    heading frame (3-D), the terminal weight and the LQR gain — as MpcController.step forms them."""
-    n, N, nx = pb.n, pb.N, model.nx
-    yaw = ca.MX.sym("yaw")
-    REF = ca.MX.sym("REF", len(model.reference_states), N + 1)
-    E = ca.DM(reference_matrix(model))
-    XR = ca.vertcat(ca.repmat(ca.DM(pb.design.trim.x), 1, N + 1) + E @ REF,
-                    ca.DM.zeros(n - nx, N + 1))
-    S, K = ca.DM(pb.design.S), ca.DM(pb.design.K)
-    if model.heading is None:
-        P, Kh = S, K  # no heading: the design's own weight and gain
-    else:
-        T = heading_transform(model, yaw, n, module=ca)
-        P, Kh = T.T @ S @ T, K @ T
-    return ca.Function("bb_rti_frame", [yaw, REF], [XR, P, Kh], ["yaw", "REF"], ["XR", "P", "K"])
-
-
-def _generated(functions: list[ca.Function], folder: Path) -> None:
-    """CasADi's C for the functions, in rti_generated.c/.h. CasADi's calling convention passes
-    work pointers every function does not use; that one warning class is silenced in the file."""
-    cg = ca.CodeGenerator("rti_generated.c", {"with_header": True, "prefix": "bb_"})
-    for fn in functions:
-        cg.add(fn)
-    text = cg.dump()
-    header = ("/* Generated by CasADi for the ballbot workbench's exported NMPC. */\n"
-              "#if defined(__GNUC__) || defined(__clang__)\n"
-              "#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n")
-    (folder / "rti_generated.c").write_text(header + text)
-    names = "\n".join(
-        f"int {fn.name()}(const double** arg, double** res, long long int* iw, double* w, int mem);"
-        for fn in functions)
-    (folder / "rti_generated.h").write_text(
-        "/* The generated functions bb_step calls (CasADi's calling convention). */\n"
-        "#ifndef BB_RTI_GENERATED_H\n#define BB_RTI_GENERATED_H\n" + names + "\n#endif\n")
 
 
 def mpc_c_library(model: Model, problem: MpcProblem, *, name: str = "controller",
@@ -117,9 +51,9 @@ def mpc_c_library(model: Model, problem: MpcProblem, *, name: str = "controller"
     Returns
     -------
     CLibrary
-        ``controller.h``, ``controller.c``, ``Makefile`` and ``README.md``; its ``generated``
-        CasADi functions go into ``rti_generated.c`` and its ``vendor`` folder (the DAQP
-        sources) into ``daqp/`` when the library is written.
+        ``controller.h``, ``controller.c``, ``rti_core.h``/``.c``, ``rti_generated.h``/``.c``,
+        ``Makefile`` and ``README.md``; its ``vendor`` folder (the DAQP sources) goes into
+        ``daqp/`` when the library is written.
 
     Raises
     ------
@@ -127,48 +61,26 @@ def mpc_c_library(model: Model, problem: MpcProblem, *, name: str = "controller"
         For another back end (only the condensed RTI is exported).
     """
     pb = problem
-    cfg = pb.config
-    if cfg.backend != "rti":
-        raise ValueError(f"--controller: back end {cfg.backend!r} cannot be exported; only the "
-                         "condensed real-time iteration (backend: rti) can")
-    step = build_rti_step(pb)
-    frame = _frame_function(model, pb)
-    sizes = _Sizes(model.nx, model.nu, len(model.reference_states), pb.n - model.nx, pb.n, pb.N,
-                   pb.N * pb.nu + 1, step.n_con, len(model.p))
-    functions = [frame, step.prepare, step.qp_data, step.post]
-    work = {"arg": max(f.sz_arg() for f in functions), "res": max(f.sz_res() for f in functions),
-            "iw": max(max(f.sz_iw() for f in functions), 1),
-            "w": max(f.sz_w() for f in functions)}
-    constants = step_constants(pb)
+    if pb.config.backend != "rti":
+        raise ValueError(f"--controller: back end {pb.config.backend!r} cannot be exported; only "
+                         "the condensed real-time iteration (backend: rti) can")
+    code = rti_c_source(model, pb)
     files = {
-        "controller.h": _header(model, pb, sizes, name, source),
-        "controller.c": _source(model, pb, sizes, constants, work, source),
+        "controller.h": _header(model, pb, name, source),
+        "controller.c": _source(model, pb, source),
+        "rti_core.h": code.core_h,
+        "rti_core.c": code.core_c,
+        "rti_generated.h": code.generated_h,
+        "rti_generated.c": code.generated_c,
         "Makefile": _MAKEFILE,
-        "README.md": _readme(model, pb, sizes, name, source),
+        "README.md": _readme(model, pb, name, source),
     }
-    return CLibrary(files, sizes.nx, sizes.nu, sizes.nr, sizes.nz, "double", cfg.dt_s,
-                    generated=tuple(functions), vendor=_VENDOR)
+    return CLibrary(files, model.nx, model.nu, len(model.reference_states), pb.n - model.nx,
+                    "double", pb.config.dt_s, vendor=DAQP_SOURCES)
 
 
-def write_generated(functions, vendor: Path | None, folder: Path) -> None:
-    """Generate the CasADi functions into ``rti_generated.c``/``.h`` and copy the vendored
-    sources (``vendor``) into ``folder/daqp``."""
-    folder = Path(folder)
-    _generated(list(functions), folder)
-    if vendor is not None:
-        target = folder / "daqp"
-        if target.exists():
-            shutil.rmtree(target)
-        shutil.copytree(vendor, target)
-
-
-def _c_matrix(values) -> str:
-    """Column-major numbers (CasADi's layout), as one C initializer."""
-    flat = np.asarray(values, float).ravel(order="F")
-    return "{" + _array(flat, "double") + "}"
-
-
-def _header(model, pb: MpcProblem, s: _Sizes, name, source) -> str:
+def _header(model, pb: MpcProblem, name, source) -> str:
+    nr = len(model.reference_states)
     return f"""/* Ballbot balance controller `{name}`: a nonlinear MPC (real-time iteration), generated by
  * the ballbot workbench. {source}
  * Units: SI (rad, rad/s, m, N m, s). Precision: double.
@@ -180,21 +92,21 @@ def _header(model, pb: MpcProblem, s: _Sizes, name, source) -> str:
 extern "C" {{
 #endif
 
-#define BB_NX {s.nx}  /* measured state: {", ".join(model.state_names)} */
-#define BB_NU {s.nu}  /* output torques [N m]: {", ".join(model.input_names)} */
-#define BB_NR {s.nr}  /* reference: {", ".join(model.reference_states)} */
-#define BB_NZ {s.nz}  /* integral states (internal) */
-#define BB_N {s.N}  /* horizon [steps of BB_SAMPLE_PERIOD_S] */
+#define BB_NX {model.nx}  /* measured state: {", ".join(model.state_names)} */
+#define BB_NU {model.nu}  /* output torques [N m]: {", ".join(model.input_names)} */
+#define BB_NR {nr}  /* reference: {", ".join(model.reference_states)} */
+#define BB_NZ {pb.n - model.nx}  /* integral states (internal) */
+#define BB_N {pb.N}  /* horizon [steps of BB_SAMPLE_PERIOD_S] */
 #define BB_SAMPLE_PERIOD_S {pb.config.dt_s!r}  /* call bb_step once per period */
 
 typedef double bb_real;
 
 /* Status bits returned by bb_step (0: the QP was solved and its answer applied). */
-#define BB_STATUS_QP_FAILED 1              /* the QP answer failed its check (see bb_qp_status) */
-#define BB_STATUS_FALLBACK_SHIFTED_PLAN 2  /* ... the previous plan, shifted, was applied */
-#define BB_STATUS_FALLBACK_LQR 4           /* ... the discrete LQR was applied (no plan left) */
-#define BB_STATUS_SATURATED 8              /* a torque was clipped at the limit */
-#define BB_STATUS_NONFINITE_INPUT 16       /* a NaN or infinite input: trim torque, nothing updated */
+#define BB_STATUS_QP_FAILED {MPC_STATUS_BITS["qp_failed"]}              /* the QP answer failed its check (see bb_qp_status) */
+#define BB_STATUS_FALLBACK_SHIFTED_PLAN {MPC_STATUS_BITS["fallback_shifted_plan"]}  /* ... the previous plan, shifted, was applied */
+#define BB_STATUS_FALLBACK_LQR {MPC_STATUS_BITS["fallback_lqr"]}           /* ... the discrete LQR was applied (no plan left) */
+#define BB_STATUS_SATURATED {MPC_STATUS_BITS["saturated"]}              /* a torque was clipped at the limit */
+#define BB_STATUS_NONFINITE_INPUT {MPC_STATUS_BITS["nonfinite_input"]}       /* a NaN or infinite input: trim torque, nothing updated */
 
 /* Set up the QP solver's workspace (its only allocation) and reset; call once at start-up.
    Returns 0, or -1 if the workspace could not be set up (bb_step then returns the trim torque
@@ -211,7 +123,8 @@ int bb_step(const bb_real x[BB_NX], const bb_real ref[BB_NR], bb_real t_s, bb_re
 int bb_step_preview(const bb_real x[BB_NX], const bb_real preview[(BB_N + 1) * BB_NR],
                     bb_real u[BB_NU]);
 /* Why the last failed QP answer was rejected: 0 none, 1 non-finite, 2 infeasible answer,
-   3 not stationary, 4 complementarity violated, 5 non-finite prediction. */
+   3 not stationary, 4 complementarity violated, 5 non-finite prediction, {ERROR_CODE} a generated
+   function reported an error. */
 int bb_qp_status(void);
 /* SQP iterations of the last bb_step. */
 int bb_iterations(void);
@@ -224,248 +137,76 @@ int bb_iterations(void);
 """
 
 
-def _source(model, pb: MpcProblem, s: _Sizes, constants, work, source) -> str:
-    cfg = pb.config
-    design = pb.design
-    heading = -1 if model.heading is None else model.index(model.heading[0])
-    constants = dict(constants)
-    # inf is no C99 constant: the tilt slack's upper bound (inf when soft) is set in bb_init.
-    constants["limits"] = np.concatenate([constants["limits"][:4], [0.0]])
-    consts = "\n".join(
-        f"static const double {name.upper()}[{max(np.asarray(constants[name]).size, 1)}] = "
-        f"{_c_matrix(constants[name])};" for name in PREPARE_INPUTS[7:])
+def _constant(value: float) -> str:
+    if np.isinf(value):
+        return "INFINITY" if value > 0 else "-INFINITY"  # C99 constant expressions (math.h)
+    return _number(value, "double")
+
+
+def _source(model, pb: MpcProblem, source) -> str:
+    constants = ", ".join(_constant(v) for v in pack_constants(model, pb))
     return f"""/* Generated by the ballbot workbench: {source} */
-#include "controller.h"
-#include "rti_generated.h"
-#include "api.h"
-#include "utils.h"
 #include <math.h>
+#include "controller.h"
+#include "rti_core.h"
 
-#define NA (BB_NX + BB_NZ)       /* predicted (augmented) state */
-#define NV {s.nv}                /* QP variables: inputs over the horizon and the tilt slack */
-#define NCON {s.n_con}           /* QP constraint rows */
-#define NP {s.n_p}               /* model parameters */
-#define SZ_ARG {work["arg"]}
-#define SZ_RES {work["res"]}
-#define SZ_IW {work["iw"]}
-#define SZ_W {work["w"]}
+#if BB_RTI_NX != BB_NX || BB_RTI_NU != BB_NU || BB_RTI_NR != BB_NR || BB_RTI_N != BB_N
+#error "rti_core.h and controller.h disagree on the sizes"
+#endif
 
-static const double P_MODEL[NP] = {_c_matrix(model.p)};
-static const double C_INT[{max(s.nz * s.nx, 1)}] = {_c_matrix(design.C_int if s.nz else [0.0])};  /* column-major */
-{consts}
-static const double U_LIMIT = {_number(pb.torque_limit_Nm, "double")};
-static const double DT = {_number(cfg.dt_s, "double")};
-static const double SETTLED = {_number(1e-6 * pb.torque_limit_Nm, "double")};
-static const int COLD_ITERATIONS = {cfg.cold_start_iterations};
-static const int SQP_ITERATIONS = {cfg.sqp_iterations};
-static const int HEADING = {heading};  /* state index of the yaw (-1: planar) */
-static const int SOFT_TILT = {1 if pb.soft else 0};
-
-/* The plan (column-major, CasADi's layout), the integral state, the previous input. */
-static double X[NA * (BB_N + 1)], U[BB_NU * BB_N], Z[BB_NZ + 1], U_PREV[BB_NU];
-static int have_plan, plan_left, qp_status, iterations;
-static double limits[5];
-
-/* Work of the generated functions and their outputs. */
-static const double *arg[SZ_ARG];
-static double *res[SZ_RES];
-static long long int iw[SZ_IW];
-static double w[SZ_W];
-static double XR[NA * (BB_N + 1)], P[NA * NA], K[BB_NU * NA];
-static double H[NV * NV], G0[NV], GD[NV * NA], A[NCON * NV], LBA0[NCON], UBA0[NCON], LD[NCON * NA];
-static double LBX[NV], UBX[NV], XC[NA * BB_N], PHI[NA * NA * BB_N], GAMMA[NA * BB_N * BB_NU * BB_N];
-static double G[NV], LBA[NCON], UBA[NCON];
-static double U_NEW[BB_NU * BB_N], X_NEW[NA * (BB_N + 1)], STATUS[1];
-static double XT[NA * (BB_N + 1)], UT[BB_NU * BB_N];  /* the plan being iterated */
-
-/* DAQP: data in its layout (A row-major, bounds of the variables first), one workspace. */
-static DAQPProblem qp;
-static DAQPWorkspace work;
-static DAQPResult result;
-static double qp_h[NV * NV], qp_f[NV], qp_a[NCON * NV], qp_upper[NV + NCON], qp_lower[NV + NCON];
-static double qp_x[NV], qp_lam[NV + NCON];
-static int qp_sense[NV + NCON];
+/* The controller at the study's nominal point, packed as rti_core.h lays it out. */
+static const double CONSTANTS[BB_RTI_N_CONSTANTS] = {{{constants}}};
+/* Its plan, integral state, previous input and flags; the step's work and DAQP's workspace. */
+static double state[BB_RTI_N_STATE];
+static int flags[BB_RTI_N_FLAGS];
+static bb_rti context;
 static int ready;
 
 int bb_init(void)
 {{
-    int i;
-    for (i = 0; i < 5; ++i) {{
-        limits[i] = LIMITS[i];
-    }}
-    limits[4] = SOFT_TILT ? INFINITY : 0.0;  /* the tilt slack's upper bound */
-    for (i = 0; i < NV * NV; ++i) {{
-        qp_h[i] = (i % (NV + 1) == 0) ? 1.0 : 0.0;
-    }}
-    for (i = 0; i < NV + NCON; ++i) {{
-        qp_upper[i] = 1.0;
-        qp_lower[i] = -1.0;
-        qp_sense[i] = 0;
-    }}
-    qp.n = NV;
-    qp.m = NV + NCON;
-    qp.ms = NV;
-    qp.H = qp_h;
-    qp.f = qp_f;
-    qp.A = qp_a;
-    qp.bupper = qp_upper;
-    qp.blower = qp_lower;
-    qp.sense = qp_sense;
-    qp.break_points = 0;
-    qp.nh = 0;
-    qp.problem_type = 0;
     if (!ready) {{
-        work.settings = 0;
-        if (setup_daqp(&qp, &work, 0) < 0) {{
+        if (bb_rti_setup(&context, CONSTANTS, state, flags) < 0) {{
             return -1;  /* bb_step then returns the trim torque and says so */
         }}
-        work.settings->iter_limit = {QP_ITERATION_CAP};
-        work.settings->eq_reduction = DAQP_EQ_REDUCTION_OFF;
         ready = 1;
     }}
-    result.x = qp_x;
-    result.lam = qp_lam;
-    bb_reset(0);
+    bb_rti_reset(&context);
     return 0;
 }}
 
 void bb_reset(const bb_real x0[BB_NX])
 {{
-    int i;
     (void)x0;
-    have_plan = 0;
-    plan_left = 0;
-    qp_status = 0;
-    iterations = 0;
-    for (i = 0; i < BB_NZ; ++i) {{
-        Z[i] = 0.0;
-    }}
-    for (i = 0; i < BB_NU; ++i) {{
-        U_PREV[i] = U_TRIM[i];
+    if (ready) {{
+        bb_rti_reset(&context);
     }}
 }}
 
 int bb_qp_status(void)
 {{
-    return qp_status;
+    return flags[BB_RTI_F_QP_STATUS];
 }}
 
 int bb_iterations(void)
 {{
-    return iterations;
+    return flags[BB_RTI_F_ITERATIONS];
 }}
 
-static int call(int (*f)(const double **, double **, long long int *, double *, int))
+static void trim_torque(bb_real u[BB_NU])
 {{
-    return f(arg, res, iw, w, 0);
-}}
-
-/* The QP of the prepared data for the measured state, solved by DAQP (as CasADi's daqp plugin
-   poses it: the variables' bounds first, equal bounds fixed). */
-static void solve_qp(void)
-{{
-    int i, j;
-    for (i = 0; i < NV * NV; ++i) {{
-        qp_h[i] = H[i];
-    }}
-    for (i = 0; i < NV; ++i) {{
-        qp_f[i] = G[i];
-        qp_lower[i] = LBX[i];
-        qp_upper[i] = UBX[i];
-        qp_sense[i] = LBX[i] == UBX[i] ? 5 : 0;
-    }}
-    for (i = 0; i < NCON; ++i) {{
-        for (j = 0; j < NV; ++j) {{
-            qp_a[i * NV + j] = A[j * NCON + i];
-        }}
-        qp_lower[NV + i] = LBA[i];
-        qp_upper[NV + i] = UBA[i];
-        qp_sense[NV + i] = LBA[i] == UBA[i] ? 5 : 0;
-    }}
-    if (daqp_update_ldp(DAQP_UPDATE_Rinv + DAQP_UPDATE_M + DAQP_UPDATE_v + DAQP_UPDATE_d
-                        + DAQP_UPDATE_sense, &work, &qp) < 0) {{
-        for (i = 0; i < NV; ++i) {{
-            qp_x[i] = NAN;
-        }}
-        return;
-    }}
-    daqp_solve(&result, &work);
-}}
-
-static double preview_ref[(BB_N + 1) * BB_NR];
-
-/* One SQP iteration on the plan XT, UT for the measured state: 0 and the new plan in XT, UT,
-   or the check's failure code (1 also when a generated function reports an error). */
-static int iterate(const double *xhat)
-{{
-    int i, code;
-    arg[0] = XT; arg[1] = UT; arg[2] = P_MODEL; arg[3] = preview_ref; arg[4] = XR; arg[5] = P;
-    arg[6] = U_PREV; arg[7] = Q; arg[8] = R; arg[9] = U_TRIM; arg[10] = limits;
-    arg[11] = SPEED_GAIN; arg[12] = BOUND;
-    res[0] = H; res[1] = G0; res[2] = GD; res[3] = A; res[4] = LBA0; res[5] = UBA0; res[6] = LD;
-    res[7] = LBX; res[8] = UBX; res[9] = XC; res[10] = PHI; res[11] = GAMMA;
-    if (call(bb_rti_prepare)) {{
-        return 1;
-    }}
-    arg[0] = G0; arg[1] = GD; arg[2] = LBA0; arg[3] = UBA0; arg[4] = LD; arg[5] = XT; arg[6] = xhat;
-    res[0] = G; res[1] = LBA; res[2] = UBA;
-    if (call(bb_rti_qp_data)) {{
-        return 1;
-    }}
-    solve_qp();
-    arg[0] = H; arg[1] = G; arg[2] = A; arg[3] = LBA; arg[4] = UBA; arg[5] = LBX; arg[6] = UBX;
-    arg[7] = XC; arg[8] = PHI; arg[9] = GAMMA; arg[10] = XT; arg[11] = UT; arg[12] = xhat;
-    arg[13] = qp_x; arg[14] = qp_lam + NV; arg[15] = qp_lam;
-    res[0] = U_NEW; res[1] = X_NEW; res[2] = STATUS;
-    if (call(bb_rti_post)) {{
-        return 1;
-    }}
-    code = (int)STATUS[0];
-    if (code) {{
-        return code;
-    }}
-    for (i = 0; i < BB_NU * BB_N; ++i) {{
-        UT[i] = U_NEW[i];
-    }}
-    for (i = 0; i < NA * (BB_N + 1); ++i) {{
-        XT[i] = X_NEW[i];
-    }}
-    return 0;
-}}
-
-/* The plan shifted by one step; the appended input is the terminal LQR's (clipped). */
-static void shift(double *Xs, double *Us)
-{{
-    int i, j, k;
-    for (k = 0; k < BB_N; ++k) {{
-        for (i = 0; i < NA; ++i) {{
-            Xs[k * NA + i] = Xs[(k + 1) * NA + i];
-        }}
-    }}
-    for (k = 0; k + 1 < BB_N; ++k) {{
-        for (i = 0; i < BB_NU; ++i) {{
-            Us[k * BB_NU + i] = Us[(k + 1) * BB_NU + i];
-        }}
-    }}
+    int i;
     for (i = 0; i < BB_NU; ++i) {{
-        double acc = U_TRIM[i];
-        for (j = 0; j < NA; ++j) {{
-            acc -= K[j * BB_NU + i] * (Xs[BB_N * NA + j] - XR[BB_N * NA + j]);
-        }}
-        Us[(BB_N - 1) * BB_NU + i] = acc > U_LIMIT ? U_LIMIT : (acc < -U_LIMIT ? -U_LIMIT : acc);
+        u[i] = CONSTANTS[BB_RTI_C_U_TRIM + i];
     }}
 }}
 
 int bb_step_preview(const bb_real x[BB_NX], const bb_real preview[(BB_N + 1) * BB_NR],
                     bb_real u[BB_NU])
 {{
-    double xhat[NA], change, start_u[BB_NU * BB_N];
-    int i, j, k, round, rounds, code = 0, status = 0, solved;
+    int i, status = 0;
     if (!ready && bb_init() < 0) {{
         /* no QP workspace (bb_init not called, or it failed): the trim torque, nothing updated */
-        for (i = 0; i < BB_NU; ++i) {{
-            u[i] = U_TRIM[i];
-        }}
+        trim_torque(u);
         return BB_STATUS_QP_FAILED | BB_STATUS_FALLBACK_LQR;
     }}
     for (i = 0; i < BB_NX; ++i) {{
@@ -479,126 +220,10 @@ int bb_step_preview(const bb_real x[BB_NX], const bb_real preview[(BB_N + 1) * B
         }}
     }}
     if (status) {{
-        for (i = 0; i < BB_NU; ++i) {{
-            u[i] = U_TRIM[i];
-        }}
+        trim_torque(u);
         return status;
     }}
-    for (i = 0; i < (BB_N + 1) * BB_NR; ++i) {{
-        preview_ref[i] = preview[i];
-    }}
-    for (i = 0; i < BB_NX; ++i) {{
-        xhat[i] = x[i];
-    }}
-    for (i = 0; i < BB_NZ; ++i) {{
-        xhat[BB_NX + i] = Z[i];
-    }}
-    {{
-        double yaw = HEADING >= 0 ? x[HEADING >= 0 ? HEADING : 0] : 0.0;
-        arg[0] = &yaw; arg[1] = preview_ref;
-        res[0] = XR; res[1] = P; res[2] = K;
-        call(bb_rti_frame);
-    }}
-    if (!have_plan) {{
-        /* a cold start: the measured state, then the reference, at the trim input */
-        for (i = 0; i < NA * (BB_N + 1); ++i) {{
-            X[i] = XR[i];
-        }}
-        for (i = 0; i < NA; ++i) {{
-            X[i] = xhat[i];
-        }}
-        for (k = 0; k < BB_N; ++k) {{
-            for (i = 0; i < BB_NU; ++i) {{
-                U[k * BB_NU + i] = U_TRIM[i];
-            }}
-        }}
-    }}
-    rounds = have_plan ? 1 : COLD_ITERATIONS;
-    for (i = 0; i < NA * (BB_N + 1); ++i) {{
-        XT[i] = X[i];
-    }}
-    for (i = 0; i < BB_NU * BB_N; ++i) {{
-        UT[i] = U[i];
-    }}
-    iterations = 0;
-    solved = 1;
-    for (round = 0; round < rounds && solved; ++round) {{
-        for (i = 0; i < BB_NU * BB_N; ++i) {{
-            start_u[i] = UT[i];
-        }}
-        for (j = 0; j < SQP_ITERATIONS; ++j) {{
-            code = iterate(xhat);
-            if (code) {{
-                solved = 0;
-                break;
-            }}
-            iterations += 1;
-        }}
-        if (!solved) {{
-            break;
-        }}
-        change = 0.0;
-        for (i = 0; i < BB_NU * BB_N; ++i) {{
-            double d = fabs(UT[i] - start_u[i]);
-            change = d > change ? d : change;
-        }}
-        if (change <= SETTLED) {{
-            break;
-        }}
-    }}
-    qp_status = solved ? 0 : code;
-    if (solved) {{
-        for (i = 0; i < BB_NU; ++i) {{
-            u[i] = UT[i];
-        }}
-        shift(XT, UT);
-        for (i = 0; i < NA * (BB_N + 1); ++i) {{
-            X[i] = XT[i];
-        }}
-        for (i = 0; i < BB_NU * BB_N; ++i) {{
-            U[i] = UT[i];
-        }}
-        have_plan = 1;
-        plan_left = BB_N - 1;
-    }} else {{
-        status |= BB_STATUS_QP_FAILED;
-        if (have_plan && plan_left > 0) {{
-            /* the previous plan, shifted once per failed step, is still a feasible sequence */
-            for (i = 0; i < BB_NU; ++i) {{
-                u[i] = U[i];
-            }}
-            shift(X, U);
-            plan_left -= 1;
-            status |= BB_STATUS_FALLBACK_SHIFTED_PLAN;
-        }} else {{
-            for (i = 0; i < BB_NU; ++i) {{
-                double acc = U_TRIM[i];
-                for (j = 0; j < NA; ++j) {{
-                    acc -= K[j * BB_NU + i] * (xhat[j] - XR[j]);
-                }}
-                u[i] = acc;
-            }}
-            have_plan = 0;
-            status |= BB_STATUS_FALLBACK_LQR;
-        }}
-    }}
-    for (i = 0; i < BB_NU; ++i) {{
-        double v = isnan(u[i]) ? 0.0 : u[i];
-        if (v > U_LIMIT || v < -U_LIMIT) {{
-            v = v > U_LIMIT ? U_LIMIT : -U_LIMIT;
-            status |= BB_STATUS_SATURATED;
-        }}
-        u[i] = v;
-        U_PREV[i] = v;
-    }}
-    for (i = 0; i < BB_NZ; ++i) {{
-        double acc = 0.0;
-        for (j = 0; j < BB_NX; ++j) {{
-            acc += C_INT[j * BB_NZ + i] * (x[j] - XR[j]);
-        }}
-        Z[i] += DT * acc;
-    }}
-    return status;
+    return bb_rti_step(&context, x, preview, u);
 }}
 
 int bb_step(const bb_real x[BB_NX], const bb_real ref[BB_NR], bb_real t_s, bb_real u[BB_NU])
@@ -606,9 +231,10 @@ int bb_step(const bb_real x[BB_NX], const bb_real ref[BB_NR], bb_real t_s, bb_re
     double preview[(BB_N + 1) * BB_NR];
     int i, k;
     const int half = BB_NR / 2;
+    const double dt = CONSTANTS[BB_RTI_C_SCALARS + BB_RTI_K_DT];
     (void)t_s;
     for (k = 0; k <= BB_N; ++k) {{
-        const double tau = k * DT;
+        const double tau = k * dt;
         for (i = 0; i < half; ++i) {{
             preview[k * BB_NR + i] = ref[i] + ref[half + i] * tau;
             preview[k * BB_NR + half + i] = ref[half + i];
@@ -619,24 +245,29 @@ int bb_step(const bb_real x[BB_NX], const bb_real ref[BB_NR], bb_real t_s, bb_re
 """
 
 
-_MAKEFILE = """# Builds libcontroller.so and libcontroller.a: controller.c, the CasADi-generated
-# rti_generated.c and the DAQP sources in daqp/ (C99, no dependencies but libm).
+_MAKEFILE = """# Builds libcontroller.so and libcontroller.a: controller.c, the RTI step rti_core.c, the
+# CasADi-generated rti_generated.c and the DAQP sources in daqp/ (C99, no dependencies but libm).
 CC ?= cc
 AR ?= ar
 CFLAGS ?= -O2
-CFLAGS += -Wall -Wextra -Werror -std=c99 -Idaqp/include
+CFLAGS += -Wall -Wextra -Werror -std=c99 -I. -Idaqp/include
 DAQP = $(wildcard daqp/src/*.c)
-OBJECTS = controller.o rti_generated.o $(DAQP:.c=.o)
+OBJECTS = controller.o rti_core.o rti_generated.o $(DAQP:.c=.o)
 
 all: libcontroller.so libcontroller.a
 
 %.o: %.c
 \t$(CC) $(CFLAGS) -fPIC -c $< -o $@
 
-controller.o: controller.c controller.h rti_generated.h
+controller.o: controller.c controller.h rti_core.h
+rti_core.o: rti_core.c rti_core.h rti_generated.h
 
 libcontroller.so: $(OBJECTS)
 \t$(CC) -shared -o $@ $(OBJECTS) -lm
+
+# DAQP's own sources, unchanged, leave one parameter unused (setup_daqp's timing output, used
+# only when DAQP is built with PROFILING): that one warning is off for them.
+daqp/src/%.o: CFLAGS += -Wno-unused-parameter
 
 libcontroller.a: $(OBJECTS)
 \t$(AR) rcs $@ $(OBJECTS)
@@ -648,13 +279,15 @@ clean:
 """
 
 
-def _readme(model, pb: MpcProblem, s: _Sizes, name, source) -> str:
+def _readme(model, pb: MpcProblem, name, source) -> str:
     cfg = pb.config
+    nr, nz = len(model.reference_states), pb.n - model.nx
     return f"""# Ballbot controller `{name}` (exported C): nonlinear MPC, real-time iteration
 
 {source}
 
-The workbench's `rti` NMPC: horizon N = {s.N} steps of {cfg.dt_s:g} s, RK4 prediction on the
+The workbench's `rti` NMPC — the very C its in-process back end runs (`rti_core.c`,
+`rti_generated.c`), bound to this controller's constants: horizon N = {pb.N} steps of {cfg.dt_s:g} s, RK4 prediction on the
 nonlinear model, |u| ≤ {pb.torque_limit_Nm:g} N·m, a {cfg.tilt_constraint} tilt bound of {cfg.tilt_limit_deg:g}°,
 the discrete LQR's Riccati solution as terminal cost. Each period: the plan from the last one,
 shifted, is linearized and condensed (`bb_rti_prepare`, CasADi-generated C), the QP for the
@@ -683,11 +316,11 @@ Call `bb_step` every `BB_SAMPLE_PERIOD_S` = {cfg.dt_s:g} s.
 
 | size | value | order (SI units) |
 |---|---|---|
-| `BB_NX` | {s.nx} | {", ".join(model.state_names)} [rad, rad/s] |
-| `BB_NR` | {s.nr} | {", ".join(model.reference_states)} |
-| `BB_NU` | {s.nu} | {", ".join(model.input_names)} [N·m] |
-| `BB_NZ` | {s.nz} | integral states (internal) |
-| `BB_N` | {s.N} | horizon steps |
+| `BB_NX` | {model.nx} | {", ".join(model.state_names)} [rad, rad/s] |
+| `BB_NR` | {nr} | {", ".join(model.reference_states)} |
+| `BB_NU` | {model.nu} | {", ".join(model.input_names)} [N·m] |
+| `BB_NZ` | {nz} | integral states (internal) |
+| `BB_N` | {pb.N} | horizon steps |
 
 Status bits: 1 the QP answer failed its check (`bb_qp_status`: {", ".join(f"{k} {v}" for k, v in STATUS_TEXT.items())}),
 2 the shifted previous plan was applied, 4 the discrete LQR was applied, 8 a torque was clipped,

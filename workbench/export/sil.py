@@ -3,10 +3,11 @@ library, at the study's nominal point.
 
 Both runs go through the same (Python) closed loop — plant, drive, delays and sensing of the
 study — so the only difference is the controller: the workbench's law (:class:`LqrController`,
-or the ``rti`` MPC without preview, as the library sees the reference) or the built library
-called through ``ctypes``. In double precision an LQR law's torques agree to rounding
-(≈ 1e-13 N·m) and the NMPC's to the agreement of two DAQP builds solving the same QPs (≈ 1e-12 N·m
-planar); in ``float32`` the report shows the deviation and what it does to the metrics.
+or the ``rti`` MPC in its Python sequence of phases, without preview, as the library sees the
+reference) or the built library called through ``ctypes``. In double precision an LQR law's
+torques agree to rounding (≈ 1e-13 N·m) and the NMPC's to the agreement of two builds of one
+DAQP release (CasADi's and the vendored sources at ``-O2``) solving the same QPs; in
+``float32`` the report shows the deviation and what it does to the metrics.
 """
 
 from __future__ import annotations
@@ -215,7 +216,9 @@ def software_in_the_loop(config: StudyConfig, controller_name: str, folder: Path
         build_library(folder)
     mpc = isinstance(controller, MpcController)
     bits = MPC_STATUS_BITS if mpc else STATUS_BITS
-    python = (_WithoutPreview(controller) if mpc
+    # The NMPC's reference is its Python sequence of phases (CasADi's DAQP plugin): the
+    # in-process whole step is the library's own C and would only be compared with itself.
+    python = (_WithoutPreview(MpcController(controller.problem, whole_step=False)) if mpc
               else _PythonLoop(model, controller.design, 1.0 / controller.dt_s))
     failure = bits["nonfinite_input"] | bits.get("qp_failed", 0)
     library = LibraryController(folder, controller.dt_s, controller.trim, failure_bits=failure)

@@ -32,7 +32,8 @@ import casadi as ca
 from workbench.numerics.interrupts import held_interrupts
 
 __all__ = ["COMPILE_MODES", "CompileMode", "PARENT_FOLDER_ENV", "build_folder", "compile_function",
-           "have_compiler", "register_cache", "stop_compilers"]
+           "compile_objects", "compile_shared_library", "have_compiler", "register_cache",
+           "stop_compilers", "will_compile"]
 
 CompileMode = Literal["auto", "jit", "none"]
 COMPILE_MODES: tuple[str, ...] = typing.get_args(CompileMode)
@@ -111,29 +112,22 @@ def _wait_output(proc: subprocess.Popen, poll_s: float = 0.1) -> str:
             continue  # communicate() keeps what it has read; the next call goes on
 
 
-def _build(fn: ca.Function) -> ca.Function:
-    compiler = _compiler()
-    if compiler is None:
-        raise RuntimeError(f"compile: jit: no C compiler (gcc or cc) on the PATH to build "
-                           f"{fn.name()!r}; use compile: none or auto")
+def _run_compiler(command: list[str], what: str, compiler: str, cwd: str | None = None) -> None:
+    """Run one compiler command (in ``cwd``, default the build folder) in its own process group;
+    the build's output in the error."""
     folder = build_folder()
-    stem = f"{fn.name()}_{next(_SERIAL)}"
-    generator = ca.CodeGenerator(f"{stem}.c")
-    generator.add(fn)
-    source = generator.generate(folder + os.sep)
-    target = os.path.join(folder, f"{stem}.so")
     # A Python subprocess: a SIGINT while it runs raises KeyboardInterrupt here instead of
     # being ignored as under system(). The compiler runs in a process group of its own, killed
     # whole on the way out; its temporaries go to the build folder, so a compiler killed
     # half-way leaves nothing once the folder is removed.
-    command = [compiler, *_FLAGS, source, "-o", target, "-lm"]
     proc = None
     try:
         # Held while it starts: an interrupt inside Popen() would leave a compiler nobody kills.
         with held_interrupts():
             proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, text=True, process_group=0,
-                                    env={**os.environ, "TMPDIR": folder})
+                                    env={**os.environ, "TMPDIR": folder},
+                                    cwd=folder if cwd is None else cwd)
             _RUNNING.add(proc)
         output = _wait_output(proc)
     except BaseException:
@@ -145,9 +139,106 @@ def _build(fn: ca.Function) -> ca.Function:
     finally:
         _RUNNING.discard(proc)
     if proc.returncode != 0:
-        raise RuntimeError(f"compiling {fn.name()!r} failed ({compiler} exit status "
+        raise RuntimeError(f"compiling {what!r} failed ({compiler} exit status "
                            f"{proc.returncode}): {output.strip()[-2000:]}")
+
+
+def _need_compiler(what: str) -> str:
+    compiler = _compiler()
+    if compiler is None:
+        raise RuntimeError(f"compile: jit: no C compiler (gcc or cc) on the PATH to build "
+                           f"{what!r}; use compile: none or auto")
+    return compiler
+
+
+def _build(fn: ca.Function) -> ca.Function:
+    compiler = _need_compiler(fn.name())
+    folder = build_folder()
+    stem = f"{fn.name()}_{next(_SERIAL)}"
+    generator = ca.CodeGenerator(f"{stem}.c")
+    generator.add(fn)
+    source = generator.generate(folder + os.sep)
+    target = os.path.join(folder, f"{stem}.so")
+    _run_compiler([compiler, *_FLAGS, source, "-o", target, "-lm"], fn.name(), compiler)
     return ca.external(fn.name(), target)
+
+
+def compile_shared_library(name: str, sources: dict[str, str], *, include_dirs=(),
+                           objects=(), defines=(), flags=()) -> str:
+    """A shared library built in the build folder from C sources given as text.
+
+    Parameters
+    ----------
+    name : str
+        Stem of the library's file (a serial number keeps builds apart).
+    sources : dict of str to str
+        File name -> C text, written to a folder of their own (so their includes find each
+        other); the ``.c`` files are compiled.
+    include_dirs : sequence of path-like
+        More include folders.
+    objects : sequence of path-like
+        Object files or static libraries linked in.
+    defines : sequence of str
+        Preprocessor macros (``NAME`` or ``NAME=VALUE``).
+    flags : sequence of str
+        More compiler flags (warnings, a language standard; they follow the default ``-O2``,
+        so an optimization level here wins).
+
+    Returns
+    -------
+    str
+        The library's path (``ctypes.CDLL`` loads it). Its own calls to its own functions bind
+        inside it (``-Bsymbolic``): two such libraries in one process never call each other's.
+
+    Raises
+    ------
+    RuntimeError
+        No C compiler, or the build failed (its output is in the message).
+    """
+    compiler = _need_compiler(name)
+    folder = os.path.join(build_folder(), f"{name}_{next(_SERIAL)}")
+    os.mkdir(folder)
+    for file_name, text in sources.items():
+        with open(os.path.join(folder, file_name), "w") as handle:
+            handle.write(text)
+    target = os.path.join(folder, f"lib{name}.so")
+    command = [compiler, *_FLAGS, *flags, "-Wl,-Bsymbolic", f"-I{folder}",
+               *(f"-I{path}" for path in include_dirs), *(f"-D{d}" for d in defines),
+               *(os.path.join(folder, f) for f in sources if f.endswith(".c")),
+               *map(str, objects), "-o", target, "-lm"]
+    _run_compiler(command, name, compiler)
+    return target
+
+
+def compile_objects(name: str, sources, *, include_dirs=(), flags=()) -> list[str]:
+    """Position-independent object files of C source files (for :func:`compile_shared_library`),
+    in a folder of their own inside the build folder.
+
+    Parameters
+    ----------
+    name : str
+        The folder's stem.
+    sources : sequence of path-like
+        The ``.c`` files.
+    include_dirs : sequence of path-like
+    flags : sequence of str
+        More compiler flags (they follow the default ``-O2``, so an optimization level here
+        wins).
+
+    Returns
+    -------
+    list of str
+        The objects' paths, in the order of ``sources``.
+    """
+    compiler = _need_compiler(name)
+    folder = os.path.join(build_folder(), f"{name}_{next(_SERIAL)}")
+    os.mkdir(folder)
+    sources = [str(path) for path in sources]
+    command = [compiler, "-O2", "-fPIC", "-pipe", *flags, "-c",
+               *(f"-I{path}" for path in include_dirs), *sources]
+    _run_compiler(command, name, compiler, cwd=folder)  # -c writes each object into cwd
+    return [os.path.join(folder, os.path.splitext(os.path.basename(path))[0] + ".o")
+            for path in sources]
 
 
 def compile_function(fn: ca.Function, compile_mode: str) -> ca.Function:
@@ -174,8 +265,19 @@ def compile_function(fn: ca.Function, compile_mode: str) -> ca.Function:
     KeyboardInterrupt
         SIGINT during the build (the compiler process is killed first).
     """
-    if compile_mode not in COMPILE_MODES:
-        raise ValueError(f"compile: {compile_mode!r} is not one of {', '.join(COMPILE_MODES)}")
-    if compile_mode == "jit" or (compile_mode == "auto" and have_compiler()):
+    if will_compile(compile_mode):
         return _build(fn)
     return fn
+
+
+def will_compile(compile_mode: str) -> bool:
+    """Whether ``compile_mode`` compiles here (``jit``; ``auto`` when a compiler exists).
+
+    Raises
+    ------
+    ValueError
+        An unknown compile mode.
+    """
+    if compile_mode not in COMPILE_MODES:
+        raise ValueError(f"compile: {compile_mode!r} is not one of {', '.join(COMPILE_MODES)}")
+    return compile_mode == "jit" or (compile_mode == "auto" and have_compiler())

@@ -27,13 +27,20 @@ import numpy as np
 from workbench.control.feedback import reference_matrix
 from workbench.control.lqr import design_lqr
 from workbench.control.mpc.backends import BACKENDS
+from workbench.control.mpc.compiled_step import CompiledRti
 from workbench.control.mpc.config import MpcConfig
 from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData, drive_envelope
 from workbench.control.mpc.qp import warm_up
+from workbench.control.mpc.rti_c import ERROR_CODE, FALLBACKS, FLAGS
+from workbench.control.mpc.rti_step import STATUS_TEXT
 from workbench.models.base import Model, TrimPoint, heading_transform
+from workbench.numerics.jit import will_compile
 from workbench.sim.protocol import Controller, StepInfo
 
 __all__ = ["MpcController", "build_mpc", "mpc_problem"]
+
+_FLAG = {name: i for i, name in enumerate(FLAGS)}
+_STATUS = {0: "ok", **STATUS_TEXT, ERROR_CODE: "error: a compiled function reported an error"}
 
 
 class MpcController(Controller):
@@ -41,9 +48,14 @@ class MpcController(Controller):
 
     Build with :func:`build_mpc`. ``design`` is the discrete LQR at the MPC step that supplies
     the terminal cost, the initial guess and the fallback.
+
+    With the ``rti`` back end and a C compiler (``compile_mode`` ``auto`` or ``jit``), a step is
+    one compiled call (:mod:`workbench.control.mpc.compiled_step`): the same arithmetic as the
+    Python sequence of phases below, in C. ``whole_step=False`` keeps that sequence (the
+    reference the compiled step is tested against).
     """
 
-    def __init__(self, problem: MpcProblem):
+    def __init__(self, problem: MpcProblem, whole_step: bool = True):
         design = problem.design
         if not np.allclose(design.Q, np.diag(np.diag(design.Q))):
             raise ValueError("mpc: Q must be diagonal")
@@ -52,7 +64,18 @@ class MpcController(Controller):
         self.design = design
         self.config = problem.config
         self.dt_s = problem.config.dt_s
-        self._backend = BACKENDS[problem.config.backend](problem)
+        self._compiled: CompiledRti | None = None
+        if whole_step and problem.config.backend == "rti" and will_compile(problem.compile_mode):
+            self._compiled = CompiledRti(problem)
+            self._backend = None
+            self._x_in = np.zeros(self.model.nx)
+            self._u_out = np.zeros(self.model.nu)
+            self._preview_one = np.zeros((problem.N + 1, len(self.model.reference_states)))
+            self._addresses = (self._x_in.ctypes.data, self._u_out.ctypes.data,
+                               self._preview_one.ctypes.data)
+            self._previews: np.ndarray | None = None
+        else:
+            self._backend = BACKENDS[problem.config.backend](problem)
         self._E = reference_matrix(problem.model)
         self._heading = None if self.model.heading is None else self.model.index(self.model.heading[0])
         self._ref_t: np.ndarray | None = None
@@ -69,7 +92,14 @@ class MpcController(Controller):
     @property
     def plan(self) -> Plan | None:
         """The plan the controller holds (shifted after every step), None when it has none."""
+        if self._compiled is not None:
+            return self._compiled.plan()
         return self._plan
+
+    @property
+    def whole_step(self) -> bool:
+        """Whether a step is one compiled call."""
+        return self._compiled is not None
 
     # -- protocol -------------------------------------------------------------------------------
     def reset(self, x0: np.ndarray) -> None:
@@ -77,6 +107,8 @@ class MpcController(Controller):
         # A full collection now, so that the one building the solver left due does not land in
         # the middle of a timed solve (it shows as 4 ms spikes in the first run otherwise).
         gc.collect()
+        if self._compiled is not None:
+            self._compiled.reset()
         self._z = np.zeros(self.design.C_int.shape[0])
         self._plan = None
         self._plan_left = 0
@@ -91,9 +123,17 @@ class MpcController(Controller):
         self._ref_t = np.asarray(t, float)
         self._ref = np.asarray(reference, float).T
         self._horizons = _Horizons.tabulate(self)
+        if self._compiled is not None:
+            # The compiled step reads a preview stage-major ((N+1) × n_ref per step).
+            self._previews = None if self._horizons is None else np.ascontiguousarray(
+                self._horizons.REF.transpose(0, 2, 1))
+            if self._previews is not None:
+                self._previews_at = (self._previews.ctypes.data, self._previews[0].nbytes)
 
     def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Solve (or fall back) and return the torque to apply now."""
+        if self._compiled is not None:
+            return self._whole_step(t, x, ref)
         start = time.perf_counter()
         P, K = self.design.S, self.design.K
         if self._heading is not None:
@@ -134,6 +174,28 @@ class MpcController(Controller):
             self._z = self._z + self.dt_s * (self.design.C_int @ (np.asarray(x, float) - XR[: self.model.nx, 0]))
         return u, StepInfo(result.success, result.status, time.perf_counter() - start,
                            result.iterations, fallback, result.preparation_s, result.feedback_s)
+
+    def _whole_step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
+        """The step as one compiled call (see the class docstring)."""
+        start = time.perf_counter()
+        x_address, u_address, one_address = self._addresses
+        k = None if self._previews is None else self._horizons.index.get(t)
+        if k is None:
+            self._preview_one[...] = self._preview(t, ref).T
+            preview_address = one_address
+        else:
+            base, stride = self._previews_at
+            preview_address = base + k * stride
+        self._x_in[:] = x
+        compiled = self._compiled
+        compiled.step(x_address, preview_address, u_address)
+        flags = compiled.flags.tolist()
+        code = flags[_FLAG["qp_status"]]
+        prepare_s, feedback_s = compiled.times.tolist()
+        return self._u_out.copy(), StepInfo(code == 0, _STATUS[code], time.perf_counter() - start,
+                                            flags[_FLAG["iterations"]],
+                                            FALLBACKS[flags[_FLAG["fallback"]]], prepare_s,
+                                            feedback_s)
 
     # -- pieces ---------------------------------------------------------------------------------
     def _solve(self, data: StepData, rounds: int) -> SolveResult:
@@ -297,6 +359,7 @@ def build_mpc(
     config: MpcConfig | None = None,
     trim: TrimPoint | None = None,
     compile_mode: str = "auto",
+    whole_step: bool = True,
 ) -> MpcController:
     """Build an MPC controller ready to use (compiled pieces are memoized per structure).
 
@@ -314,6 +377,10 @@ def build_mpc(
     compile_mode : {"auto", "jit", "none"}
         Compile the ``rti`` back end's arithmetic to C (``auto``: when a compiler exists);
         ``none`` evaluates it in CasADi's virtual machine — slower steps, no build time.
+    whole_step : bool
+        With ``rti`` and compilation: each step one compiled call (default), or (False) the
+        Python sequence of compiled phases — the same arithmetic, the reference it is tested
+        against.
 
     Raises
     ------
@@ -322,4 +389,4 @@ def build_mpc(
     """
     warm_up()
     return MpcController(mpc_problem(model, Q=Q, R=R, integral=integral, config=config, trim=trim,
-                                     compile_mode=compile_mode))
+                                     compile_mode=compile_mode), whole_step=whole_step)

@@ -1,0 +1,139 @@
+"""The ``rti`` step as one compiled call equals the Python sequence of its phases, bit for bit.
+
+Both run the same CasADi graphs compiled to C and the same DAQP release (the in-process
+reference calls CasADi's ``daqp`` plugin, built on DAQP 0.5.1; the compiled step calls the
+vendored 0.5.1 sources, posed as the plugin poses the QP, from an empty working set as its fresh
+workspace per solve starts). No floating-point operation differs, so no tolerance is needed:
+torques, states, fallbacks and iteration counts are equal, also where the QP fails and the
+controller falls back, and over the 3-s horizon whose condensed QP is near breaking down.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from workbench import planar_model
+from workbench.control.bryson import bryson_weights
+from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.control.mpc.controller import MpcController
+from workbench.numerics.jit import have_compiler
+from workbench.params import Motor
+from workbench.sim.closed_loop import simulate
+from workbench.sim.drive import with_motor
+from workbench.sim.scenarios import InitialTilt, VelocityPulse
+from tests.conftest import as_the_studies_build_it
+
+pytestmark = pytest.mark.skipif(not have_compiler(), reason="the compiled step needs a C compiler")
+
+
+@pytest.fixture(scope="module")
+def model():
+    # Built as the studies build it: the compilations are shared with the other MPC tests.
+    return as_the_studies_build_it(planar_model())
+
+
+@pytest.fixture(scope="module")
+def weights(model):
+    return bryson_weights(model, integral=True)
+
+
+def _pair(model, weights, **config):
+    Q, R = weights
+    whole = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", **config))
+    phases = MpcController(whole.problem, whole_step=False)
+    assert whole.whole_step and not phases.whole_step
+    return whole, phases
+
+
+def _same_runs(model, a, b, scenario):
+    ra, rb = simulate(model, a, scenario), simulate(model, b, scenario)
+    assert np.array_equal(ra.u, rb.u) and np.array_equal(ra.x, rb.x)
+    for ia, ib in zip(ra.step_info, rb.step_info, strict=True):
+        assert (ia.success, ia.status, ia.iterations, ia.fallback) == \
+            (ib.success, ib.status, ib.iterations, ib.fallback)
+    return ra
+
+
+def test_random_states_references_and_cold_starts_give_the_same_bits(model, weights):
+    """300 steps at random states and references, each on the plan the step before left, a
+    reset (and so a cold start, iterated to convergence) every 25th."""
+    whole, phases = _pair(model, weights, horizon_s=0.5)
+    rng = np.random.default_rng(3)
+    trim = whole.trim.x
+    for k in range(300):
+        if k % 25 == 0:
+            whole.reset(trim)
+            phases.reset(trim)
+        x = trim + rng.normal(0.0, [0.5, 0.08, 1.0, 0.5])
+        ref = rng.normal(0.0, 0.3, 2)
+        (ua, ia), (ub, ib) = whole.step(0.0, x, ref), phases.step(0.0, x, ref)
+        assert np.array_equal(ua, ub), k
+        assert (ia.status, ia.iterations, ia.fallback) == (ib.status, ib.iterations, ib.fallback)
+        pa, pb = whole.plan, phases.plan
+        assert np.array_equal(pa.X, pb.X) and np.array_equal(pa.U, pb.U)
+    assert ia.preparation_time_s > 0 and ia.feedback_time_s > 0  # the phases timed in C
+
+
+def test_failed_qps_fall_back_exactly_as_the_python_sequence(model, weights):
+    """A hard 10° tilt bound from 18°: the QPs are infeasible, the LQR then the shifted plan
+    take over, in the same steps with the same torques."""
+    whole, phases = _pair(model, weights, horizon_s=0.5, tilt_constraint="hard",
+                          tilt_limit_deg=10)
+    run = _same_runs(model, whole, phases, InitialTilt(pitch_deg=18, duration_s=2.0))
+    fallbacks = {info.fallback for info in run.step_info}
+    assert "lqr" in fallbacks and any(not info.success for info in run.step_info)
+
+
+@pytest.mark.parametrize("config", [{"horizon_s": 3.0}, {"horizon_s": 1.0,
+                                                         "torque_rate_limit_Nm_s": 300.0}],
+                         ids=["3-s horizon", "rate limit"])
+def test_closed_loops_are_equal_bit_for_bit(model, weights, config):
+    """The saturating 18° tilt and a velocity step with preview; the long horizon's condensed
+    QP spans ~1e8 (see test_mpc.py), where two different QP solver builds part ways."""
+    whole, phases = _pair(model, weights, **config)
+    for scenario in (InitialTilt(pitch_deg=18, duration_s=2.0),
+                     VelocityPulse(rate_rad_s=3, hold_s=1.0, after_s=0.5)):
+        run = _same_runs(model, whole, phases, scenario)
+        assert not run.fell
+
+
+def test_the_motor_envelope_rows_are_the_same_in_c():
+    motor = Motor(torque_constant_Nm_A=0.07, resistance_ohm=0.2, current_limit_A=25,
+                  supply_voltage_V=12, gear_ratio=30)
+    driven = with_motor(planar_model(), motor)
+    whole, phases = _pair(driven, bryson_weights(driven, None, integral=True), horizon_s=0.5)
+    assert whole.problem.envelope is not None
+    _same_runs(driven, whole, phases, VelocityPulse(rate_rad_s=1.9, hold_s=1.0, start_s=0.2,
+                                                    after_s=0.5))
+
+
+def test_controllers_of_one_structure_share_a_library_but_not_their_state(model, weights):
+    """Two designs (other weights, so other gains and terminal weight) in one process, stepped
+    interleaved: each equals its own Python sequence."""
+    Q, R = weights
+    first = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=0.5))
+    second = build_mpc(model, Q=4.0 * Q, R=R, config=MpcConfig(backend="rti", horizon_s=0.5))
+    assert first._compiled._library is second._compiled._library
+    references = [MpcController(c.problem, whole_step=False) for c in (first, second)]
+    x = model.state(psi=math.radians(2.0))
+    for controller in (first, second, *references):
+        controller.reset(x)
+    differ = 0
+    for _ in range(20):
+        outs = [c.step(0.0, x, np.zeros(2))[0] for c in (first, second, *references)]
+        assert np.array_equal(outs[0], outs[2]) and np.array_equal(outs[1], outs[3])
+        differ += not np.array_equal(outs[0], outs[1])
+        x = x * 0.9
+    assert differ >= 15  # two designs, two torques (both may round to the same one at rest)
+
+
+def test_without_a_compiler_the_python_sequence_runs(model, weights):
+    Q, R = weights
+    mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=0.5),
+                    compile_mode="none")
+    assert not mpc.whole_step
+    u, info = mpc.step(0.0, model.state(psi=0.05), np.zeros(2))
+    assert info.success and np.all(np.isfinite(u))
+    assert MpcController(dataclasses.replace(mpc.problem, compile_mode="auto")).whole_step

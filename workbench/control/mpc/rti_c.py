@@ -1,0 +1,647 @@
+"""The whole condensed RTI step as C: one function per controller step, in process and exported.
+
+``bb_rti_step`` does in C what :class:`workbench.control.mpc.MpcController` does each period with
+the ``rti`` back end, on the same CasADi graphs (:mod:`workbench.control.mpc.rti_step`) generated
+as plain C and the same QP solver's own C sources (DAQP 0.5.1, the release CasADi's ``daqp`` plugin is built
+with, vendored in ``vendor/daqp``; each QP solved from an empty working set, as the plugin's
+fresh workspace per solve does, but without allocating):
+
+1. the state reference over the horizon and, for a model with a heading, the terminal weight and
+   the LQR gain turned into the heading frame (``bb_rti_frame``);
+2. on a sample without a plan (the first, or after the LQR fallback) the reference trajectory as
+   the guess, iterated up to ``cold_start_iterations`` rounds until the inputs settle; otherwise
+   one real-time iteration on the shifted plan;
+3. each iteration: ``bb_rti_prepare`` (linearize and condense along the plan), ``bb_rti_qp_data``
+   (the QP for the measured state), DAQP (at most :data:`QP_ITERATION_LIMIT` active-set
+   iterations) and ``bb_rti_post`` (the answer's KKT check and the new plan);
+4. on success the first input and the plan shifted by one step (the appended input is the
+   terminal LQR's); on a failed QP the previous plan shifted once more while it lasts, then the
+   discrete LQR; the torque clipped to the limit; the integral state updated.
+
+Everything a controller owns is the caller's: the constants (parameters, weights, gains, limits)
+in one packed array, the state (plan, integral, previous input, phase times) in another, the
+flags (plan held, plan left, QP status, iterations, fallback) in an int array. The context
+(:data:`CONTEXT_TYPE`) holds only work arrays and DAQP's workspace. So one compiled library
+serves every controller of one problem structure in process — each with its own context and
+arrays, which numpy sees without copies — and an exported library is the same file with static
+arrays (:mod:`workbench.export.mpc_c`). ``bb_rti_step`` allocates nothing: DAQP allocates its
+workspace once, in ``bb_rti_setup``.
+
+With ``BB_RTI_TIMING`` defined (the in-process build), each step's preparation and feedback
+phases are timed with the monotonic clock, as acados reports them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from workbench.control.feedback import reference_matrix
+from workbench.control.mpc.problem import MpcProblem
+from workbench.control.mpc.rti_step import (QP_ITERATION_LIMIT, RtiStep, build_rti_step,
+                                            step_constants)
+from workbench.models.base import Model, heading_transform
+
+__all__ = ["RtiCSource", "rti_c_source", "DAQP_SOURCES", "CONSTANT_LAYOUT", "STATE_LAYOUT",
+           "FLAGS", "FALLBACKS", "RTI_STATUS_BITS", "ERROR_CODE", "pack_constants",
+           "layout_offsets"]
+
+DAQP_SOURCES = Path(__file__).parent / "vendor" / "daqp"
+
+# Status bits of bb_rti_step's return value.
+RTI_STATUS_BITS = {"qp_failed": 1, "fallback_shifted_plan": 2, "fallback_lqr": 4, "saturated": 8}
+# The flags array, in order.
+FLAGS = ("have_plan", "plan_left", "qp_status", "iterations", "fallback")
+# Flag ``fallback``: index -> the controller's fallback name.
+FALLBACKS = ("", "shifted_plan", "lqr")
+# ``qp_status`` when a generated function reported an error (the checks' codes are 1..5).
+ERROR_CODE = 6
+
+# The packed constants (each column-major) and state, in order; sizes from the problem.
+CONSTANT_LAYOUT = ("p", "c_int", "q", "R", "u_trim", "limits", "speed_gain", "bound", "trim_x",
+                   "S", "K", "scalars")
+STATE_LAYOUT = ("X", "U", "Z", "u_prev", "times")
+# ``scalars``: torque limit [N m], sample period [s], settle threshold [N m], cold-start rounds,
+# SQP iterations per round.
+_SCALARS = ("u_limit", "dt", "settled", "cold_iterations", "sqp_iterations")
+
+
+@dataclass(frozen=True)
+class RtiCSource:
+    """The C of one problem structure's whole RTI step.
+
+    Attributes
+    ----------
+    core_h, core_c : str
+        ``rti_core.h`` (sizes, the context type, the calls) and ``rti_core.c``.
+    generated_h, generated_c : str
+        ``rti_generated.h``/``.c``: CasADi's C of ``bb_rti_frame``, ``bb_rti_prepare``,
+        ``bb_rti_qp_data`` and ``bb_rti_post``.
+    constant_sizes, state_sizes : dict of str to int
+        Entries of each block of the packed constants and state (:func:`layout_offsets`).
+    n_con : int
+        QP constraint rows.
+    """
+
+    core_h: str
+    core_c: str
+    generated_h: str
+    generated_c: str
+    constant_sizes: dict[str, int]
+    state_sizes: dict[str, int]
+    n_con: int
+
+
+def layout_offsets(sizes: dict[str, int]) -> dict[str, slice]:
+    """Each block's slice of a packed array (blocks in the dict's order)."""
+    out, at = {}, 0
+    for name, size in sizes.items():
+        out[name] = slice(at, at + size)
+        at += size
+    return out
+
+
+def frame_function(model: Model, pb: MpcProblem) -> ca.Function:
+    """(yaw, REF, trim_x, S, K) -> (XR, P, K): the state reference over the horizon and, turned
+    into the heading frame (3-D), the terminal weight and the LQR gain — as
+    :meth:`MpcController.step` forms them. Weights and gains are inputs: one compiled step serves
+    every design of one structure."""
+    n, N, nx, nu = pb.n, pb.N, model.nx, model.nu
+    yaw = ca.MX.sym("yaw")
+    REF = ca.MX.sym("REF", len(model.reference_states), N + 1)
+    trim_x = ca.MX.sym("trim_x", nx)
+    S = ca.MX.sym("S", n, n)
+    K = ca.MX.sym("K", nu, n)
+    E = ca.DM(reference_matrix(model))
+    XR = ca.vertcat(ca.repmat(trim_x, 1, N + 1) + E @ REF, ca.DM.zeros(n - nx, N + 1))
+    if model.heading is None:
+        P, Kh = S, K
+    else:
+        T = heading_transform(model, yaw, n, module=ca)
+        P, Kh = T.T @ S @ T, K @ T
+    return ca.Function("bb_rti_frame", [yaw, REF, trim_x, S, K], [XR, P, Kh],
+                       ["yaw", "REF", "trim_x", "S", "K"], ["XR", "P", "K_heading"])
+
+
+def _sizes(model: Model, pb: MpcProblem) -> tuple[dict[str, int], dict[str, int]]:
+    n, nu, nx, N = pb.n, model.nu, model.nx, pb.N
+    nz = n - nx
+    constants = {"p": len(model.p), "c_int": max(nz * nx, 1), "q": n, "R": nu * nu, "u_trim": nu,
+                 "limits": 5, "speed_gain": nu, "bound": nu, "trim_x": nx, "S": n * n,
+                 "K": nu * n, "scalars": len(_SCALARS)}
+    state = {"X": n * (N + 1), "U": nu * N, "Z": max(nz, 1), "u_prev": nu, "times": 2}
+    assert tuple(constants) == CONSTANT_LAYOUT and tuple(state) == STATE_LAYOUT
+    return constants, state
+
+
+def pack_constants(model: Model, pb: MpcProblem) -> np.ndarray:
+    """The packed constants of ``pb``'s controller (:data:`CONSTANT_LAYOUT`, column-major)."""
+    cfg, design = pb.config, pb.design
+    sizes, _ = _sizes(model, pb)
+    blocks = dict(step_constants(pb))
+    blocks["p"] = np.asarray(model.p, float)
+    blocks["c_int"] = design.C_int if design.C_int.size else np.zeros(1)
+    blocks["trim_x"] = design.trim.x
+    blocks["S"], blocks["K"] = design.S, design.K
+    blocks["scalars"] = np.array([pb.torque_limit_Nm, cfg.dt_s, 1e-6 * pb.torque_limit_Nm,
+                                  cfg.cold_start_iterations, cfg.sqp_iterations], float)
+    out = np.concatenate([np.ravel(np.asarray(blocks[name], float), order="F")
+                          for name in CONSTANT_LAYOUT])
+    assert out.size == sum(sizes.values())
+    return out
+
+
+def _generated(functions: list[ca.Function]) -> tuple[str, str]:
+    """CasADi's C for the functions. CasADi's calling convention passes work pointers every
+    function does not use; that one warning class is silenced in the file."""
+    cg = ca.CodeGenerator("rti_generated.c", {"with_header": True, "prefix": "bb_"})
+    for fn in functions:
+        cg.add(fn)
+    text = ("/* Generated by CasADi for the ballbot workbench's RTI step. */\n"
+            "#if defined(__GNUC__) || defined(__clang__)\n"
+            "#pragma GCC diagnostic ignored \"-Wunused-parameter\"\n#endif\n" + cg.dump())
+    names = "\n".join(
+        f"int {fn.name()}(const double** arg, double** res, long long int* iw, double* w, int mem);"
+        for fn in functions)
+    header = ("/* The generated functions bb_rti_step calls (CasADi's calling convention). */\n"
+              "#ifndef BB_RTI_GENERATED_H\n#define BB_RTI_GENERATED_H\n" + names + "\n#endif\n")
+    return header, text
+
+
+def rti_c_source(model: Model, problem: MpcProblem, step: RtiStep | None = None) -> RtiCSource:
+    """The C of ``problem``'s whole RTI step (see the module docstring).
+
+    Parameters
+    ----------
+    model : Model
+        The model the controller predicts with (state order, reference map, heading).
+    problem : MpcProblem
+        An ``rti`` controller's problem.
+    step : RtiStep, optional
+        Its built phases (uncompiled), when the caller has them.
+
+    Raises
+    ------
+    ValueError
+        For another back end.
+    """
+    pb = problem
+    if pb.config.backend != "rti":
+        raise ValueError(f"backend: {pb.config.backend!r} has no compiled whole step; only the "
+                         "condensed real-time iteration (backend: rti) has")
+    step = build_rti_step(pb) if step is None else step
+    functions = [frame_function(model, pb), step.prepare, step.qp_data, step.post]
+    constant_sizes, state_sizes = _sizes(model, pb)
+    heading = -1 if model.heading is None else model.index(model.heading[0])
+    defines = {
+        "BB_RTI_NX": model.nx, "BB_RTI_NU": model.nu, "BB_RTI_NR": len(model.reference_states),
+        "BB_RTI_NZ": pb.n - model.nx, "BB_RTI_NA": pb.n, "BB_RTI_N": pb.N,
+        "BB_RTI_NV": pb.N * pb.nu + 1, "BB_RTI_NCON": step.n_con, "BB_RTI_NP": len(model.p),
+        "BB_RTI_HEADING": heading,
+        "BB_RTI_SZ_ARG": max(f.sz_arg() for f in functions),
+        "BB_RTI_SZ_RES": max(f.sz_res() for f in functions),
+        "BB_RTI_SZ_IW": max(max(f.sz_iw() for f in functions), 1),
+        "BB_RTI_SZ_W": max(max(f.sz_w() for f in functions), 1),
+        "BB_RTI_QP_ITERATIONS": QP_ITERATION_LIMIT,
+        "BB_RTI_N_CONSTANTS": sum(constant_sizes.values()),
+        "BB_RTI_N_STATE": sum(state_sizes.values()),
+        "BB_RTI_N_FLAGS": len(FLAGS),
+        "BB_RTI_ERROR": ERROR_CODE,
+    }
+    for block, where in layout_offsets(constant_sizes).items():
+        defines[f"BB_RTI_C_{block.upper()}"] = where.start
+    for block, where in layout_offsets(state_sizes).items():
+        defines[f"BB_RTI_S_{block.upper()}"] = where.start
+    for i, name in enumerate(FLAGS):
+        defines[f"BB_RTI_F_{name.upper()}"] = i
+    for i, name in enumerate(_SCALARS):
+        defines[f"BB_RTI_K_{name.upper()}"] = i
+    for name, bit in RTI_STATUS_BITS.items():
+        defines[f"BB_RTI_{name.upper()}"] = bit
+    generated_h, generated_c = _generated(functions)
+    lines = "\n".join(f"#define {key} {value}" for key, value in defines.items())
+    return RtiCSource(_CORE_H.replace("@DEFINES@", lines), _CORE_C, generated_h, generated_c,
+                      constant_sizes, state_sizes, step.n_con)
+
+
+_CORE_H = r"""/* The ballbot workbench's condensed RTI step, one call per period (generated sizes). */
+#ifndef BB_RTI_CORE_H
+#define BB_RTI_CORE_H
+
+#include <stddef.h>
+#include "api.h"
+
+@DEFINES@
+
+/* Work of one controller: everything it owns besides that lives in the caller's arrays. */
+typedef struct {
+    const double *constants;  /* packed, BB_RTI_N_CONSTANTS */
+    double *state;            /* packed, BB_RTI_N_STATE: plan X, U, integral Z, u_prev, times */
+    int *flags;               /* BB_RTI_N_FLAGS */
+    int ready;                /* DAQP's workspace is set up */
+    const double *arg[BB_RTI_SZ_ARG];
+    double *res[BB_RTI_SZ_RES];
+    long long int iw[BB_RTI_SZ_IW];
+    double w[BB_RTI_SZ_W];
+    double xhat[BB_RTI_NA], preview[(BB_RTI_N + 1) * BB_RTI_NR];
+    double XR[BB_RTI_NA * (BB_RTI_N + 1)], P[BB_RTI_NA * BB_RTI_NA], K[BB_RTI_NU * BB_RTI_NA];
+    double H[BB_RTI_NV * BB_RTI_NV], G0[BB_RTI_NV], GD[BB_RTI_NV * BB_RTI_NA];
+    double A[BB_RTI_NCON * BB_RTI_NV], LBA0[BB_RTI_NCON], UBA0[BB_RTI_NCON];
+    double LD[BB_RTI_NCON * BB_RTI_NA], LBX[BB_RTI_NV], UBX[BB_RTI_NV];
+    double XC[BB_RTI_NA * BB_RTI_N], PHI[BB_RTI_NA * BB_RTI_NA * BB_RTI_N];
+    double GAMMA[BB_RTI_NA * BB_RTI_N * BB_RTI_NU * BB_RTI_N];
+    double G[BB_RTI_NV], LBA[BB_RTI_NCON], UBA[BB_RTI_NCON];
+    double U_NEW[BB_RTI_NU * BB_RTI_N], X_NEW[BB_RTI_NA * (BB_RTI_N + 1)], STATUS[1];
+    double XT[BB_RTI_NA * (BB_RTI_N + 1)], UT[BB_RTI_NU * BB_RTI_N], start_u[BB_RTI_NU * BB_RTI_N];
+    /* DAQP's data in its layout (A row-major, the variables' bounds first). */
+    DAQPProblem qp;
+    DAQPWorkspace work;
+    DAQPResult result;
+    double qp_h[BB_RTI_NV * BB_RTI_NV], qp_f[BB_RTI_NV], qp_a[BB_RTI_NCON * BB_RTI_NV];
+    double qp_upper[BB_RTI_NV + BB_RTI_NCON], qp_lower[BB_RTI_NV + BB_RTI_NCON];
+    double qp_x[BB_RTI_NV], qp_lam[BB_RTI_NV + BB_RTI_NCON];
+    int qp_sense[BB_RTI_NV + BB_RTI_NCON];
+} bb_rti;
+
+/* sizeof(bb_rti), for a caller that allocates the context itself. */
+size_t bb_rti_size(void);
+/* Bind the caller's arrays, set up DAQP's workspace (its only allocation) and reset.
+   Returns 0, or -1 if the workspace could not be set up. */
+int bb_rti_setup(bb_rti *c, const double *constants, double *state, int *flags);
+/* Free DAQP's workspace. */
+void bb_rti_free(bb_rti *c);
+/* Forget the plan and the integral state; the previous input is the trim input. */
+void bb_rti_reset(bb_rti *c);
+/* One period: the measured plant state x (BB_RTI_NX) and the reference preview
+   (preview[k * BB_RTI_NR + i]: entry i at t + k dt, k = 0..BB_RTI_N) -> torques u (BB_RTI_NU).
+   Returns the status bits. No allocation; bounded run time. */
+int bb_rti_step(bb_rti *c, const double *x, const double *preview, double *u);
+
+#endif
+"""
+
+_CORE_C = r"""/* The ballbot workbench's condensed RTI step (see rti_core.h). */
+#ifdef BB_RTI_TIMING
+#define _POSIX_C_SOURCE 199309L
+#include <time.h>
+#endif
+#include <math.h>
+#include "rti_core.h"
+#include "rti_generated.h"
+#include "auxiliary.h"
+#include "daqp.h"
+#include "utils.h"
+
+#define NA BB_RTI_NA
+#define NU BB_RTI_NU
+#define PLANT_NX BB_RTI_NX
+#define NZ BB_RTI_NZ
+#define NV BB_RTI_NV
+#define NCON BB_RTI_NCON
+#define HORIZON BB_RTI_N
+#define CONST(c, block) ((c)->constants + BB_RTI_C_##block)
+#define STATE(c, block) ((c)->state + BB_RTI_S_##block)
+#define SCALAR(c, name) (CONST(c, SCALARS)[BB_RTI_K_##name])
+
+static double now(void)
+{
+#ifdef BB_RTI_TIMING
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+#else
+    return 0.0;
+#endif
+}
+
+size_t bb_rti_size(void)
+{
+    return sizeof(bb_rti);
+}
+
+int bb_rti_setup(bb_rti *c, const double *constants, double *state, int *flags)
+{
+    int i;
+    c->constants = constants;
+    c->state = state;
+    c->flags = flags;
+    for (i = 0; i < NV * NV; ++i) {
+        c->qp_h[i] = (i % (NV + 1) == 0) ? 1.0 : 0.0;
+    }
+    for (i = 0; i < NV; ++i) {
+        c->qp_f[i] = 0.0;
+    }
+    for (i = 0; i < NCON * NV; ++i) {
+        c->qp_a[i] = 0.0;
+    }
+    for (i = 0; i < NV + NCON; ++i) {
+        c->qp_upper[i] = 1.0;
+        c->qp_lower[i] = -1.0;
+        c->qp_sense[i] = 0;
+    }
+    c->qp.n = NV;
+    c->qp.m = NV + NCON;
+    c->qp.ms = NV;
+    c->qp.H = c->qp_h;
+    c->qp.f = c->qp_f;
+    c->qp.A = c->qp_a;
+    c->qp.bupper = c->qp_upper;
+    c->qp.blower = c->qp_lower;
+    c->qp.sense = c->qp_sense;
+    c->ready = 0;
+    c->work.settings = 0;
+    if (setup_daqp(&c->qp, &c->work, 0) < 0) {
+        return -1;
+    }
+    c->work.settings->iter_limit = BB_RTI_QP_ITERATIONS;
+    c->ready = 1;
+    c->result.x = c->qp_x;
+    c->result.lam = c->qp_lam;
+    bb_rti_reset(c);
+    return 0;
+}
+
+void bb_rti_free(bb_rti *c)
+{
+    if (c->ready) {
+        free_daqp_workspace(&c->work);
+        free_daqp_ldp(&c->work);
+        c->ready = 0;
+    }
+}
+
+void bb_rti_reset(bb_rti *c)
+{
+    int i;
+    for (i = 0; i < BB_RTI_N_FLAGS; ++i) {
+        c->flags[i] = 0;
+    }
+    for (i = 0; i < NZ; ++i) {
+        STATE(c, Z)[i] = 0.0;
+    }
+    for (i = 0; i < NU; ++i) {
+        STATE(c, U_PREV)[i] = CONST(c, U_TRIM)[i];
+    }
+    STATE(c, TIMES)[0] = STATE(c, TIMES)[1] = 0.0;
+}
+
+typedef int (*generated)(const double **, double **, long long int *, double *, int);
+
+static int call(bb_rti *c, generated f)
+{
+    return f(c->arg, c->res, c->iw, c->w, 0);
+}
+
+/* The QP of the prepared data for the measured state, solved by DAQP (posed as CasADi's daqp
+   plugin poses it: the variables' bounds first, equal bounds fixed). */
+static void solve_qp(bb_rti *c)
+{
+    int i, j;
+    for (i = 0; i < NV * NV; ++i) {
+        c->qp_h[i] = c->H[i];
+    }
+    for (i = 0; i < NV; ++i) {
+        c->qp_f[i] = c->G[i];
+        c->qp_lower[i] = c->LBX[i];
+        c->qp_upper[i] = c->UBX[i];
+        c->qp_sense[i] = c->LBX[i] == c->UBX[i] ? 5 : 0;
+    }
+    for (i = 0; i < NCON; ++i) {
+        for (j = 0; j < NV; ++j) {
+            c->qp_a[i * NV + j] = c->A[j * NCON + i];
+        }
+        c->qp_lower[NV + i] = c->LBA[i];
+        c->qp_upper[NV + i] = c->UBA[i];
+        c->qp_sense[NV + i] = c->LBA[i] == c->UBA[i] ? 5 : 0;
+    }
+    /* What CasADi's plugin does with a fresh workspace per solve (setup_daqp, then solve),
+       without allocating: an empty working set, the LDP formed anew from all the data, the
+       equality rows activated. */
+    reset_daqp_workspace(&c->work);
+    if (update_ldp(UPDATE_Rinv + UPDATE_M + UPDATE_v + UPDATE_d + UPDATE_sense, &c->work) < 0
+        || activate_constraints(&c->work) < 0) {
+        for (i = 0; i < NV; ++i) {
+            c->qp_x[i] = NAN;
+        }
+        return;
+    }
+    daqp_solve(&c->result, &c->work);
+}
+
+/* One SQP iteration on the plan XT, UT: 0 and the new plan in XT, UT, or the failure code. */
+static int iterate(bb_rti *c)
+{
+    int i, code;
+    double start = now(), middle;
+    c->arg[0] = c->XT; c->arg[1] = c->UT; c->arg[2] = CONST(c, P); c->arg[3] = c->preview;
+    c->arg[4] = c->XR; c->arg[5] = c->P; c->arg[6] = STATE(c, U_PREV); c->arg[7] = CONST(c, Q);
+    c->arg[8] = CONST(c, R); c->arg[9] = CONST(c, U_TRIM); c->arg[10] = CONST(c, LIMITS);
+    c->arg[11] = CONST(c, SPEED_GAIN); c->arg[12] = CONST(c, BOUND);
+    c->res[0] = c->H; c->res[1] = c->G0; c->res[2] = c->GD; c->res[3] = c->A; c->res[4] = c->LBA0;
+    c->res[5] = c->UBA0; c->res[6] = c->LD; c->res[7] = c->LBX; c->res[8] = c->UBX;
+    c->res[9] = c->XC; c->res[10] = c->PHI; c->res[11] = c->GAMMA;
+    code = call(c, bb_rti_prepare);
+    middle = now();
+    STATE(c, TIMES)[0] += middle - start;
+    if (code) {
+        return BB_RTI_ERROR;
+    }
+    c->arg[0] = c->G0; c->arg[1] = c->GD; c->arg[2] = c->LBA0; c->arg[3] = c->UBA0;
+    c->arg[4] = c->LD; c->arg[5] = c->XT; c->arg[6] = c->xhat;
+    c->res[0] = c->G; c->res[1] = c->LBA; c->res[2] = c->UBA;
+    code = call(c, bb_rti_qp_data);
+    if (!code) {
+        solve_qp(c);
+        c->arg[0] = c->H; c->arg[1] = c->G; c->arg[2] = c->A; c->arg[3] = c->LBA;
+        c->arg[4] = c->UBA; c->arg[5] = c->LBX; c->arg[6] = c->UBX; c->arg[7] = c->XC;
+        c->arg[8] = c->PHI; c->arg[9] = c->GAMMA; c->arg[10] = c->XT; c->arg[11] = c->UT;
+        c->arg[12] = c->xhat; c->arg[13] = c->qp_x; c->arg[14] = c->qp_lam + NV;
+        c->arg[15] = c->qp_lam;
+        c->res[0] = c->U_NEW; c->res[1] = c->X_NEW; c->res[2] = c->STATUS;
+        code = call(c, bb_rti_post);
+    }
+    STATE(c, TIMES)[1] += now() - middle;
+    if (code) {
+        return BB_RTI_ERROR;
+    }
+    code = (int)c->STATUS[0];
+    if (code) {
+        return code;
+    }
+    for (i = 0; i < NU * HORIZON; ++i) {
+        c->UT[i] = c->U_NEW[i];
+    }
+    for (i = 0; i < NA * (HORIZON + 1); ++i) {
+        c->XT[i] = c->X_NEW[i];
+    }
+    return 0;
+}
+
+static double clip(double v, double limit)
+{
+    return v > limit ? limit : (v < -limit ? -limit : v);
+}
+
+/* The plan shifted by one step; the appended input is the terminal LQR's (clipped). */
+static void shift(const bb_rti *c, double *Xs, double *Us)
+{
+    int i, j, k;
+    const double limit = SCALAR(c, U_LIMIT);
+    for (k = 0; k < HORIZON; ++k) {
+        for (i = 0; i < NA; ++i) {
+            Xs[k * NA + i] = Xs[(k + 1) * NA + i];
+        }
+    }
+    for (k = 0; k + 1 < HORIZON; ++k) {
+        for (i = 0; i < NU; ++i) {
+            Us[k * NU + i] = Us[(k + 1) * NU + i];
+        }
+    }
+    for (i = 0; i < NU; ++i) {
+        double acc = 0.0;
+        for (j = 0; j < NA; ++j) {
+            acc += c->K[j * NU + i] * (Xs[HORIZON * NA + j] - c->XR[HORIZON * NA + j]);
+        }
+        Us[(HORIZON - 1) * NU + i] = clip(CONST(c, U_TRIM)[i] - acc, limit);
+    }
+}
+
+int bb_rti_step(bb_rti *c, const double *x, const double *preview, double *u)
+{
+    double *X = STATE(c, X), *U = STATE(c, U), *Z = STATE(c, Z), *u_prev = STATE(c, U_PREV);
+    const double limit = SCALAR(c, U_LIMIT), dt = SCALAR(c, DT), settled = SCALAR(c, SETTLED);
+    const int sqp = (int)SCALAR(c, SQP_ITERATIONS);
+    int *flags = c->flags;
+    int i, j, k, round, rounds, code = 0, status = 0, solved, iterations;
+    STATE(c, TIMES)[0] = STATE(c, TIMES)[1] = 0.0;
+    if (!c->ready) {
+        /* no QP workspace: the LQR fallback, as for a failed QP */
+        code = BB_RTI_ERROR;
+    }
+    for (i = 0; i < (HORIZON + 1) * BB_RTI_NR; ++i) {
+        c->preview[i] = preview[i];
+    }
+    for (i = 0; i < PLANT_NX; ++i) {
+        c->xhat[i] = x[i];
+    }
+    for (i = 0; i < NZ; ++i) {
+        c->xhat[PLANT_NX + i] = Z[i];
+    }
+    {
+        const double yaw = BB_RTI_HEADING >= 0 ? x[BB_RTI_HEADING >= 0 ? BB_RTI_HEADING : 0] : 0.0;
+        c->arg[0] = &yaw; c->arg[1] = c->preview; c->arg[2] = CONST(c, TRIM_X);
+        c->arg[3] = CONST(c, S); c->arg[4] = CONST(c, K);
+        c->res[0] = c->XR; c->res[1] = c->P; c->res[2] = c->K;
+        if (call(c, bb_rti_frame)) {
+            code = BB_RTI_ERROR;
+        }
+    }
+    if (!flags[BB_RTI_F_HAVE_PLAN]) {
+        /* a cold start: the measured state, then the reference, at the trim input */
+        for (i = 0; i < NA * (HORIZON + 1); ++i) {
+            X[i] = c->XR[i];
+        }
+        for (i = 0; i < NA; ++i) {
+            X[i] = c->xhat[i];
+        }
+        for (k = 0; k < HORIZON; ++k) {
+            for (i = 0; i < NU; ++i) {
+                U[k * NU + i] = CONST(c, U_TRIM)[i];
+            }
+        }
+    }
+    rounds = flags[BB_RTI_F_HAVE_PLAN] ? 1 : (int)SCALAR(c, COLD_ITERATIONS);
+    for (i = 0; i < NA * (HORIZON + 1); ++i) {
+        c->XT[i] = X[i];
+    }
+    for (i = 0; i < NU * HORIZON; ++i) {
+        c->UT[i] = U[i];
+    }
+    iterations = 0;
+    solved = code == 0;
+    for (round = 0; round < rounds && solved; ++round) {
+        double change = 0.0;
+        for (i = 0; i < NU * HORIZON; ++i) {
+            c->start_u[i] = c->UT[i];
+        }
+        for (j = 0; j < sqp && solved; ++j) {
+            code = iterate(c);
+            solved = code == 0;
+        }
+        if (!solved) {
+            break;
+        }
+        iterations += sqp;  /* counted per completed round, as the Python controller counts */
+        if (rounds == 1) {
+            break;
+        }
+        for (i = 0; i < NU * HORIZON; ++i) {
+            const double d = fabs(c->UT[i] - c->start_u[i]);
+            change = d > change ? d : change;
+        }
+        if (change <= settled) {
+            break;
+        }
+    }
+    flags[BB_RTI_F_QP_STATUS] = solved ? 0 : code;
+    flags[BB_RTI_F_ITERATIONS] = iterations;
+    flags[BB_RTI_F_FALLBACK] = 0;
+    if (solved) {
+        for (i = 0; i < NU; ++i) {
+            u[i] = c->UT[i];
+        }
+        shift(c, c->XT, c->UT);
+        for (i = 0; i < NA * (HORIZON + 1); ++i) {
+            X[i] = c->XT[i];
+        }
+        for (i = 0; i < NU * HORIZON; ++i) {
+            U[i] = c->UT[i];
+        }
+        flags[BB_RTI_F_HAVE_PLAN] = 1;
+        flags[BB_RTI_F_PLAN_LEFT] = HORIZON - 1;
+    } else {
+        status |= BB_RTI_QP_FAILED;
+        if (flags[BB_RTI_F_PLAN_LEFT] > 0) {
+            /* the previous plan, shifted once per failed step, is still a feasible sequence */
+            for (i = 0; i < NU; ++i) {
+                u[i] = U[i];
+            }
+            shift(c, X, U);
+            flags[BB_RTI_F_PLAN_LEFT] -= 1;
+            flags[BB_RTI_F_FALLBACK] = 1;
+            status |= BB_RTI_FALLBACK_SHIFTED_PLAN;
+        } else {
+            for (i = 0; i < NU; ++i) {
+                double acc = 0.0;
+                for (j = 0; j < NA; ++j) {
+                    acc += c->K[j * NU + i] * (c->xhat[j] - c->XR[j]);
+                }
+                u[i] = CONST(c, U_TRIM)[i] - acc;
+            }
+            flags[BB_RTI_F_HAVE_PLAN] = 0;
+            flags[BB_RTI_F_FALLBACK] = 2;
+            status |= BB_RTI_FALLBACK_LQR;
+        }
+    }
+    for (i = 0; i < NU; ++i) {
+        double v = isnan(u[i]) ? 0.0 : u[i];
+        if (v > limit || v < -limit) {
+            v = v > limit ? limit : -limit;
+            status |= BB_RTI_SATURATED;
+        }
+        u[i] = v;
+        u_prev[i] = v;
+    }
+    for (i = 0; i < NZ; ++i) {
+        double acc = 0.0;
+        for (j = 0; j < PLANT_NX; ++j) {
+            acc += CONST(c, C_INT)[j * NZ + i] * (x[j] - c->XR[j]);
+        }
+        Z[i] += dt * acc;
+    }
+    return status;
+}
+"""
