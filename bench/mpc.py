@@ -183,7 +183,10 @@ def run() -> dict:
                       "rti_feedback_median_ms": statistics.median(feedback),
                       # Python, the foreign call and the C outside the two timed phases.
                       "rti_python_overhead_median_us": 1e3 * statistics.median(python),
-                      "rti_max_over_median": max(times[name]) / statistics.median(times[name])}
+                      "rti_max_over_median": max(times[name]) / statistics.median(times[name]),
+                      # The cold start, done when the run starts (reported as the first step's
+                      # preparation; the step itself only applies it).
+                      "rti_first_step_prepared_ms": prep[0]}
     base = statistics.median(times["workbench_ipopt"])
     for name in controllers:
         results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])

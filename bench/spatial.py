@@ -3,7 +3,8 @@
 - dynamics: ``f(x, u)`` of the 3-D model mapped over 10 000 random states in one call, CasADi's
   virtual machine against the same map JIT-compiled to C; per evaluation.
 - NMPC: the RTI back ends (condensed and sparse) on the 3-D model (10 states + 3 integrals, 3 wheel torques ≤ 30 N m,
-  N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time.
+  N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time;
+  the condensed one also as the Python sequence of its compiled phases (``rti_phases``).
   Baseline for the NMPC row: the planar RTI at N = 50 in the same run.
 """
 
@@ -18,6 +19,7 @@ import numpy as np
 from workbench import planar_model, spatial_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.control.mpc.controller import MpcController
 from workbench.sim.closed_loop import simulate
 from workbench.numerics.jit import compile_function
 from workbench.sim.scenarios import InitialTilt, TurnAtSpeed
@@ -55,6 +57,11 @@ def run() -> dict:
     build_s = time.perf_counter() - start
     traj = simulate(model, mpc, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     steps = [1e3 * i.solve_time_s for i in traj.step_info]
+    # The same controller as the Python sequence of its compiled phases (what rti was before its
+    # step became one compiled call): the reference the whole step's speed-up is measured on.
+    phases = MpcController(mpc.problem, whole_step=False)
+    traj_phases = simulate(model, phases, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    phase_steps = [1e3 * i.solve_time_s for i in traj_phases.step_info]
     sparse = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"))
     traj_sparse = simulate(model, sparse, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
@@ -71,6 +78,10 @@ def run() -> dict:
             "nmpc_3d_rti_N40": {"median_ms": statistics.median(steps), "min_ms": min(steps),
                                 "max_ms": max(steps), "repeats": len(steps),
                                 "ratio_to_baseline": statistics.median(steps) / b},
+            "nmpc_3d_rti_phases_N40": {"median_ms": statistics.median(phase_steps),
+                                       "min_ms": min(phase_steps), "max_ms": max(phase_steps),
+                                       "repeats": len(phase_steps),
+                                       "ratio_to_baseline": statistics.median(phase_steps) / b},
             "nmpc_3d_rti_sparse_N40": {"median_ms": statistics.median(sparse_steps),
                                        "min_ms": min(sparse_steps), "max_ms": max(sparse_steps),
                                        "repeats": len(sparse_steps),
@@ -81,6 +92,12 @@ def run() -> dict:
         "dynamics_eval_vm_us": vm_us,
         "dynamics_eval_jit_us": jit_us,
         "nmpc_3d_build_s": build_s,
+        "nmpc_3d_whole_step_over_phases": statistics.median(steps) / statistics.median(phase_steps),
+        "nmpc_3d_preparation_median_ms": statistics.median(1e3 * i.preparation_time_s
+                                                           for i in traj.step_info),
+        "nmpc_3d_feedback_median_ms": statistics.median(1e3 * i.feedback_time_s
+                                                        for i in traj.step_info),
+        "nmpc_3d_whole_step_equals_phases": float(np.array_equal(traj.u, traj_phases.u)),
         "nmpc_3d_fell": float(traj.fell),
         "nmpc_3d_failed_steps": float(sum(not i.success for i in traj.step_info)),
         "nmpc_3d_sparse_failed_steps": float(sum(not i.success for i in traj_sparse.step_info)),

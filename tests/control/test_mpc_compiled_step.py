@@ -137,3 +137,29 @@ def test_without_a_compiler_the_python_sequence_runs(model, weights):
     u, info = mpc.step(0.0, model.state(psi=0.05), np.zeros(2))
     assert info.success and np.all(np.isfinite(u))
     assert MpcController(dataclasses.replace(mpc.problem, compile_mode="auto")).whole_step
+
+
+def test_the_first_step_is_prepared_when_the_run_starts(model, weights):
+    """The cold start for the initial state is iterated at reset + reference, before the loop;
+    the first step applies it (equal to computing it there), and reports that work as its
+    preparation. A first step at another state cold-starts in the step, as before."""
+    whole, phases = _pair(model, weights, horizon_s=0.5)
+    x0 = model.state(psi=math.radians(12.0))
+    t = np.arange(26) * whole.dt_s
+    reference = np.zeros((t.size, 2))
+    for controller in (whole, phases):
+        controller.reset(x0)
+        controller.set_reference(t, reference)
+    assert whole._first is not None
+    (ua, ia), (ub, ib) = whole.step(0.0, x0, reference[0]), phases.step(0.0, x0, reference[0])
+    assert np.array_equal(ua, ub) and ia.iterations == ib.iterations > 1
+    assert ia.preparation_time_s > 0 and ia.feedback_time_s == 0.0
+    assert np.array_equal(whole.plan.U, phases.plan.U) and whole._first is None
+    # Not the initial state: the prepared answer does not apply.
+    other = x0 + np.array([0.0, 1e-12, 0.0, 0.0])
+    for controller in (whole, phases):
+        controller.reset(x0)
+        controller.set_reference(t, reference)
+    (ua, ia), (ub, ib) = whole.step(0.0, other, reference[0]), phases.step(0.0, other, reference[0])
+    assert np.array_equal(ua, ub) and ia.feedback_time_s > 0.0
+    assert np.array_equal(whole.plan.X, phases.plan.X)

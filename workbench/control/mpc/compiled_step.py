@@ -96,6 +96,9 @@ class CompiledRti:
 
     Attributes
     ----------
+    state : numpy.ndarray
+        Everything the controller carries from step to step, packed
+        (:data:`workbench.control.mpc.rti_c.STATE_LAYOUT`); the C reads and writes it in place.
     X, U : numpy.ndarray
         The plan the C holds (views: n × N+1 states, nu × N inputs [N m]), valid while
         :attr:`have_plan`.
@@ -114,19 +117,19 @@ class CompiledRti:
         self._library = library
         self._constants = pack_constants(problem.model, problem)
         self._constants.flags.writeable = False
-        self._state = np.zeros(sum(library.state_sizes.values()))
+        self.state = np.zeros(sum(library.state_sizes.values()))
         self.flags = np.zeros(len(FLAGS), np.int32)
         self._context = ctypes.create_string_buffer(library.context_bytes)
         n, nu, N, nz = problem.n, problem.nu, problem.N, problem.n - problem.model.nx
         at = layout_offsets(library.state_sizes)
-        self.X = self._state[at["X"]].reshape((n, N + 1), order="F")
-        self.U = self._state[at["U"]].reshape((nu, N), order="F")
-        self.Z = self._state[at["Z"]][:nz]
-        self.u_prev = self._state[at["u_prev"]]
-        self.times = self._state[at["times"]]
+        self.X = self.state[at["X"]].reshape((n, N + 1), order="F")
+        self.U = self.state[at["U"]].reshape((nu, N), order="F")
+        self.Z = self.state[at["Z"]][:nz]
+        self.u_prev = self.state[at["u_prev"]]
+        self.times = self.state[at["times"]]
         cdll = library.cdll
         address = ctypes.addressof(self._context)
-        if cdll.bb_rti_setup(address, self._constants.ctypes.data, self._state.ctypes.data,
+        if cdll.bb_rti_setup(address, self._constants.ctypes.data, self.state.ctypes.data,
                              self.flags.ctypes.data) < 0:
             raise RuntimeError("rti: the QP solver's workspace could not be set up")
         # DAQP's workspace is the one thing C allocated: freed with this object (the finalizer

@@ -74,6 +74,8 @@ class MpcController(Controller):
             self._addresses = (self._x_in.ctypes.data, self._u_out.ctypes.data,
                                self._preview_one.ctypes.data)
             self._previews: np.ndarray | None = None
+            self._first: _PreparedFirst | None = None
+            self._x0: np.ndarray | None = None
         else:
             self._backend = BACKENDS[problem.config.backend](problem)
         self._E = reference_matrix(problem.model)
@@ -109,6 +111,8 @@ class MpcController(Controller):
         gc.collect()
         if self._compiled is not None:
             self._compiled.reset()
+            self._x0 = np.array(x0, float)
+            self._first = None
         self._z = np.zeros(self.design.C_int.shape[0])
         self._plan = None
         self._plan_left = 0
@@ -129,6 +133,7 @@ class MpcController(Controller):
                 self._horizons.REF.transpose(0, 2, 1))
             if self._previews is not None:
                 self._previews_at = (self._previews.ctypes.data, self._previews[0].nbytes)
+                self._first = _PreparedFirst.prepare(self)
 
     def step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """Solve (or fall back) and return the torque to apply now."""
@@ -178,6 +183,10 @@ class MpcController(Controller):
     def _whole_step(self, t: float, x: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, StepInfo]:
         """The step as one compiled call (see the class docstring)."""
         start = time.perf_counter()
+        compiled = self._compiled
+        first, self._first = self._first, None
+        if first is not None and first.applies(t, x):
+            return first.apply(compiled, self._u_out), first.info(time.perf_counter() - start)
         x_address, u_address, one_address = self._addresses
         k = None if self._previews is None else self._horizons.index.get(t)
         if k is None:
@@ -187,7 +196,6 @@ class MpcController(Controller):
             base, stride = self._previews_at
             preview_address = base + k * stride
         self._x_in[:] = x
-        compiled = self._compiled
         compiled.step(x_address, preview_address, u_address)
         flags = compiled.flags.tolist()
         code = flags[_FLAG["qp_status"]]
@@ -274,6 +282,64 @@ class MpcController(Controller):
         U_next[:, -1] = np.minimum(np.maximum(
             self.design.trim.u - K @ (X[:, -1] - XR[:, -1]), -lim), lim)
         return Plan(X_next, U_next)
+
+
+class _PreparedFirst:
+    """A run's first step, computed when the run starts (``reset``, then ``set_reference``).
+
+    The first sample has no plan: the SQP is iterated to convergence from the reference
+    trajectory (a cold start, several times a real-time iteration's work). For the state the run
+    starts from it is done before the loop, as an RTI controller is initialized on a robot before
+    its loop is closed, and the first step applies the result. It applies only to exactly those
+    inputs — the initial state, bit for bit, at the reference's first sample time — so its
+    numbers are the step's own; any other first step (a sensed or estimated state) cold-starts
+    in the step as before.
+    """
+
+    def __init__(self, t0: float, x0: np.ndarray, state: np.ndarray, flags: np.ndarray,
+                 u: np.ndarray, seconds: float):
+        self._t0, self._x0 = t0, x0
+        self._state, self._flags, self._u, self._seconds = state, flags, u, seconds
+
+    @classmethod
+    def prepare(cls, mpc: MpcController) -> _PreparedFirst | None:
+        """Step ``mpc``'s compiled controller once at its initial state and first sample time,
+        keep what that step leaves, and put the controller back as it was."""
+        compiled, x0 = mpc._compiled, mpc._x0
+        if x0 is None or x0.shape != mpc._x_in.shape or not np.all(np.isfinite(x0)):
+            return None
+        t0 = float(mpc._ref_t[0])
+        before, flags_before = compiled.state.copy(), compiled.flags.copy()
+        x_address, u_address, _ = mpc._addresses
+        base, _ = mpc._previews_at
+        mpc._x_in[:] = x0
+        start = time.perf_counter()
+        compiled.step(x_address, base, u_address)
+        seconds = time.perf_counter() - start
+        prepared = cls(t0, x0.copy(), compiled.state.copy(), compiled.flags.copy(),
+                       mpc._u_out.copy(), seconds)
+        compiled.state[...] = before
+        compiled.flags[...] = flags_before
+        return prepared
+
+    def applies(self, t: float, x: np.ndarray) -> bool:
+        """Whether a step at ``t`` for state ``x`` is the prepared one."""
+        return t == self._t0 and np.array_equal(x, self._x0)
+
+    def apply(self, compiled: CompiledRti, u_out: np.ndarray) -> np.ndarray:
+        """Leave the controller as the prepared step left it; its torque."""
+        compiled.state[...] = self._state
+        compiled.flags[...] = self._flags
+        u_out[...] = self._u
+        return self._u.copy()
+
+    def info(self, step_s: float) -> StepInfo:
+        """The step's report: its own time, and the work done before the run (the cold start)
+        as its preparation."""
+        flags = self._flags.tolist()
+        code = flags[_FLAG["qp_status"]]
+        return StepInfo(code == 0, _STATUS[code], step_s, flags[_FLAG["iterations"]],
+                        FALLBACKS[flags[_FLAG["fallback"]]], self._seconds, 0.0)
 
 
 class _Horizons:
