@@ -20,14 +20,6 @@ SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_d
 
 
 @pytest.fixture(scope="module")
-def model():
-    # The same model as planar_model() (checked by the helper), built as the studies build it so
-    # that the MPC compilations here (RTI, sparse and IPOPT at the default 2-s horizon, ...) are
-    # shared with test_mpc_horizon.py and the studies instead of being compiled again.
-    return as_the_studies_build_it(planar_model())
-
-
-@pytest.fixture(scope="module")
 def weights(model):
     return bryson_weights(model, SOFT, integral=True)
 

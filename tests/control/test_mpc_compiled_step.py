@@ -23,20 +23,8 @@ from workbench.params import Motor
 from workbench.sim.closed_loop import simulate
 from workbench.sim.drive import with_motor
 from workbench.sim.scenarios import InitialTilt, VelocityPulse
-from tests.conftest import as_the_studies_build_it
 
 pytestmark = pytest.mark.skipif(not have_compiler(), reason="the compiled step needs a C compiler")
-
-
-@pytest.fixture(scope="module")
-def model():
-    # Built as the studies build it: the compilations are shared with the other MPC tests.
-    return as_the_studies_build_it(planar_model())
-
-
-@pytest.fixture(scope="module")
-def weights(model):
-    return bryson_weights(model, integral=True)
 
 
 def _pair(model, weights, **config):

@@ -12,29 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from workbench import planar_model
-from workbench.control.bryson import bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.control.recoverable import recovery_margin
 from workbench.sim.closed_loop import simulate
 from workbench.sim.metrics import metrics
 from workbench.sim.scenarios import InitialTilt
-from tests.conftest import as_the_studies_build_it
 
 TOLERANCE_DEG = 0.1
-
-
-@pytest.fixture(scope="module")
-def model():
-    # The same model as planar_model() (checked by the helper), built as the studies build it so
-    # that the MPC compilations of this module are shared with test_mpc.py and the default-NMPC
-    # test below (design_controller on build_model) instead of being compiled again.
-    return as_the_studies_build_it(planar_model())
-
-
-@pytest.fixture(scope="module")
-def weights(model):
-    return bryson_weights(model, integral=True)
 
 
 def upright(model, controller, tilt_deg: float, duration_s: float = 5.0) -> bool:

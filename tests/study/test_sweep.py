@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from workbench.study.paths import PathError, get_path, set_path
+from workbench.study.paths import PathError, assign_path, get_path, set_path
 from workbench.study.schema import SweepSpec
 from workbench.study.sweep import sweep_points
 
@@ -53,3 +53,25 @@ def test_paths():
         set_path(config, "scenarios.5.x", 1)
     with pytest.raises(PathError, match="exactly once"):
         set_path(config, "scenarios.trapezoid.x", 1)
+
+
+def test_assign_path_sets_in_place_what_set_path_sets_in_a_copy():
+    config = {"model": {"params": {}}, "scenarios": [{"kind": "push", "push_s": 1}, {"kind": "slope"}]}
+    for path, value in (("model.params.body_mass", 3), ("scenarios.push.push_s", 2),
+                        ("scenarios.1.slope_deg", 4)):
+        expected = set_path(config, path, value)
+        assign_path(config, path, value)
+        assert config == expected
+    with pytest.raises(PathError, match="not a dotted path"):
+        assign_path(config, "model..x", 1)
+
+
+def test_apply_overrides_leaves_the_study_as_it_was():
+    from workbench.study.loader import apply_overrides, validate_study_dict
+
+    study = validate_study_dict({"name": "t", "scenarios": [{"kind": "push"}],
+                                 "controllers": {"lqr": {"kind": "lqr"}}})
+    before = study.model_dump(mode="json")
+    moved = apply_overrides(study, {"model.params.body_mass": 40.0, "model.slope_deg": 3.0})
+    assert moved.model.params["body_mass"] == 40.0 and moved.model.slope_deg == 3.0
+    assert study.model_dump(mode="json") == before

@@ -21,7 +21,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from workbench.control.bryson import BrysonMaxima
-from workbench.study.paths import PathError, did_you_mean, get_path, set_path
+from workbench.study.paths import PathError, assign_path, did_you_mean, get_path, set_path
 from workbench.study.schema import StudyConfig
 from workbench.study.sweep import iter_sweep_points
 
@@ -278,9 +278,9 @@ def validate_study_dict(data: Any, source: str = "<study>", root: yaml.Node | No
 
 def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfig:
     """The study with dotted-path values applied and re-validated (raises ValueError)."""
-    data = config.model_dump(mode="json")
+    data = config.model_dump(mode="json")  # a fresh dict of its own: set in place
     for path, value in values.items():
-        data = set_path(data, path, value)
+        assign_path(data, path, value)
     return StudyConfig.model_validate(data)
 
 

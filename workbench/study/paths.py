@@ -13,7 +13,7 @@ import copy
 import difflib
 from typing import Any
 
-__all__ = ["set_path", "get_path", "PathError", "did_you_mean"]
+__all__ = ["set_path", "assign_path", "get_path", "PathError", "did_you_mean"]
 
 
 class PathError(ValueError):
@@ -68,10 +68,17 @@ def get_path(config: dict, path: str) -> Any:
 
 def set_path(config: dict, path: str, value: Any) -> dict:
     """A deep copy of config with the value at path replaced."""
+    out = copy.deepcopy(config)
+    assign_path(out, path, value)
+    return out
+
+
+def assign_path(config: dict, path: str, value: Any) -> None:
+    """Replace the value at a dotted path of ``config`` in place (raises PathError); for a
+    caller that owns ``config`` (a fresh dump), where :func:`set_path`'s copy would be waste."""
     if not path or any(not part for part in path.split(".")):
         raise PathError(f"{path!r}: not a dotted path")
-    out = copy.deepcopy(config)
-    node: Any = out
+    node: Any = config
     parts = path.split(".")
     for part in parts[:-1]:
         node = node[_step(node, part, path, create=True)]
@@ -82,4 +89,3 @@ def set_path(config: dict, path: str, value: Any) -> dict:
         node[last] = value
     else:
         raise PathError(f"{path}: cannot set {last!r} inside a {type(node).__name__}")
-    return out
