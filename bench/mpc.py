@@ -37,6 +37,7 @@ from workbench.sim.scenarios import InitialTilt
 MAXIMA = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
                       theta_int_rad_times_s=30)
 SCENARIO = InitialTilt(pitch_deg=10, duration_s=3)
+REPEATS = 3
 
 
 def _closed_loop_cost(traj, design) -> float:
@@ -171,7 +172,10 @@ def run() -> dict:
         controllers["workbench_rti_exported_c"] = exported
     phases = {}
     for name, controller in controllers.items():
-        traj = simulate(model, controller, SCENARIO)
+        # The shared 2-core machines are noisy for seconds at a time: each row is the run with
+        # the smallest median of REPEATS (the runs are deterministic: the same numbers each time).
+        runs = [simulate(model, controller, SCENARIO) for _ in range(REPEATS)]
+        traj = min(runs, key=lambda run: statistics.median(i.solve_time_s for i in run.step_info))
         times[name] = [1e3 * i.solve_time_s for i in traj.step_info]
         costs[name] = _closed_loop_cost(traj, controllers["workbench_ipopt"].design)
         if name == "workbench_rti":
@@ -199,9 +203,11 @@ def run() -> dict:
     for backend in ("rti", "rti_sparse"):
         for n in (25, 50, 100, 200):
             mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=n * 0.02, backend=backend))
-            traj = simulate(model, mpc, InitialTilt(pitch_deg=10, duration_s=2))
-            scaling[f"{backend}_N{n}_median_ms"] = statistics.median(
-                1e3 * i.solve_time_s for i in traj.step_info)
+            runs = [simulate(model, mpc, InitialTilt(pitch_deg=10, duration_s=2))
+                    for _ in range(REPEATS)]
+            medians = [statistics.median(1e3 * i.solve_time_s for i in run.step_info) for run in runs]
+            traj = runs[int(np.argmin(medians))]
+            scaling[f"{backend}_N{n}_median_ms"] = min(medians)
             # A fast step that failed its KKT check and fell back is no result: count them.
             scaling[f"{backend}_N{n}_failed_steps"] = sum(not i.success for i in traj.step_info)
         scaling[f"{backend}_N200_over_N25"] = (scaling[f"{backend}_N200_median_ms"]
