@@ -188,9 +188,9 @@ def run() -> dict:
                       # Python, the foreign call and the C outside the two timed phases.
                       "rti_python_overhead_median_us": 1e3 * statistics.median(python),
                       "rti_max_over_median": max(times[name]) / statistics.median(times[name]),
-                      # The cold start, done when the run starts (reported as the first step's
-                      # preparation; the step itself only applies it).
-                      "rti_first_step_prepared_ms": prep[0]}
+                      # The cold start, done when the run starts (the first step's
+                      # initialization; the step itself only applies it).
+                      "rti_first_step_prepared_ms": 1e3 * traj.step_info[0].initialization_time_s}
     base = statistics.median(times["workbench_ipopt"])
     for name in controllers:
         results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])

@@ -127,10 +127,12 @@ def test_without_a_compiler_the_python_sequence_runs(model, weights):
     assert MpcController(dataclasses.replace(mpc.problem, compile_mode="auto")).whole_step
 
 
-def test_the_first_step_is_prepared_when_the_run_starts(model, weights):
+def test_the_first_step_is_prepared_when_the_run_starts(model, weights, monkeypatch):
     """The cold start for the initial state is iterated at reset + reference, before the loop;
     the first step applies it (equal to computing it there), and reports that work as its
-    preparation. A first step at another state cold-starts in the step, as before."""
+    initialization. A first step at another state cold-starts in the step, as before."""
+    from workbench.control.mpc import controller as mpc_module
+
     whole, phases = _pair(model, weights, horizon_s=0.5)
     x0 = model.state(psi=math.radians(12.0))
     t = np.arange(26) * whole.dt_s
@@ -141,7 +143,8 @@ def test_the_first_step_is_prepared_when_the_run_starts(model, weights):
     assert whole._first is not None
     (ua, ia), (ub, ib) = whole.step(0.0, x0, reference[0]), phases.step(0.0, x0, reference[0])
     assert np.array_equal(ua, ub) and ia.iterations == ib.iterations > 1
-    assert ia.preparation_time_s > 0 and ia.feedback_time_s == 0.0
+    assert ia.initialization_time_s > 0 and ib.initialization_time_s == 0.0
+    assert ia.preparation_time_s == ia.feedback_time_s == 0.0  # the step ran no phase
     assert np.array_equal(whole.plan.U, phases.plan.U) and whole._first is None
     # Not the initial state: the prepared answer does not apply.
     other = x0 + np.array([0.0, 1e-12, 0.0, 0.0])
@@ -149,5 +152,14 @@ def test_the_first_step_is_prepared_when_the_run_starts(model, weights):
         controller.reset(x0)
         controller.set_reference(t, reference)
     (ua, ia), (ub, ib) = whole.step(0.0, other, reference[0]), phases.step(0.0, other, reference[0])
-    assert np.array_equal(ua, ub) and ia.feedback_time_s > 0.0
+    assert np.array_equal(ua, ub) and ia.feedback_time_s > 0.0 and ia.initialization_time_s == 0
     assert np.array_equal(whole.plan.X, phases.plan.X)
+    # -0.0 is not the initial state's 0.0 either (bit for bit).
+    whole.reset(x0)
+    whole.set_reference(t, reference)
+    assert not whole._first.applies(0.0, np.where(x0 == 0.0, -0.0, x0))
+    # A new reference forgets what was prepared for the old one, also when it is too long to
+    # tabulate (and so prepares nothing).
+    monkeypatch.setattr(mpc_module._Horizons, "LIMIT", 0)
+    whole.set_reference(t, reference + 1.0)
+    assert whole._first is None

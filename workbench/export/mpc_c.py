@@ -160,13 +160,14 @@ static const double CONSTANTS[BB_RTI_N_CONSTANTS] = {{{constants}}};
 static double state[BB_RTI_N_STATE];
 static int flags[BB_RTI_N_FLAGS];
 static bb_rti context;
-static int ready;
+static int ready, failed;
 
 int bb_init(void)
 {{
     if (!ready) {{
         if (bb_rti_setup(&context, CONSTANTS, state, flags) < 0) {{
-            return -1;  /* bb_step then returns the trim torque and says so */
+            failed = 1;  /* bb_step then returns the trim torque and says so, without retrying */
+            return -1;
         }}
         ready = 1;
     }}
@@ -204,8 +205,9 @@ int bb_step_preview(const bb_real x[BB_NX], const bb_real preview[(BB_N + 1) * B
                     bb_real u[BB_NU])
 {{
     int i, status = 0;
-    if (!ready && bb_init() < 0) {{
-        /* no QP workspace (bb_init not called, or it failed): the trim torque, nothing updated */
+    if (!ready && (failed || bb_init() < 0)) {{
+        /* no QP workspace (bb_init failed; or it was not called and fails here — the only
+           allocation bb_step can ever make): the trim torque, nothing updated */
         trim_torque(u);
         return BB_STATUS_QP_FAILED | BB_STATUS_FALLBACK_LQR;
     }}
@@ -250,7 +252,7 @@ _MAKEFILE = """# Builds libcontroller.so and libcontroller.a: controller.c, the 
 CC ?= cc
 AR ?= ar
 CFLAGS ?= -O2
-CFLAGS += -Wall -Wextra -Werror -std=c99 -I. -Idaqp/include
+CFLAGS += -Wall -Wextra -Werror -std=c99 -ffp-contract=off -I. -Idaqp/include
 DAQP = $(wildcard daqp/src/*.c)
 OBJECTS = controller.o rti_core.o rti_generated.o $(DAQP:.c=.o)
 

@@ -211,14 +211,16 @@ def software_in_the_loop(config: StudyConfig, controller_name: str, folder: Path
                          f"study {record.get('study')!r} (config {str(record.get('config_hash'))[:12]}), "
                          f"not {controller_name!r} of this study (config {expected[:12]}); export it "
                          "again")
-    model, controller = _nominal_controller(config, controller_name)
+    model, controller = _nominal_controller(config, controller_name, problem_only=True)
     if not (folder / "libcontroller.so").exists():
         build_library(folder)
-    mpc = isinstance(controller, MpcController)
+    mpc = isinstance(controller, MpcProblem)
+    if mpc:
+        # The NMPC's reference is its Python sequence of phases (CasADi's DAQP plugin): the
+        # in-process whole step is the library's own C and would only be compared with itself.
+        controller = MpcController(controller, whole_step=False)
     bits = MPC_STATUS_BITS if mpc else STATUS_BITS
-    # The NMPC's reference is its Python sequence of phases (CasADi's DAQP plugin): the
-    # in-process whole step is the library's own C and would only be compared with itself.
-    python = (_WithoutPreview(MpcController(controller.problem, whole_step=False)) if mpc
+    python = (_WithoutPreview(controller) if mpc
               else _PythonLoop(model, controller.design, 1.0 / controller.dt_s))
     failure = bits["nonfinite_input"] | bits.get("qp_failed", 0)
     library = LibraryController(folder, controller.dt_s, controller.trim, failure_bits=failure)

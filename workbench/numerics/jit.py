@@ -39,7 +39,9 @@ CompileMode = Literal["auto", "jit", "none"]
 COMPILE_MODES: tuple[str, ...] = typing.get_args(CompileMode)
 
 PARENT_FOLDER_ENV = "WORKBENCH_JIT_PARENT"
-_FLAGS = ("-O2", "-fPIC", "-shared", "-pipe")
+# No fused multiply-adds (GCC's GNU mode contracts where the CPU has them, e.g. aarch64): every
+# compiled function rounds as the C it came from says, on every machine.
+_FLAGS = ("-O2", "-fPIC", "-shared", "-pipe", "-ffp-contract=off")
 
 
 def _compiler() -> str | None:
@@ -234,7 +236,7 @@ def compile_objects(name: str, sources, *, include_dirs=(), flags=()) -> list[st
     folder = os.path.join(build_folder(), f"{name}_{next(_SERIAL)}")
     os.mkdir(folder)
     sources = [str(path) for path in sources]
-    command = [compiler, "-O2", "-fPIC", "-pipe", *flags, "-c",
+    command = [compiler, "-O2", "-fPIC", "-pipe", "-ffp-contract=off", *flags, "-c",
                *(f"-I{path}" for path in include_dirs), *sources]
     _run_compiler(command, name, compiler, cwd=folder)  # -c writes each object into cwd
     return [os.path.join(folder, os.path.splitext(os.path.basename(path))[0] + ".o")

@@ -40,6 +40,10 @@ class StepInfo:
         Of an RTI step: the time in its preparation phase (linearize and condense along the plan,
         possible before the state arrives) and in its feedback phase (the QP for the measured
         state) [s]; 0 when the controller has no such phases.
+    initialization_time_s : float
+        Work done for this step before the loop started [s]: the compiled RTI controller's
+        first step, a cold start prepared when the run started for its initial state (the step
+        itself, ``solve_time_s``, only applies it); 0 otherwise.
     """
 
     success: bool = True
@@ -49,6 +53,7 @@ class StepInfo:
     fallback: str = ""
     preparation_time_s: float = 0.0
     feedback_time_s: float = 0.0
+    initialization_time_s: float = 0.0
 
 
 @dataclass(frozen=True)

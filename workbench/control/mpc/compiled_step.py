@@ -119,7 +119,9 @@ class CompiledRti:
         self._constants.flags.writeable = False
         self.state = np.zeros(sum(library.state_sizes.values()))
         self.flags = np.zeros(len(FLAGS), np.int32)
-        self._context = ctypes.create_string_buffer(library.context_bytes)
+        # Doubles, so 8-byte aligned (the context holds doubles and pointers); zeroed, as
+        # bb_rti_setup expects. It points into itself: it stays where it is.
+        self._context = (ctypes.c_double * -(-library.context_bytes // 8))()
         n, nu, N, nz = problem.n, problem.nu, problem.N, problem.n - problem.model.nx
         at = layout_offsets(library.state_sizes)
         self.X = self.state[at["X"]].reshape((n, N + 1), order="F")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import gc
 import time
+import warnings
 
 import numpy as np
 
@@ -66,7 +67,17 @@ class MpcController(Controller):
         self.dt_s = problem.config.dt_s
         self._compiled: CompiledRti | None = None
         if whole_step and problem.config.backend == "rti" and will_compile(problem.compile_mode):
-            self._compiled = CompiledRti(problem)
+            try:
+                self._compiled = CompiledRti(problem)
+            except RuntimeError as err:
+                if problem.compile_mode == "jit":
+                    raise
+                # auto: a compiler that cannot build the whole step (another linker, a warning
+                # this one treats as an error) leaves the Python sequence, which needs less.
+                warnings.warn(f"mpc: the rti step could not be compiled whole; using its Python "
+                              f"sequence of phases ({str(err).splitlines()[0][:200]})",
+                              RuntimeWarning, stacklevel=2)
+        if self._compiled is not None:
             self._backend = None
             self._x_in = np.zeros(self.model.nx)
             self._u_out = np.zeros(self.model.nu)
@@ -128,6 +139,7 @@ class MpcController(Controller):
         self._ref = np.asarray(reference, float).T
         self._horizons = _Horizons.tabulate(self)
         if self._compiled is not None:
+            self._first = None  # prepared for another reference
             # The compiled step reads a preview stage-major ((N+1) × n_ref per step).
             self._previews = None if self._horizons is None else np.ascontiguousarray(
                 self._horizons.REF.transpose(0, 2, 1))
@@ -298,7 +310,7 @@ class _PreparedFirst:
 
     def __init__(self, t0: float, x0: np.ndarray, state: np.ndarray, flags: np.ndarray,
                  u: np.ndarray, seconds: float):
-        self._t0, self._x0 = t0, x0
+        self._t0, self._x0 = t0, x0.tobytes()
         self._state, self._flags, self._u, self._seconds = state, flags, u, seconds
 
     @classmethod
@@ -323,8 +335,10 @@ class _PreparedFirst:
         return prepared
 
     def applies(self, t: float, x: np.ndarray) -> bool:
-        """Whether a step at ``t`` for state ``x`` is the prepared one."""
-        return t == self._t0 and np.array_equal(x, self._x0)
+        """Whether a step at ``t`` for state ``x`` is the prepared one (bit for bit: -0.0 is
+        not 0.0)."""
+        x = np.asarray(x, float)
+        return t == self._t0 and x.shape == (len(self._x0) // 8,) and x.tobytes() == self._x0
 
     def apply(self, compiled: CompiledRti, u_out: np.ndarray) -> np.ndarray:
         """Leave the controller as the prepared step left it; its torque."""
@@ -334,12 +348,12 @@ class _PreparedFirst:
         return self._u.copy()
 
     def info(self, step_s: float) -> StepInfo:
-        """The step's report: its own time, and the work done before the run (the cold start)
-        as its preparation."""
+        """The step's report: its own time in the loop (applying the result), no phases in it,
+        and the cold start done before the run as its ``initialization_time_s``."""
         flags = self._flags.tolist()
         code = flags[_FLAG["qp_status"]]
         return StepInfo(code == 0, _STATUS[code], step_s, flags[_FLAG["iterations"]],
-                        FALLBACKS[flags[_FLAG["fallback"]]], self._seconds, 0.0)
+                        FALLBACKS[flags[_FLAG["fallback"]]], initialization_time_s=self._seconds)
 
 
 class _Horizons:

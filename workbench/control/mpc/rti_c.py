@@ -266,10 +266,11 @@ typedef struct {
     int qp_sense[BB_RTI_NV + BB_RTI_NCON];
 } bb_rti;
 
-/* sizeof(bb_rti), for a caller that allocates the context itself. */
+/* sizeof(bb_rti), for a caller that allocates the context itself: zeroed, aligned for doubles
+   and pointers, and never moved or copied once set up (it points into itself). */
 size_t bb_rti_size(void);
-/* Bind the caller's arrays, set up DAQP's workspace (its only allocation) and reset.
-   Returns 0, or -1 if the workspace could not be set up. */
+/* Bind the caller's arrays, set up DAQP's workspace (its only allocation; a context set up
+   before is freed first) and reset. Returns 0, or -1 if the workspace could not be set up. */
 int bb_rti_setup(bb_rti *c, const double *constants, double *state, int *flags);
 /* Free DAQP's workspace. */
 void bb_rti_free(bb_rti *c);
@@ -325,6 +326,7 @@ size_t bb_rti_size(void)
 int bb_rti_setup(bb_rti *c, const double *constants, double *state, int *flags)
 {
     int i;
+    bb_rti_free(c);
     c->constants = constants;
     c->state = state;
     c->flags = flags;
