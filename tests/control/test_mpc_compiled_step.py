@@ -163,3 +163,23 @@ def test_the_first_step_is_prepared_when_the_run_starts(model, weights, monkeypa
     monkeypatch.setattr(mpc_module._Horizons, "LIMIT", 0)
     whole.set_reference(t, reference + 1.0)
     assert whole._first is None
+
+
+def test_a_whole_step_that_cannot_be_built_leaves_the_python_sequence_in_auto(model, weights,
+                                                                               monkeypatch):
+    """``auto`` warns and runs the phases (another linker, a compiler warning); ``jit`` says why
+    it cannot."""
+    from workbench.control.mpc import controller as mpc_module
+
+    def refuse(problem):
+        raise RuntimeError("compiling 'rti_step' failed (cc exit status 1): ld: unknown option")
+
+    Q, R = weights
+    problem = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=0.5)).problem
+    monkeypatch.setattr(mpc_module, "CompiledRti", refuse)
+    with pytest.warns(RuntimeWarning, match="could not be compiled whole.*unknown option"):
+        fallback = MpcController(problem)
+    assert not fallback.whole_step
+    assert fallback.step(0.0, model.state(psi=0.05), np.zeros(2))[1].success
+    with pytest.raises(RuntimeError, match="unknown option"):
+        MpcController(dataclasses.replace(problem, compile_mode="jit"))
