@@ -16,8 +16,8 @@ import weakref
 import numpy as np
 
 from workbench.control.mpc.problem import MpcProblem, Plan
-from workbench.control.mpc.rti_c import (DAQP_SOURCES, FLAGS, layout_offsets, pack_constants,
-                                         rti_c_source)
+from workbench.control.mpc.rti_c import (DAQP_SOURCES, FLAG_INDEX, FLAGS, layout_offsets,
+                                         pack_constants, rti_c_source)
 from workbench.control.mpc.rti_step import build_rti_step
 from workbench.numerics.jit import compile_objects, compile_shared_library
 from workbench.numerics.memo import Memo
@@ -25,7 +25,6 @@ from workbench.numerics.memo import Memo
 __all__ = ["CompiledRti", "compiled_library"]
 
 _LIBRARIES = Memo("compiled RTI steps")
-_FLAG = {name: i for i, name in enumerate(FLAGS)}
 # Built for this machine's CPU (a third faster than -O2 here). No fused multiply-adds: without
 # contraction (and without -ffast-math) every operation rounds as in the portable -O2 build, so
 # the numbers are the same bit for bit (the tests check the step against the Python sequence).
@@ -143,7 +142,7 @@ class CompiledRti:
     @property
     def have_plan(self) -> bool:
         """Whether the C holds a plan."""
-        return bool(self.flags[_FLAG["have_plan"]])
+        return bool(self.flags[FLAG_INDEX["have_plan"]])
 
     def plan(self) -> Plan | None:
         """A copy of the plan held, None when there is none."""

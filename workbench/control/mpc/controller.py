@@ -32,7 +32,7 @@ from workbench.control.mpc.compiled_step import CompiledRti
 from workbench.control.mpc.config import MpcConfig
 from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData, drive_envelope
 from workbench.control.mpc.qp import warm_up
-from workbench.control.mpc.rti_c import ERROR_CODE, FALLBACKS, FLAGS
+from workbench.control.mpc.rti_c import ERROR_CODE, FALLBACKS, FLAG_INDEX
 from workbench.control.mpc.rti_step import STATUS_TEXT
 from workbench.models.base import Model, TrimPoint, heading_transform
 from workbench.numerics.jit import will_compile
@@ -40,8 +40,17 @@ from workbench.sim.protocol import Controller, StepInfo
 
 __all__ = ["MpcController", "build_mpc", "mpc_problem"]
 
-_FLAG = {name: i for i, name in enumerate(FLAGS)}
 _STATUS = {0: "ok", **STATUS_TEXT, ERROR_CODE: "error: a compiled function reported an error"}
+
+
+def _compiled_info(flags: np.ndarray, step_s: float, preparation_s: float = 0.0,
+                   feedback_s: float = 0.0, initialization_s: float = 0.0) -> StepInfo:
+    """The report of a compiled step from the flags it left (times in s)."""
+    flags = flags.tolist()
+    code = flags[FLAG_INDEX["qp_status"]]
+    return StepInfo(code == 0, _STATUS[code], step_s, flags[FLAG_INDEX["iterations"]],
+                    FALLBACKS[flags[FLAG_INDEX["fallback"]]], preparation_s, feedback_s,
+                    initialization_s)
 
 
 class MpcController(Controller):
@@ -209,13 +218,9 @@ class MpcController(Controller):
             preview_address = base + k * stride
         self._x_in[:] = x
         compiled.step(x_address, preview_address, u_address)
-        flags = compiled.flags.tolist()
-        code = flags[_FLAG["qp_status"]]
         prepare_s, feedback_s = compiled.times.tolist()
-        return self._u_out.copy(), StepInfo(code == 0, _STATUS[code], time.perf_counter() - start,
-                                            flags[_FLAG["iterations"]],
-                                            FALLBACKS[flags[_FLAG["fallback"]]], prepare_s,
-                                            feedback_s)
+        return self._u_out.copy(), _compiled_info(compiled.flags, time.perf_counter() - start,
+                                                  prepare_s, feedback_s)
 
     # -- pieces ---------------------------------------------------------------------------------
     def _solve(self, data: StepData, rounds: int) -> SolveResult:
@@ -350,10 +355,7 @@ class _PreparedFirst:
     def info(self, step_s: float) -> StepInfo:
         """The step's report: its own time in the loop (applying the result), no phases in it,
         and the cold start done before the run as its ``initialization_time_s``."""
-        flags = self._flags.tolist()
-        code = flags[_FLAG["qp_status"]]
-        return StepInfo(code == 0, _STATUS[code], step_s, flags[_FLAG["iterations"]],
-                        FALLBACKS[flags[_FLAG["fallback"]]], initialization_time_s=self._seconds)
+        return _compiled_info(self._flags, step_s, initialization_s=self._seconds)
 
 
 class _Horizons:

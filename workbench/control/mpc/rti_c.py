@@ -46,15 +46,16 @@ from workbench.control.mpc.rti_step import (QP_ITERATION_LIMIT, RtiStep, build_r
 from workbench.models.base import Model, heading_transform
 
 __all__ = ["RtiCSource", "rti_c_source", "DAQP_SOURCES", "CONSTANT_LAYOUT", "STATE_LAYOUT",
-           "FLAGS", "FALLBACKS", "RTI_STATUS_BITS", "ERROR_CODE", "pack_constants",
+           "FLAGS", "FLAG_INDEX", "FALLBACKS", "RTI_STATUS_BITS", "ERROR_CODE", "pack_constants",
            "layout_offsets"]
 
 DAQP_SOURCES = Path(__file__).parent / "vendor" / "daqp"
 
 # Status bits of bb_rti_step's return value.
 RTI_STATUS_BITS = {"qp_failed": 1, "fallback_shifted_plan": 2, "fallback_lqr": 4, "saturated": 8}
-# The flags array, in order.
+# The flags array, in order, and each flag's index in it.
 FLAGS = ("have_plan", "plan_left", "qp_status", "iterations", "fallback")
+FLAG_INDEX = {name: i for i, name in enumerate(FLAGS)}
 # Flag ``fallback``: index -> the controller's fallback name.
 FALLBACKS = ("", "shifted_plan", "lqr")
 # ``qp_status`` when a generated function reported an error (the checks' codes are 1..5).
