@@ -64,18 +64,22 @@ _FLAGS_DOUBLE = ["-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", "-mthu
                  "-Wall", "-Wextra", "-Werror", "-std=c99", "-ffunction-sections", "-fdata-sections"]
 
 
-def _cross_sizes_nmpc(folder: Path) -> dict:
-    """The double-precision NMPC library (controller, generated RTI, DAQP) for a Cortex-M7 with a
-    double-precision FPU: summed section sizes, and where an allocator is referenced."""
+def _cross_sizes_nmpc(folder: Path, precision: str = "double") -> dict:
+    """The NMPC library (controller, generated RTI, DAQP) for a Cortex-M7: in double with a
+    double-precision FPU, in float32 with a single-precision one. Summed section sizes, where an
+    allocator is referenced, and (float32) where double arithmetic is left (soft-float calls
+    ``__aeabi_d*`` on that FPU)."""
     totals = {"text_bytes": 0, "data_bytes": 0, "bss_bytes": 0}
-    allocating = []
+    allocating, soft_double = [], []
+    flags = (_FLAGS_DOUBLE if precision == "double"
+             else [*_FLAGS, "-DDAQP_SINGLE_PRECISION"])
     sources = [folder / "controller.c", folder / "rti_core.c", folder / "rti_generated.c",
                *sorted((folder / "daqp" / "src").glob("*.c"))]
     for source in sources:
         obj = source.with_suffix(".m7.o")
         # As the exported Makefile: DAQP's sources without their one upstream unused parameter.
         quiet = ["-Wno-unused-parameter"] if source.parent.name == "src" else []
-        subprocess.run(["arm-none-eabi-gcc", *_FLAGS_DOUBLE, *quiet, "-I", str(folder),
+        subprocess.run(["arm-none-eabi-gcc", *flags, *quiet, "-I", str(folder),
                         "-I", str(folder / "daqp" / "include"),
                         "-c", str(source), "-o", str(obj)], check=True, capture_output=True)
         text = subprocess.run(["arm-none-eabi-size", str(obj)], check=True, capture_output=True,
@@ -86,29 +90,37 @@ def _cross_sizes_nmpc(folder: Path) -> dict:
                                    capture_output=True, text=True).stdout.split()
         if any(a in undefined for a in _ALLOCATORS):
             allocating.append(source.name)
-    return {**totals, "allocating_files": allocating}
+        if any(name.startswith("__aeabi_d") or name.startswith("__aeabi_f2d") for name in undefined):
+            soft_double.append(source.name)
+    return {**totals, "allocating_files": allocating, "soft_double_files": soft_double}
 
 
 def _nmpc(tmp: str, cross: bool) -> dict:
-    """The planar NMPC (N = 50) exported: host step time inside the library, and its footprint."""
+    """The planar NMPC (N = 50) exported in double and float32: host step time inside the
+    library, the deviation from the Python controller, and the footprints."""
     study = {"name": "bench_export_nmpc", "model": {"kind": "planar", "torque_limit_Nm": 30},
              "controllers": {"mpc": {"kind": "nmpc", "integral": True, "horizon_s": 1.0,
                                      "dt_s": 0.02}},
              "scenarios": [{"kind": "initial_tilt", "pitch_deg": 10, "duration_s": 3}]}
     config = validate_study_dict(study)
-    folder = Path(tmp) / "nmpc"
-    export_controller(config, "mpc", folder)
-    report = software_in_the_loop(config, "mpc", folder)
-    out = {"nmpc_planar_N50_step_median_us": report.step_time_median_us,
-           "nmpc_planar_N50_step_max_us": report.step_time_max_us,
-           "nmpc_planar_N50_max_torque_difference_Nm": report.max_torque_difference_Nm,
-           "nmpc_planar_N50_fallback_steps": report.fallback_steps}
-    if cross:
-        size = _cross_sizes_nmpc(folder)
-        out.update({f"nmpc_planar_N50_m7_{k}": v for k, v in size.items() if k != "allocating_files"})
-        # DAQP allocates its workspace in bb_init (setup_daqp); bb_step does not (a test counts
-        # allocator calls around it at run time).
-        out["nmpc_planar_N50_m7_allocator_referenced_in"] = " ".join(size["allocating_files"]) or "none"
+    out = {}
+    for precision, tag in (("double", ""), ("float32", "_float32")):
+        folder = Path(tmp) / f"nmpc_{precision}"
+        export_controller(config, "mpc", folder, precision=precision)
+        report = software_in_the_loop(config, "mpc", folder)
+        key = f"nmpc_planar_N50{tag}"
+        out.update({f"{key}_step_median_us": report.step_time_median_us,
+                    f"{key}_step_max_us": report.step_time_max_us,
+                    f"{key}_max_torque_difference_Nm": report.max_torque_difference_Nm,
+                    f"{key}_fallback_steps": report.fallback_steps})
+        if cross:
+            size = _cross_sizes_nmpc(folder, precision)
+            out.update({f"{key}_m7_{k}": v for k, v in size.items() if not k.endswith("_files")})
+            # DAQP allocates its workspace in bb_init (setup_daqp); bb_step does not (a test
+            # counts allocator calls around it at run time).
+            out[f"{key}_m7_allocator_referenced_in"] = " ".join(size["allocating_files"]) or "none"
+            if precision == "float32":
+                out[f"{key}_m7_soft_double_in"] = " ".join(size["soft_double_files"]) or "none"
     return out
 
 
@@ -145,7 +157,8 @@ def run() -> dict:
         "baseline": "the same library in double precision (host step, measured inside it)",
         "description": "exported LQR laws (integral action): host step time (median, max), "
                        "and the float32 library cross-compiled for a Cortex-M7; the exported "
-                       "planar NMPC (RTI, N = 50, double): host step time and its footprint",
+                       "planar NMPC (RTI, N = 50, double and float32): host step time, the "
+                       "float32 deviation and both footprints",
         "results": results,
         "cross_compiler": "arm-none-eabi-gcc " + " ".join(_FLAGS) if cross else "not available",
     }

@@ -523,7 +523,8 @@ def _parser() -> argparse.ArgumentParser:
     _add_controller_target(export)
     export.add_argument("--out", required=True, metavar="DIR", help="folder for the C sources")
     export.add_argument("--float32", action="store_true",
-                        help="single precision (float; LQR laws, the NMPC is double only)")
+                        help="single precision (float) throughout; an NMPC whose condensed QP "
+                             "is too ill-conditioned for float is refused")
     export.add_argument("--no-build", action="store_true", help="write the sources only")
     export.set_defaults(handler=_cmd_export,
                         interrupted="interrupted; the C sources in {out} may be incomplete; run "

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from workbench.control.mpc import MpcConfig, build_mpc
+from workbench.control.mpc.condensed import hessian_condition
 from workbench.control.recoverable import recovery_margin
 from workbench.sim.closed_loop import simulate
 from workbench.sim.metrics import metrics
@@ -108,3 +109,18 @@ def test_the_first_guess_is_bounded(model, weights):
     guess = mpc._reference_guess(np.concatenate([x, [0.0]]), XR)
     assert np.max(np.abs(guess.X[model.index("psi"), 1:])) == 0.0
     np.testing.assert_array_equal(guess.U, 0.0)
+
+
+def test_the_condensed_hessian_condition_grows_with_the_horizon(model, weights):
+    """Γ holds the unstable model's growth over the horizon, so cond(H) grows with it; at the
+    thesis robot (Table 3.2) 1 s stays below float's 1/ε ≈ 8.4e6 and 1.5 s does not (this
+    session measured 1.3e6 and 1.5e8)."""
+    Q, R = weights
+    conditions = []
+    for horizon in (0.5, 1.0, 1.5):
+        config = MpcConfig(horizon_s=horizon, dt_s=0.02, backend="rti")
+        controller = build_mpc(model, Q=Q, R=R, integral=True, config=config, compile_mode="none")
+        conditions.append(hessian_condition(controller.problem))
+    assert conditions[0] < conditions[1] < conditions[2]
+    inverse_eps = 1.0 / np.finfo(np.float32).eps
+    assert conditions[1] < inverse_eps < conditions[2]

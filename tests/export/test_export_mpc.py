@@ -138,6 +138,57 @@ def test_it_builds_warning_free_from_a_clean_folder_without_python(planar, tmp_p
         assert "casadi.h" not in (clean / name).read_text()  # no CasADi runtime needed
 
 
+@pytest.fixture(scope="module")
+def planar_float(planar, tmp_path_factory):
+    config, _, _ = planar
+    folder = tmp_path_factory.mktemp("mpc_c_float")
+    export_controller(config, "mpc", folder, precision="float32")
+    return folder
+
+
+@needs_cc
+def test_single_precision_deviates_by_rounding_and_keeps_the_loop(planar, planar_float):
+    config, _, _ = planar
+    assert "typedef float bb_real;" in (planar_float / "controller.h").read_text()
+    assert "-DDAQP_SINGLE_PRECISION" in (planar_float / "Makefile").read_text()
+    generated = (planar_float / "rti_generated.c").read_text()
+    # float arithmetic throughout: the float math functions, no round trip through double
+    assert "#define casadi_real float" in generated and "sinf(" in generated
+    assert " sin(" not in generated and "=sin(" not in generated
+    record = json.loads((planar_float / "export.json").read_text())
+    assert 1.0 < record["qp_hessian_condition"] < 1.0 / np.finfo(np.float32).eps
+    report = software_in_the_loop(config, "mpc", planar_float)
+    assert report.precision == "float32"
+    # Float rounding moves the torques measurably (the double library agrees to 1e-9) but by
+    # no more than the float tolerances' order (10 mN·m), with no QP answer rejected.
+    assert 1e-7 < report.max_torque_difference_Nm < 1e-2
+    assert report.fallback_steps == 0
+    for run in report.runs:
+        assert run.python.fell == run.library.fell
+        assert run.library.control_energy_J == pytest.approx(run.python.control_energy_J, rel=1e-4)
+        assert run.library.max_pitch_deg == pytest.approx(run.python.max_pitch_deg, abs=1e-3)
+
+
+@needs_cc
+def test_a_single_precision_core_refuses_a_double_qp_solver(planar_float, tmp_path):
+    """rti_core.h stops a build whose DAQP would use another float type than the step."""
+    done = subprocess.run(["cc", "-std=c99", "-I", str(planar_float),
+                           "-I", str(planar_float / "daqp" / "include"), "-c",
+                           str(planar_float / "rti_core.c"), "-o", str(tmp_path / "x.o")],
+                          capture_output=True, text=True)
+    assert done.returncode != 0 and "DAQP_SINGLE_PRECISION" in done.stderr
+
+
+def test_single_precision_is_refused_for_a_qp_float_cannot_solve(tmp_path):
+    # A 1.5-s horizon: the condensed Hessian's condition at the trim is ~1.5e8 (measured), past
+    # what float resolves (1/ε ≈ 8.4e6); every QP of the library would fail.
+    config = validate_study_dict(dict(PLANAR, controllers={
+        "long": {"kind": "nmpc", "integral": True, "horizon_s": 1.5, "dt_s": 0.02}}))
+    with pytest.raises(ValueError, match=r"--float32: .*'long'.*condition"):
+        export_controller(config, "long", tmp_path / "out", precision="float32", build=False)
+    assert not (tmp_path / "out").exists()
+
+
 _COUNTING = r"""
 #include <stdio.h>
 #include <stdlib.h>
@@ -266,8 +317,8 @@ def test_bad_requests_are_refused_before_anything_is_written(tmp_path):
         "sparse": {"kind": "nmpc", "horizon_s": 0.5, "backend": "rti_sparse"}}))
     with pytest.raises(ValueError, match="rti_sparse back end"):
         export_controller(config, "sparse", tmp_path / "a", build=False)
-    with pytest.raises(ValueError, match="double precision only"):
-        export_controller(config, "mpc", tmp_path / "b", precision="float32", build=False)
+    with pytest.raises(ValueError, match="precision: 'half'"):
+        export_controller(config, "mpc", tmp_path / "b", precision="half", build=False)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
     study = tmp_path / "s.yaml"
     study.write_text(json.dumps(PLANAR))
@@ -275,3 +326,26 @@ def test_bad_requests_are_refused_before_anything_is_written(tmp_path):
     file.write_text("x")
     assert main(["export", str(study), "--controller", "mpc", "--out", str(file)]) == 2
     assert file.read_text() == "x"
+
+
+@needs_cc
+def test_the_3d_nmpc_in_single_precision_settles_its_cold_start(tmp_path, monkeypatch):
+    """In float the cold start's plan never moves by less than the double settle threshold
+    (1e-6 of the limit, below float's rounding), and run to all its rounds the SQP iteration
+    grew a wheel torque the symmetric tilt leaves at 0 (4e-4 -> 19 N m over 20 iterations,
+    measured before the float threshold). Built at -O0: the same IEEE arithmetic, a quicker
+    build of the 3-D Jacobian."""
+    config = validate_study_dict(SPATIAL)
+    monkeypatch.setenv("CFLAGS", "-O0")
+    export_controller(config, "mpc", tmp_path, precision="float32")
+    model = build_model(config.model)
+    spec = config.controllers["mpc"]
+    Q, R = weights(spec, model)
+    python = build_mpc(model, Q=Q, R=R, integral=True, config=spec.mpc_config(), compile_mode="none")
+    library = _library(tmp_path, python)
+    scenario = config.scenarios[0].build()
+    ours = simulate(model, _WithoutPreview(python), scenario)
+    theirs = simulate(model, library, scenario)
+    assert not any(s & 7 for s in library.statuses) and not metrics(theirs).fell
+    assert abs(theirs.u_cmd[0, 0]) < 1e-2  # the first wheel: 0 by symmetry in double
+    assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) < 2e-2

@@ -7,7 +7,8 @@ or the ``rti`` MPC in its Python sequence of phases, without preview, as the lib
 reference) or the built library called through ``ctypes``. In double precision an LQR law's
 torques agree to rounding (≈ 1e-13 N·m) and the NMPC's to the agreement of two builds of one
 DAQP release (CasADi's and the vendored sources at ``-O2``) solving the same QPs; in
-``float32`` the report shows the deviation and what it does to the metrics.
+``float32`` (either kind) the report shows the deviation, the fallbacks and what they do to the
+metrics.
 """
 
 from __future__ import annotations
@@ -21,10 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from workbench.control.feedback import LqrController
+from workbench.control.mpc.condensed import hessian_condition
 from workbench.control.mpc.controller import MpcController, mpc_problem
 from workbench.control.mpc.problem import MpcProblem
 from workbench.export.library import LibraryController, build_library, write_library
-from workbench.export.lqr_c import STATUS_BITS, CLibrary, lqr_c_library
+from workbench.export.lqr_c import PRECISIONS, STATUS_BITS, CLibrary, lqr_c_library
 from workbench.export.mpc_c import MPC_STATUS_BITS, mpc_c_library
 from workbench.models.base import Model
 from workbench.sim.closed_loop import simulate
@@ -63,6 +65,23 @@ def _nominal_controller(config: StudyConfig, controller_name: str, *, problem_on
     return model, built.controller
 
 
+# What a float32 factorization resolves: cond(H) · ε below 1 (a QP of larger condition fails its
+# Cholesky factorization or its KKT check on every step, and the controller runs its fallback).
+_FLOAT32_EPS = float(np.finfo(np.float32).eps)
+
+
+def _check_single_precision(problem: MpcProblem, controller_name: str) -> float:
+    """The condensed Hessian's condition at the trim; raises when float32 cannot solve it."""
+    condition = hessian_condition(problem)
+    if not condition * _FLOAT32_EPS < 1.0:
+        raise ValueError(
+            f"--float32: the nmpc controller {controller_name!r} cannot run in single precision: "
+            f"its condensed QP's Hessian has condition {condition:.3g} at the trim, and float "
+            f"resolves at most 1/eps = {1 / _FLOAT32_EPS:.3g} (every QP would fail and the "
+            f"controller run its LQR fallback); export it in double, or shorten horizon_s "
+            f"(the condition grows with the unstable model's growth over the horizon)")
+    return condition
+
 
 def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, *,
                       precision: str = "double", build: bool = True) -> CLibrary:
@@ -73,18 +92,23 @@ def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, 
     ------
     ValueError
         For an unknown controller, one that cannot be exported (not an LQR law or an ``rti``
-        NMPC), or ``float32`` for an NMPC; nothing is written then.
+        NMPC), an unknown precision, or ``float32`` for an NMPC whose condensed QP is too
+        ill-conditioned for single precision (condition × ε_float ≥ 1 at the trim; the
+        condition is recorded in ``export.json``); nothing is written then.
     workbench.export.library.BuildError
         When ``build`` and the compiler fails.
     """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
     model, controller = _nominal_controller(config, controller_name, problem_only=True)
-    if isinstance(controller, MpcProblem) and precision != "double":
-        raise ValueError(f"--float32: the nmpc controller {controller_name!r} is exported in double "
-                         "precision only (its condensed QP needs it)")
+    condition = None
+    if isinstance(controller, MpcProblem) and precision == "float32":
+        condition = _check_single_precision(controller, controller_name)
     source = (f"Study `{config.name}` (config {config_hash(config.model_dump(mode='json'))}), "
               f"controller `{controller_name}`, at the study's nominal point.")
     if isinstance(controller, MpcProblem):
-        library = mpc_c_library(model, controller, name=controller_name, source=source)
+        library = mpc_c_library(model, controller, precision=precision, name=controller_name,
+                                source=source)
     else:
         library = lqr_c_library(model, controller, precision=precision, name=controller_name,
                                 source=source)
@@ -93,6 +117,8 @@ def export_controller(config: StudyConfig, controller_name: str, out_dir: Path, 
               "kind": "nmpc" if isinstance(controller, MpcProblem) else "lqr",
               "config_hash": config_hash(config.model_dump(mode="json")),
               "dt_s": library.dt_s, "nx": library.nx, "nu": library.nu, "nr": library.nr}
+    if condition is not None:
+        record["qp_hessian_condition"] = condition
     (folder / EXPORT_RECORD).write_text(json.dumps(record, indent=2) + "\n")
     if build:
         build_library(folder)

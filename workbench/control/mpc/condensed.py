@@ -22,7 +22,7 @@ from workbench.control.mpc.qp import BufferedCall
 from workbench.control.mpc.rti_step import PREPARE_INPUTS, STATUS_TEXT, RtiStep, build_rti_step, step_constants
 from workbench.numerics.memo import Memo
 
-__all__ = ["CondensedRti"]
+__all__ = ["CondensedRti", "hessian_condition"]
 
 
 _PIECES = Memo("condensed RTI steps")
@@ -41,6 +41,7 @@ class _Chained:
 
     def __init__(self, step: RtiStep, fixed: dict[int, np.ndarray]):
         self._prepare = BufferedCall(step.prepare)
+        self._out_names = list(step.prepare.name_out())
         # Inputs fixed for the controller (parameters, weights, limits) are written once.
         for index, value in fixed.items():
             self._prepare.args[index][:] = np.ravel(value, order="F")
@@ -68,6 +69,10 @@ class _Chained:
         for view, value in zip(self._views, values):
             view[...] = value
         self._prepare.eval()
+
+    def prepared(self, name: str) -> np.ndarray:
+        """The last preparation's output ``name`` (its buffer, column-major)."""
+        return self._prepare.res[self._out_names.index(name)]
 
     def feedback(self, X0: np.ndarray, U: np.ndarray, xhat: np.ndarray) -> list[np.ndarray]:
         for view, value in zip(self._feedback_views, (X0, U, xhat)):
@@ -116,3 +121,30 @@ class CondensedRti:
                 U = U_new.reshape(nu, N, order="F").copy()
                 X = X_new.reshape(n, N + 1, order="F").copy()
         return SolveResult(True, "ok", pb.config.sqp_iterations, Plan(X, U), prepare_s, feedback_s)
+
+
+def hessian_condition(problem: MpcProblem) -> float:
+    """2-norm condition number of the condensed QP's Hessian at the design's trim.
+
+    The preparation is evaluated on the plan that rests at the trim (states at the trim,
+    integral states zero, inputs at the trim torque, the reference at rest). The Hessian is
+    Γᵀ Q̄ Γ + R̄ with Γ the inputs' effect on the predicted states: for an unstable model it grows
+    with the horizon like the open loop's growth e^{λ T}. What a factorization in a given
+    precision can resolve is cond ≲ 1/ε (float32: ε ≈ 1.2e-7).
+
+    Returns
+    -------
+    float
+        ``numpy.linalg.cond(H)`` (inf for a singular H).
+    """
+    rti = CondensedRti(problem)
+    N, n = problem.N, problem.n
+    trim = problem.design.trim
+    x_rest = np.concatenate([trim.x, np.zeros(n - trim.x.size)])
+    X = np.tile(x_rest[:, None], (1, N + 1))
+    U = np.tile(trim.u[:, None], (1, N))
+    REF = np.zeros((len(problem.model.reference_states), N + 1))
+    rti._step.prepare(X, U, REF, X, problem.design.S, trim.u)
+    H = rti._step.prepared("H")
+    nv = int(round(np.sqrt(H.size)))
+    return float(np.linalg.cond(H.reshape(nv, nv, order="F")))

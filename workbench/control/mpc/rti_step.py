@@ -41,7 +41,7 @@ from workbench.control.mpc.problem import MpcProblem, drive_rate_linearization, 
 from workbench.control.mpc.qp import SLACK_CURVATURE
 from workbench.numerics.jit import compile_function
 
-__all__ = ["RtiStep", "STATUS_TEXT", "PREPARE_INPUTS", "POST_INPUTS", "QP_ITERATION_LIMIT",
+__all__ = ["RtiStep", "KktTolerances", "KKT_TOLERANCES", "STATUS_TEXT", "PREPARE_INPUTS", "POST_INPUTS", "QP_ITERATION_LIMIT",
            "build_rti_step", "step_constants", "qp_solver"]
 
 # Status codes of the feedback (0 is success). The texts are kkt_problem's.
@@ -59,10 +59,40 @@ PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "u_prev", "q", "R", "u_trim",
 # DAQP active-set iterations per QP at most, in process and in exported C.
 QP_ITERATION_LIMIT = 1000
 
-# KKT acceptance, as in kkt_problem: bounds exact to 1e-6, rows to 1e-3 (DAQP's scaled stopping
-# test leaves up to ~5e-4 there), stationarity relative to 1 + max |g|.
-_TOL = 1e-6
-_ROW_TOL = 1e-3
+
+@dataclass(frozen=True)
+class KktTolerances:
+    """When the RTI step accepts a QP answer (the check after every solve).
+
+    Attributes
+    ----------
+    bound : float
+        A variable may pass its bound by this much [its unit: N m, or the tilt slack].
+    row : float
+        A constraint row may pass its bound by this much (DAQP's scaled stopping test leaves up
+        to ~5e-4 there in double precision).
+    stationarity : float
+        max |H w + g + Aᵀλ_a + λ_x| at most this times 1 + max |g|.
+    complementarity : float
+        A bound multiplier above this times 1 + max |g| needs its variable within this [N m]
+        of that bound.
+    """
+
+    bound: float = 1e-6
+    row: float = 1e-3
+    stationarity: float = 1e-6
+    complementarity: float = 1e-5
+
+
+# Per arithmetic. Double: as in kkt_problem. Float (an exported single-precision controller):
+# rounding alone moves a solved QP's answer by about ε_float · cond(H) · |w| (ε ≈ 1.2e-7; the
+# condensed Hessian's condition is ~1e4 at a 0.5-s horizon and ~1e6 at 1 s here), which fails
+# the double tests on a third of the steps of the export tests' scenarios. Float's accept bounds to 10 mN·m (3e-4 of a 30 N·m
+# limit) and stationarity to 1e-3 relative.
+KKT_TOLERANCES = {
+    "double": KktTolerances(),
+    "float32": KktTolerances(bound=1e-2, row=1e-2, stationarity=1e-3, complementarity=1e-2),
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -288,8 +318,10 @@ POST_INPUTS = ("H", "g", "A", "lba", "uba", "lbx", "ubx", "Xc", "Phi", "Gamma", 
                "w", "lam_a", "lam_x")
 
 
-def _post(prepare: ca.Function, N: int, n: int, nu: int) -> ca.Function:
-    """The QP answer's KKT check (as kkt_problem) and the new plan: -> (U_new, X_new, status)."""
+def _post(prepare: ca.Function, N: int, n: int, nu: int,
+          tol: KktTolerances = KKT_TOLERANCES["double"]) -> ca.Function:
+    """The QP answer's KKT check (as kkt_problem, to ``tol``) and the new plan:
+    -> (U_new, X_new, status)."""
     M = N * nu
     sp = {name: prepare.sparsity_out(name) for name in ("H", "A", "lbx", "ubx", "Xc", "Phi", "Gamma")}
     H, A = ca.MX.sym("H", sp["H"]), ca.MX.sym("A", sp["A"])
@@ -301,14 +333,14 @@ def _post(prepare: ca.Function, N: int, n: int, nu: int) -> ca.Function:
     w, lam_a, lam_x = ca.MX.sym("w", nv), ca.MX.sym("lam_a", n_con), ca.MX.sym("lam_x", nv)
     finite = (ca.sum1(ca.fabs(w)) + ca.sum1(ca.fabs(lam_a)) + ca.sum1(ca.fabs(lam_x))) < ca.inf
     Aw = A @ w
-    infeasible = _any_positive(ca.vertcat(lbx - _TOL - w, w - ubx - _TOL,
-                                          lba - _ROW_TOL - Aw, Aw - uba - _ROW_TOL))
+    infeasible = _any_positive(ca.vertcat(lbx - tol.bound - w, w - ubx - tol.bound,
+                                          lba - tol.row - Aw, Aw - uba - tol.row))
     scale = 1.0 + ca.mmax(ca.fabs(g))
-    not_stationary = ca.mmax(ca.fabs(H @ w + g + A.T @ lam_a + lam_x)) > _TOL * scale
-    slack = 1e-5 * scale
+    not_stationary = ca.mmax(ca.fabs(H @ w + g + A.T @ lam_a + lam_x)) > tol.stationarity * scale
+    slack = tol.complementarity * scale
     violated = _any_positive(ca.vertcat(
-        ca.logic_and(lam_x > slack, w < ubx - 1e-5),
-        ca.logic_and(lam_x < -slack, w > lbx + 1e-5)) - 0.5)
+        ca.logic_and(lam_x > slack, w < ubx - tol.complementarity),
+        ca.logic_and(lam_x < -slack, w > lbx + tol.complementarity)) - 0.5)
     du = w[:M]
     U_new = U + ca.reshape(du, nu, N)
     Gs, Ps = ca.SX.sym("G", n * M), ca.SX.sym("Phi", n * n)
@@ -361,7 +393,8 @@ def qp_solver(nv: int, n_con: int, iteration_cap: int = QP_ITERATION_LIMIT) -> c
 
 
 def build_rti_step(problem: MpcProblem, iteration_cap: int = QP_ITERATION_LIMIT,
-                   compile_mode: str = "none") -> RtiStep:
+                   compile_mode: str = "none",
+                   tolerances: KktTolerances = KKT_TOLERANCES["double"]) -> RtiStep:
     """Build the preparation and feedback functions of ``problem``'s condensed RTI step.
 
     Parameters
@@ -372,10 +405,13 @@ def build_rti_step(problem: MpcProblem, iteration_cap: int = QP_ITERATION_LIMIT,
     compile_mode : {"auto", "jit", "none"}
         Compile the arithmetic (preparation, QP data, answer check) to C; the feedback, which
         calls the QP solver, is evaluated as built around the compiled pieces.
+    tolerances : KktTolerances
+        When a QP answer is accepted (:data:`KKT_TOLERANCES`: double's by default; an exported
+        float32 controller's are looser).
     """
     prepare, n_con = _prepare(problem)
     qp_data = _qp_data(prepare, problem.n)
-    post = _post(prepare, problem.N, problem.n, problem.nu)
+    post = _post(prepare, problem.N, problem.n, problem.nu, tolerances)
     solver = qp_solver(problem.N * problem.nu + 1, n_con, iteration_cap)
     fast = [compile_function(f, compile_mode) for f in (prepare, qp_data, post)]
     feedback = _feedback(fast[0], fast[1], solver, fast[2], problem.n, problem.nu, problem.N)
