@@ -3,7 +3,9 @@
 Latin-hypercube over body mass, centre-of-mass height and slope; each case designs its own LQR
 at its own trim (linearization + Riccati) and simulates a 3° initial tilt for 10 s at 1 kHz.
 Baseline in the same run: the same kind of cases in one process (``workers: 1``, which spreads
-each batch over both cores with threads), on a 2 000-case sample, compared per case.
+each batch over both cores with threads), on a 2 000-case sample, compared per case; and that
+sample again with each case's trim solved on its own instead of per chunk
+(:func:`~workbench.numerics.trims.prime_static_trims` switched off), the cost before it.
 
 ``run_dask``: the same sweep through the study executor ``dask`` on a LocalCluster of 1 and of 2
 worker processes (one thread each), LocalCluster start-up included — the cost a user pays for
@@ -45,10 +47,25 @@ def _run(n: int, workers: int, executor: str = "local") -> tuple[float, int]:
     return wall, summary.failed
 
 
+def _run_trims_alone(n: int) -> float:
+    """The 1-worker run with each case's trim solved on its own (ten root-finder calls from
+    Python, as before trims were solved per chunk): the same rows, the old cost."""
+    from workbench.study import evaluate
+
+    saved = evaluate.prime_static_trims
+    evaluate.prime_static_trims = lambda models: None
+    try:
+        return _run(n, 1)[0]
+    finally:
+        evaluate.prime_static_trims = saved
+
+
 def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
-    """Wall time of the full sweep on 2 workers, and a 1-worker baseline per case."""
+    """Wall time of the full sweep on 2 workers, and a 1-worker baseline per case (also with
+    the trims solved one case at a time)."""
     wall_2, failed = _run(n_cases, 2)
     wall_1, _ = _run(baseline_cases, 1)
+    wall_1_alone = _run_trims_alone(baseline_cases)
     per_case_1 = wall_1 / baseline_cases
     per_case_2 = wall_2 / n_cases
     return {
@@ -62,6 +79,7 @@ def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
                           "ratio_to_baseline": per_case_2 / per_case_1},
             "workers_1": {"median_ms": 1e3 * per_case_1, "min_ms": 1e3 * per_case_1,
                           "max_ms": 1e3 * per_case_1, "repeats": 1, "ratio_to_baseline": 1.0},
+            "workers_1_trims_one_by_one": _row(wall_1_alone / baseline_cases, per_case_1),
         },
         "wall_s_10k_2_workers": wall_2,
         "failed_cases": failed,

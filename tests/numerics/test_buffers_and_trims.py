@@ -7,7 +7,8 @@ import pytest
 
 from workbench.models import planar_model
 from workbench.numerics.buffers import call_dense
-from workbench.numerics.trims import static_trim
+from workbench.numerics.trims import prime_static_trims, static_trim
+from workbench.params import BallbotParams
 
 
 def test_a_buffered_call_equals_the_ordinary_call_bit_for_bit():
@@ -46,3 +47,27 @@ def test_the_static_trim_is_memoized_per_model_and_read_only():
     # Another model object (other parameters) gets its own trim.
     other = model.with_values(slope=0.0)
     assert static_trim(other).x[1] != pytest.approx(first.x[1])
+
+
+def test_trims_solved_together_equal_each_solved_alone_bit_for_bit():
+    """One mapped call of the continuation (the model's own root finder on the same inputs) and,
+    where a Newton solve fails somewhere in the batch, halving down to the model that fails:
+    every trim, failed ones with their messages, is what Model.trim() gives alone."""
+    base = planar_model()
+    rng = np.random.default_rng(5)
+    models = []
+    for k in range(37):
+        # A 0.1 m centre of mass cannot lean far enough to stand on 60°: some of these fail.
+        com = 0.1 if k % 5 == 0 else float(rng.uniform(0.3, 1.5))
+        slope = float(rng.uniform(-70.0, 70.0)) if k % 5 == 0 else float(rng.uniform(-20.0, 20.0))
+        params = BallbotParams(body_mass=float(rng.uniform(30, 120)), com_height=com)
+        models.append(base.with_values(params, slope=np.radians(slope)))
+    alone = [m.trim() for m in models]
+    assert any(not t.success for t in alone) and sum(t.success for t in alone) > 30
+    prime_static_trims(models + models[:3])  # a model listed twice is solved once
+    for model, expected in zip(models, alone):
+        got = static_trim(model)
+        assert np.array_equal(got.x, expected.x, equal_nan=True)
+        assert np.array_equal(got.u, expected.u, equal_nan=True)
+        assert (got.success, got.message) == (expected.success, expected.message)
+        assert got.residual == expected.residual or (np.isinf(got.residual) and np.isinf(expected.residual))

@@ -14,9 +14,13 @@ from workbench.models.friction import FrictionModel, has_friction
 from workbench.models.lagrange import MechanicalSystem
 from workbench.params import BallbotParams, Drive, param_names
 
-_TRIM_CONTINUATION_STEPS = 10
+# The trim's continuation: slope and rolling speed scaled by these fractions in turn (see
+# Model._continuation_solve), each a Newton solve to |residual| <= TRIM_ABSTOL.
+TRIM_CONTINUATION = tuple(float(f) for f in np.linspace(0.1, 1.0, 10))
+TRIM_ABSTOL = 1e-12
 
-__all__ = ["Derivation", "FrictionForms", "Model", "ModelLayout", "TrimPoint", "assemble_model",
+__all__ = ["Derivation", "FrictionForms", "Model", "ModelLayout", "TrimPoint", "TRIM_ABSTOL",
+           "TRIM_CONTINUATION", "assemble_model",
            "bind_params", "heading_transform", "model_param_names", "model_symbols", "param_vector"]
 
 
@@ -331,6 +335,11 @@ class Model:
         cannot stand on, for example, returns ``success=False`` with a message.
         """
         z, message = self._continuation_solve(float(rolling_speed))
+        return self.trim_point(z, rolling_speed, message)
+
+    def trim_point(self, z: np.ndarray, rolling_speed: float = 0.0, message: str = "") -> TrimPoint:
+        """The trim point of the root finder's unknowns ``z`` (what :meth:`trim` found), with its
+        residual and success; ``message`` says why a continuation stopped (z is NaN then)."""
         x_trim, u_trim = self.trim_map_p(z, rolling_speed, self.p)
         x_trim = np.array(x_trim).ravel()
         u_trim = np.array(u_trim).ravel()
@@ -358,7 +367,7 @@ class Model:
         slope_index = self.param_names.index("slope")
         z = np.zeros(self.trim_solver.size1_in(0))
         reached = "none"
-        for fraction in np.linspace(0.1, 1.0, _TRIM_CONTINUATION_STEPS):
+        for fraction in TRIM_CONTINUATION:
             p = self.p.copy()
             p[slope_index] *= fraction
             extra = np.concatenate([[fraction * rolling_speed], p])
@@ -540,7 +549,7 @@ def assemble_model(name: str, layout: ModelLayout, derived: Derivation, *,
     trim_equations = ca.Function("trim_equations", [trim_unknowns, ca.vertcat(trim_speed, p)],
                                  [residual])
     trim_solver = ca.rootfinder("trim_solver", "newton", trim_equations,
-                                {"error_on_fail": True, "abstol": 1e-12, "max_iter": 50})
+                                {"error_on_fail": True, "abstol": TRIM_ABSTOL, "max_iter": 50})
     p_value = param_vector(params, slope_rad)
     return Model(
         name=name,

@@ -22,6 +22,7 @@ from workbench.sim.metrics import (DRIVE_METRIC_NAMES, METRIC_NAMES, SENSING_MET
                                    sensing_metrics)
 from workbench.numerics.blas import one_blas_thread
 from workbench.numerics.memo import Memo
+from workbench.numerics.trims import prime_static_trims
 from workbench.study.build import DesignedController, build_model, design_controller, sim_options
 from workbench.study.cases import Case
 from workbench.study.physical import scenario_recovery
@@ -308,6 +309,7 @@ def _design(case: Case, model) -> DesignedController:
 def _design_all(cases: list[Case], rows: list[CaseRow], runnable: list[_Runnable]) -> None:
     """Design every case's controller: a case with a scenario joins ``runnable``, one without
     (or whose design failed) gets its row in ``rows``."""
+    models = _built_models(cases)
     for case in cases:
         base = CaseRow(case.case_id, case.index, dict(case.point), case.controller_name,
                        case.controller.kind,
@@ -316,7 +318,7 @@ def _design_all(cases: list[Case], rows: list[CaseRow], runnable: list[_Runnable
                        drive=DriveMetrics() if case.model.drive is not None else None,
                        sensing=SensingMetrics() if case.sensing() is not None else None)
         try:
-            model = build_model(case.model)
+            model = models.get(case.case_id) or build_model(case.model)  # (raises what failed)
             # design_at: nominal designs at the study's own model and runs that gain on this one.
             design_model = model if case.design_model is None else build_model(case.design_model)
             built = _design(case, design_model)
@@ -332,6 +334,19 @@ def _design_all(cases: list[Case], rows: list[CaseRow], runnable: list[_Runnable
         except Exception as err:  # noqa: BLE001 - failures are data
             row = dataclasses.replace(base, error=_short(err))
         rows.append(row)
+
+
+def _built_models(cases: list[Case]) -> dict[str, object]:
+    """Each case's model (those that build), their static trims solved together
+    (:func:`prime_static_trims`: one mapped call instead of ten root-finder calls per case)."""
+    models = {}
+    for case in cases:
+        try:
+            models[case.case_id] = build_model(case.model)
+        except Exception:  # noqa: BLE001 - the case's row records it when it is designed
+            continue
+    prime_static_trims(list(models.values()))
+    return models
 
 
 def _recovery_scale(case: Case, model) -> float:
