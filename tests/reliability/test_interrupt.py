@@ -37,9 +37,21 @@ from workbench.numerics.jit import have_compiler
 from workbench.study.lock import LOCK_NAME
 
 needs_compiler = pytest.mark.skipif(not have_compiler(), reason="needs a C compiler (compiled loops)")
-# The in-process tests send SIGINT to this process: only where it raises KeyboardInterrupt.
-needs_sigint = pytest.mark.skipif(signal.getsignal(signal.SIGINT) is not signal.default_int_handler,
-                                  reason="SIGINT is not Python's KeyboardInterrupt here")
+
+
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler (KeyboardInterrupt) while the test runs: the in-process tests
+    send SIGINT to this process, and pytest-xdist's worker processes ignore it."""
+    try:
+        saved = signal.signal(signal.SIGINT, signal.default_int_handler)
+    except ValueError:  # only the main thread may set a handler
+        pytest.skip("the tests run outside the main thread: no SIGINT handler can be set")
+    yield
+    signal.signal(signal.SIGINT, saved)
+
+
+needs_sigint = pytest.mark.usefixtures("python_sigint")
 
 
 def _start(study: Path, out: Path, tmp: Path, *extra: str) -> subprocess.Popen:
