@@ -275,22 +275,29 @@ SPATIAL = {
 }
 
 
+def _spatial_runs(folder, monkeypatch, cflags: str, precision: str = "double"):
+    """The 3-D NMPC exported (built with ``cflags``) and the uncompiled Python controller, each
+    in the loop of the SPATIAL scenario: (python, library, python run, library run)."""
+    config = validate_study_dict(SPATIAL)
+    monkeypatch.setenv("CFLAGS", cflags)
+    export_controller(config, "mpc", folder, precision=precision)
+    model = build_model(config.model)
+    spec = config.controllers["mpc"]
+    Q, R = weights(spec, model)
+    python = build_mpc(model, Q=Q, R=R, integral=True, config=spec.mpc_config(), compile_mode="none")
+    library = _library(folder, python)
+    scenario = config.scenarios[0].build()
+    ours = simulate(model, _WithoutPreview(python), scenario)
+    theirs = simulate(model, library, scenario)
+    return python, library, ours, theirs
+
+
 @needs_cc
 def test_the_3d_nmpc_in_c_equals_the_python_controller(tmp_path, monkeypatch):
     """In the closed loop from a tilt, with the heading transform of the terminal cost. The
     Python controller runs uncompiled and the library is built at -O1: the same arithmetic
     without two long compilations of the 3-D model's Jacobian."""
-    config = validate_study_dict(SPATIAL)
-    monkeypatch.setenv("CFLAGS", "-O1")
-    export_controller(config, "mpc", tmp_path)
-    model = build_model(config.model)
-    spec = config.controllers["mpc"]
-    Q, R = weights(spec, model)
-    python = build_mpc(model, Q=Q, R=R, integral=True, config=spec.mpc_config(), compile_mode="none")
-    library = _library(tmp_path, python)
-    scenario = config.scenarios[0].build()
-    ours = simulate(model, _WithoutPreview(python), scenario)
-    theirs = simulate(model, library, scenario)
+    python, library, ours, theirs = _spatial_runs(tmp_path, monkeypatch, "-O1")
     assert len(library.statuses) == 50 and not any(s & 7 for s in library.statuses)
     assert not metrics(theirs).fell
     # The Python controller is uncompiled (CasADi's virtual machine, its own operation order) and
@@ -335,17 +342,7 @@ def test_the_3d_nmpc_in_single_precision_settles_its_cold_start(tmp_path, monkey
     grew a wheel torque the symmetric tilt leaves at 0 (4e-4 -> 19 N m over 20 iterations,
     measured before the float threshold). Built at -O0: the same IEEE arithmetic, a quicker
     build of the 3-D Jacobian."""
-    config = validate_study_dict(SPATIAL)
-    monkeypatch.setenv("CFLAGS", "-O0")
-    export_controller(config, "mpc", tmp_path, precision="float32")
-    model = build_model(config.model)
-    spec = config.controllers["mpc"]
-    Q, R = weights(spec, model)
-    python = build_mpc(model, Q=Q, R=R, integral=True, config=spec.mpc_config(), compile_mode="none")
-    library = _library(tmp_path, python)
-    scenario = config.scenarios[0].build()
-    ours = simulate(model, _WithoutPreview(python), scenario)
-    theirs = simulate(model, library, scenario)
+    _, library, ours, theirs = _spatial_runs(tmp_path, monkeypatch, "-O0", "float32")
     assert not any(s & 7 for s in library.statuses) and not metrics(theirs).fell
     assert abs(theirs.u_cmd[0, 0]) < 1e-2  # the first wheel: 0 by symmetry in double
     assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) < 2e-2
