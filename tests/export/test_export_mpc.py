@@ -14,6 +14,7 @@ from workbench.control.lqr import design_lqr
 from workbench.export.library import LibraryController, build_library
 from workbench.export.mpc_c import MPC_STATUS_BITS
 from workbench.control.mpc import build_mpc
+from workbench.control.mpc.condensed import hessian_condition
 from workbench.control.mpc.controller import MpcController
 from workbench.export.sil import (_WithoutPreview, _nominal_controller, export_controller,
                                   software_in_the_loop)
@@ -155,8 +156,12 @@ def test_single_precision_deviates_by_rounding_and_keeps_the_loop(planar, planar
     # float arithmetic throughout: the float math functions, no round trip through double
     assert "#define casadi_real float" in generated and "sinf(" in generated
     assert " sin(" not in generated and "=sin(" not in generated
+    # The recorded condition is the nominal controller's: 9.0e3 at this 0.5-s horizon (measured
+    # this session; it grows to 1.3e6 at 1 s, see test_mpc_horizon).
     record = json.loads((planar_float / "export.json").read_text())
-    assert 1.0 < record["qp_hessian_condition"] < 1.0 / np.finfo(np.float32).eps
+    _, nominal = _nominal_controller(config, "mpc", problem_only=True)
+    assert record["qp_hessian_condition"] == pytest.approx(hessian_condition(nominal), rel=1e-9)
+    assert 5e3 < record["qp_hessian_condition"] < 2e4
     report = software_in_the_loop(config, "mpc", planar_float)
     assert report.precision == "float32"
     # Float rounding moves the torques measurably (the double library agrees to 1e-9) but by

@@ -28,7 +28,7 @@ from workbench.control.mpc.problem import MpcProblem
 from workbench.control.mpc.rti_c import (DAQP_SOURCES, ERROR_CODE, RTI_STATUS_BITS,
                                          pack_constants, rti_c_source)
 from workbench.control.mpc.rti_step import QP_ITERATION_LIMIT, STATUS_TEXT
-from workbench.export.lqr_c import PRECISIONS, CLibrary, _number
+from workbench.export.lqr_c import CLibrary, _number
 from workbench.models.base import Model
 
 __all__ = ["mpc_c_library", "MPC_STATUS_BITS", "QP_ITERATION_CAP"]
@@ -71,9 +71,7 @@ def mpc_c_library(model: Model, problem: MpcProblem, *, precision: str = "double
     if pb.config.backend != "rti":
         raise ValueError(f"--controller: back end {pb.config.backend!r} cannot be exported; only "
                          "the condensed real-time iteration (backend: rti) can")
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
-    code = rti_c_source(model, pb, precision=precision)
+    code = rti_c_source(model, pb, precision=precision)  # (which checks the precision)
     files = {
         "controller.h": _header(model, pb, name, source, precision),
         "controller.c": _source(model, pb, source, precision),
