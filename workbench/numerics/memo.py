@@ -70,9 +70,9 @@ class Memo:
         self._entries[full] = (tuple(anchors), value)
         return value
 
-    def __contains__(self, full_key: tuple) -> bool:
-        """Whether ``(key, anchor ids)`` — as :meth:`get` forms it — has an entry."""
-        return full_key in self._entries
+    def has(self, key: Hashable, *, anchors: tuple = ()) -> bool:
+        """Whether :meth:`get` with ``key`` and ``anchors`` would be a hit."""
+        return (key, tuple(id(a) for a in anchors)) in self._entries
 
     def clear(self) -> None:
         """Forget every entry (the JIT clean-up calls this before deleting the build folder)."""

@@ -7,8 +7,8 @@ memo answers the repeats. :func:`prime_static_trims` solves the trims of a chunk
 call of the continuation mapped over them and files each in the memo, bit for bit what
 :func:`static_trim` would compute: the same root finder on the same inputs. A model whose
 continuation fails somewhere is found by halving the batch and left to :func:`static_trim` (and
-its message). The
-arrays of a memoized trim are read-only, so no caller can change what the next one reads.
+its message). The arrays of a memoized trim are read-only, so no caller can change what the next
+one reads.
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def prime_static_trims(models: Sequence[Model]) -> None:
     """
     groups: dict[int, list[Model]] = {}
     for model in models:
-        if ("static", (id(model),)) in _TRIMS:
+        if _TRIMS.has("static", anchors=(model,)):
             continue
         groups.setdefault(id(model.trim_solver), []).append(model)
     for group in groups.values():
