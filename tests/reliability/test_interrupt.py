@@ -246,3 +246,30 @@ def test_a_ctrl_c_while_workers_start_is_deferred_not_lost():
             finished_inside = True
         time.sleep(1.0)  # reached only if the Ctrl-C was lost
     assert finished_inside
+
+
+@needs_sigint
+def test_a_ctrl_c_just_after_a_chunk_is_written_is_counted_in_the_message(tmp_path, monkeypatch,
+                                                                         capsys):
+    # The pool-run test above found this by chance: the SIGINT came after a chunk's CSV was
+    # written and before the run counted it, and the message said 0 of 80 cases were saved
+    # while the folder held 2. Here the SIGINT comes at exactly that point.
+    from workbench.study.results import ResultStore
+
+    name = "counted"
+    study = tmp_path / "study.yaml"
+    study.write_text(sweep_study(name, 3, duration_s=0.5, chunk_size=2))
+    write_chunk = ResultStore.write_chunk
+
+    def write_then_interrupt(self, result):
+        write_chunk(self, result)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(ResultStore, "write_chunk", write_then_interrupt)
+    out = tmp_path / "results"
+    assert cli.main(["run", str(study), "--out", str(out), "--quiet", "--no-report"]) == 130
+    err = capsys.readouterr().err
+    match = re.fullmatch(r"workbench: interrupted; (\d+) of 12 cases saved in .+; run the same "
+                         r"command again to resume\n", err)
+    assert match, err
+    assert int(match.group(1)) == _saved_rows(out / name) == 2

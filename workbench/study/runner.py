@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from workbench.numerics.interrupts import interrupted, noting_interrupts
+from workbench.numerics.interrupts import held_interrupts, interrupted, noting_interrupts
 from workbench.study.cases import Case, count_cases, group_key, iter_cases, plan_tasks
 from workbench.study.design_studies import (DESIGN_DOCUMENTS, has_design_sections,
                                             run_design_sections)
@@ -312,8 +312,11 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
             if interrupted():
                 # The interrupt may have become a case's error on its way: not a finished chunk.
                 raise KeyboardInterrupt
-            store.write_chunk(result)
-            tracker.saved += len(result.rows)
+            # Held so that the count and the folder agree: a SIGINT between the chunk's file
+            # and the count made the message report fewer cases than were saved.
+            with held_interrupts():
+                store.write_chunk(result)
+                tracker.saved += len(result.rows)
             failed += sum(1 for r in result.rows if r.error)
             bar.update(len(result.rows))
 
