@@ -97,3 +97,25 @@ def test_a_missing_case_is_an_error_naming_it(tmp_path):
         store.chunks / "chunk-a.csv", index=False)
     with pytest.raises(RuntimeError, match="1 cases have no result \\(first: case 1\\)"):
         store.assemble_cases(3)
+
+
+def test_the_run_pass_repeats_the_survey_pass_from_kept_cases_and_made_ones():
+    from workbench.study.cases import SurveyedCases, cases_per_point
+
+    config = validate_study_dict(STUDY)
+    per_point = cases_per_point(config)
+    assert per_point == 2
+    whole = [c.model_dump() for c in iter_cases(config)]
+    for limit in (0, 1, per_point, 3 * per_point + 1, 10_000):
+        cases = SurveyedCases(config, limit=limit)
+        with pytest.raises(RuntimeError):
+            next(cases.again())
+        surveyed = list(cases.survey())
+        again = list(cases.again())
+        assert [c.model_dump() for c in surveyed] == [c.model_dump() for c in again] == whole
+        # Whole points are kept, and the kept cases are the survey's very records (made once);
+        # the rest are made anew.
+        kept = min(limit // per_point * per_point, len(whole))
+        assert all(a is b for a, b in zip(again[:kept], surveyed[:kept]))
+        assert not any(a is b for a, b in zip(again[kept:], surveyed[kept:]))
+    assert [c.model_dump() for c in iter_cases(config, first_point=3)] == whole[3 * per_point:]

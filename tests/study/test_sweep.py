@@ -75,3 +75,54 @@ def test_apply_overrides_leaves_the_study_as_it_was():
     moved = apply_overrides(study, {"model.params.body_mass": 40.0, "model.slope_deg": 3.0})
     assert moved.model.params["body_mass"] == 40.0 and moved.model.slope_deg == 3.0
     assert study.model_dump(mode="json") == before
+
+
+def _whole_revalidation(config, values):
+    """What apply_overrides did before it re-validated only the sections a path reaches."""
+    from workbench.study.paths import assign_path as assign
+    from workbench.study.schema import StudyConfig
+
+    data = config.model_dump(mode="json")
+    for path, value in values.items():
+        assign(data, path, value)
+    return StudyConfig.model_validate(data)
+
+
+def test_apply_overrides_equals_a_revalidation_of_the_whole_study_on_every_shipped_sweep():
+    import itertools
+    from pathlib import Path
+
+    from workbench.study.loader import apply_overrides, load_study
+    from workbench.study.sweep import iter_sweep_points
+
+    root = Path(__file__).resolve().parents[2] / "studies"
+    studies = [p for p in sorted(root.glob("**/*.yaml")) if p.name != "printed.yaml"]  # (numbers)
+    swept = 0
+    for path in studies:
+        config = load_study(path)
+        if config.sweep is None:
+            continue
+        for point in itertools.islice(iter_sweep_points(config.sweep), 40):
+            fast, whole = apply_overrides(config, point), _whole_revalidation(config, point)
+            assert fast == whole, (path.name, point)
+            assert fast.model_dump(mode="json") == whole.model_dump(mode="json")
+            swept += 1
+    assert swept > 100
+
+
+def test_apply_overrides_creates_an_absent_section_and_rejects_what_the_whole_study_rejects():
+    from workbench.study.loader import apply_overrides, validate_study_dict
+
+    study = validate_study_dict({"name": "t", "scenarios": [{"kind": "push"}],
+                                 "controllers": {"lqr": {"kind": "lqr"}}})
+    assert study.timing is None
+    timed = apply_overrides(study, {"timing.computation_delay_s": 0.004})
+    assert timed == _whole_revalidation(study, {"timing.computation_delay_s": 0.004})
+    assert timed.timing is not None
+    for bad in ({"model.params.body_mass": -1.0}, {"nonsense.key": 1.0},
+                {"controllers.nobody.r_diag": [1.0]}):
+        with pytest.raises(ValueError) as fast:
+            apply_overrides(study, bad)
+        with pytest.raises(ValueError) as whole:
+            _whole_revalidation(study, bad)
+        assert str(fast.value) == str(whole.value)

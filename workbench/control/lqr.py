@@ -20,6 +20,7 @@ from scipy.signal import cont2discrete
 
 from workbench.control.analysis import ball_angle_output
 from workbench.models.base import Model, TrimPoint
+from workbench.numerics.riccati import solve_care
 from workbench.numerics.trims import static_trim
 
 __all__ = [
@@ -163,7 +164,7 @@ def lqr_gain(
         u = −K x minimizes ∫ xᵀQx + uᵀRu dt (continuous) or Σ xᵀQx + uᵀRu (discrete).
     """
     if dt_s is None:
-        S = sla.solve_continuous_are(A, B, Q, R)
+        S = solve_care(A, B, Q, R)  # scipy.linalg.solve_continuous_are's answer, bit for bit
         K = np.linalg.solve(R, B.T @ S)
     else:
         Ad, Bd = zoh(A, B, dt_s)
@@ -274,10 +275,24 @@ def _check_weights(Q: np.ndarray, R: np.ndarray, n: int, m: int) -> None:
         raise ValueError(f"R: expected shape ({m}, {m}), got {R.shape}")
     if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(R))):
         raise ValueError("Q, R: must be finite")
-    if not np.allclose(Q, Q.T) or np.min(np.linalg.eigvalsh(Q)) < -1e-12 * max(1.0, np.abs(Q).max()):
+    if not _symmetric(Q) or _smallest_eigenvalue(Q) < -1e-12 * max(1.0, np.abs(Q).max()):
         raise ValueError("Q: must be symmetric positive semi-definite")
-    if not np.allclose(R, R.T) or np.min(np.linalg.eigvalsh(R)) <= 0:
+    if not _symmetric(R) or _smallest_eigenvalue(R) <= 0:
         raise ValueError("R: must be symmetric positive definite")
+
+
+def _diagonal(M: np.ndarray) -> bool:
+    return not np.any(M[~np.eye(M.shape[0], dtype=bool)])
+
+
+def _symmetric(M: np.ndarray) -> bool:
+    return _diagonal(M) or np.allclose(M, M.T)
+
+
+def _smallest_eigenvalue(M: np.ndarray) -> float:
+    """Of a symmetric matrix; of a diagonal one (Bryson weights, ``q_diag``), its smallest entry
+    without an eigenvalue solver (a sweep checks the weights of every case)."""
+    return float(np.min(np.diagonal(M) if _diagonal(M) else np.linalg.eigvalsh(M)))
 
 
 def spectral_margin(model: Model, design: StateFeedback) -> float:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -175,8 +176,6 @@ class Model:
         dynamics are then those forms themselves (see :attr:`f_smooth_p`, :attr:`f_rolling_p`).
     p : numpy.ndarray
         Numeric parameter vector of ``params`` and ``slope_rad``.
-    f : casadi.Function
-        ``(x, u) -> xdot``, this model's dynamics (friction in its simulation form).
     f_p : casadi.Function
         ``(x, u, p) -> xdot``, same with parameters as input.
     f_w_p : casadi.Function
@@ -207,7 +206,6 @@ class Model:
     friction: FrictionModel
     friction_forms: FrictionForms | None
     p: np.ndarray
-    f: ca.Function
     f_p: ca.Function
     f_w_p: ca.Function
     jacobian_p: ca.Function
@@ -223,6 +221,12 @@ class Model:
                                     "States a reference moves (positions, then rates).")
     tilt_states = _from_layout("tilt_states", "Body tilt angles.")
     integral_names = _from_layout("integral_names", "Integral states of integral action.")
+
+    @functools.cached_property
+    def f(self) -> ca.Function:
+        """``(x, u) -> xdot``, this model's dynamics (friction in its simulation form), with
+        its parameter values embedded; bound on first use (a sweep's models never need it)."""
+        return bind_params(self.f_p, self.p)
 
     @property
     def f_smooth_p(self) -> ca.Function:
@@ -306,10 +310,7 @@ class Model:
         if new_params is self.params and new_slope == self.slope_rad:
             return dataclasses.replace(self, drive=new_drive)
         p = param_vector(new_params, new_slope)
-        return dataclasses.replace(
-            self, params=new_params, slope_rad=new_slope, drive=new_drive, p=p,
-            f=bind_params(self.f_p, p),
-        )
+        return dataclasses.replace(self, params=new_params, slope_rad=new_slope, drive=new_drive, p=p)
 
     def input_gearing(self) -> np.ndarray:
         """c at this model's parameters: input i = c_i × wheel torque i (see
@@ -565,7 +566,6 @@ def assemble_model(name: str, layout: ModelLayout, derived: Derivation, *,
         friction=derived.friction,
         friction_forms=friction_forms,
         p=p_value,
-        f=bind_params(f_p, p_value),
         f_p=f_p,
         f_w_p=derived.f_w_p,
         jacobian_p=jacobian_p,

@@ -184,11 +184,19 @@ def _plant_period(model: Model, n_sub: int, dt_s: float) -> ca.Function:
     us = ca.SX.sym("u", model.nu)
     ws = ca.SX.sym("w", model.nw)
     ps = ca.SX.sym("p", len(model.p))
-    step = ca.Function("rk4", [xs, us, ws, ps],
-                       [rk4(lambda state, tau: model.f_w_p(state, us, ws, ps), xs, dt_s)])
+    x_next = rk4(lambda state, tau: model.f_w_p(state, us, ws, ps), xs, dt_s)
+    # The parts of the step that depend on the parameters alone (sums of masses, inertias
+    # about the wheel axis, the slope's sine and cosine, ...: a fifth of its operations) are
+    # computed once per period instead of four times per step. The same operations on the same
+    # numbers, so the same bits: only how often they run changes.
+    body, symbols, parametric = ca.extract_parametric(x_next, ps)
+    derived_sym = ca.vertcat(*symbols) if symbols else ca.SX(0, 1)
+    step = ca.Function("rk4", [xs, us, ws, ps, derived_sym], [body])
+    derived = ca.Function("rk4_parameters", [ps], [ca.vertcat(*parametric) if parametric
+                                                   else ca.SX(0, 1)])(p)
     xk = x
     for _ in range(n_sub):
-        xk = step(xk, u, w, p)
+        xk = step(xk, u, w, p, derived)
     return ca.Function("plant_period", [x, u, w, p], [xk], ["x", "u", "w", "p"], ["x_next"])
 
 

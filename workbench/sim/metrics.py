@@ -93,7 +93,7 @@ on):
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -126,8 +126,9 @@ class Metrics:
     fallback_steps: int = 0
 
     def as_dict(self) -> dict:
-        """Plain dict, for tables."""
-        return asdict(self)
+        """Plain dict, for tables (every field a scalar: what ``dataclasses.asdict`` gives,
+        without its recursive copy, once per case of a sweep)."""
+        return {name: getattr(self, name) for name in METRIC_NAMES}
 
 
 METRIC_NAMES = tuple(Metrics.__dataclass_fields__)
@@ -145,8 +146,9 @@ class DriveMetrics:
     supply_energy_J: float = math.nan
 
     def as_dict(self) -> dict:
-        """Plain dict, for tables."""
-        return asdict(self)
+        """Plain dict, for tables (every field a scalar: what ``dataclasses.asdict`` gives,
+        without its recursive copy, once per case of a sweep)."""
+        return {name: getattr(self, name) for name in DRIVE_METRIC_NAMES}
 
 
 DRIVE_METRIC_NAMES = tuple(DriveMetrics.__dataclass_fields__)

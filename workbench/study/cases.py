@@ -10,6 +10,7 @@ validated once where a worker receives it with :meth:`Case.from_wire`) and for t
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from collections.abc import Iterable, Iterator
 
@@ -20,7 +21,7 @@ from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, Mode
                                     TimingSpec, build_sensing)
 from workbench.study.sweep import count_sweep_points, iter_sweep_points
 
-__all__ = ["Case", "expand", "iter_cases", "point_cases", "plan_tasks", "count_cases", "case_id", "group_key"]
+__all__ = ["Case", "SurveyedCases", "KEPT_CASES", "cases_per_point", "expand", "iter_cases", "point_cases", "plan_tasks", "count_cases", "case_id", "group_key"]
 
 
 def case_id(payload: dict) -> str:
@@ -146,16 +147,64 @@ def expand(config: StudyConfig) -> list[Case]:
 
 def count_cases(config: StudyConfig) -> int:
     """How many cases :func:`iter_cases` yields, without making them."""
-    per_point = len(config.controllers) * max(len(config.scenarios), 1)
-    return count_sweep_points(config.sweep) * per_point
+    return count_sweep_points(config.sweep) * cases_per_point(config)
 
 
-def iter_cases(config: StudyConfig):
+# About 3 kB of memory per case (10 000 cases of a planar LQR sweep measured 31 MB).
+KEPT_CASES = 10_000
+
+
+class SurveyedCases:
+    """A study's cases expanded twice, for the survey and then for the run, made once for up to
+    ``limit`` cases (the first sweep points, kept whole) and again only beyond them.
+
+    Expanding a case (the study at its sweep point, re-validated, and the case's id) costs about
+    as much as a tenth of its 10-s simulation; the run's second expansion repeated the survey's.
+
+    Parameters
+    ----------
+    config : StudyConfig
+    limit : int
+        Cases kept in memory between the two passes.
+    """
+
+    def __init__(self, config: StudyConfig, limit: int = KEPT_CASES):
+        self._config = config
+        per_point = cases_per_point(config)
+        self._limit = (limit // per_point) * per_point
+        self._per_point = per_point
+        self._kept: list[Case] = []
+        self._surveyed = False
+
+    def survey(self) -> Iterator[Case]:
+        """Every case in expansion order (the first pass), keeping the first ones."""
+        for case in iter_cases(self._config):
+            if len(self._kept) < self._limit:
+                self._kept.append(case)
+            yield case
+        self._surveyed = True
+
+    def again(self) -> Iterator[Case]:
+        """Every case again (the second pass): the kept ones, then the rest made anew."""
+        if not self._surveyed:
+            raise RuntimeError("SurveyedCases.again before the survey finished")
+        kept, self._kept = self._kept, []
+        yield from kept
+        yield from iter_cases(self._config, first_point=len(kept) // self._per_point)
+
+
+def cases_per_point(config: StudyConfig) -> int:
+    """Cases at each sweep point: controllers × scenarios (one linear check without scenarios)."""
+    return len(config.controllers) * max(len(config.scenarios), 1)
+
+
+def iter_cases(config: StudyConfig, first_point: int = 0):
     """The cases of :func:`expand` one at a time (a large sweep is never held in memory: each
-    point's study is built when the point is reached)."""
-    index = 0
+    point's study is built when the point is reached); from the sweep point ``first_point`` on
+    (the earlier points are skipped without being built)."""
+    index = first_point * cases_per_point(config)
     nominal_dump = config.model.model_dump(mode="json")
-    for point in iter_sweep_points(config.sweep):
+    for point in itertools.islice(iter_sweep_points(config.sweep), first_point, None):
         at_point = apply_overrides(config, point) if point else config
         cases = point_cases(config, at_point, point, index, nominal_dump)
         index += len(cases)

@@ -277,8 +277,28 @@ def validate_study_dict(data: Any, source: str = "<study>", root: yaml.Node | No
 
 
 def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfig:
-    """The study with dotted-path values applied and re-validated (raises ValueError)."""
-    data = config.model_dump(mode="json")  # a fresh dict of its own: set in place
+    """The study with dotted-path values applied and re-validated (raises ValueError).
+
+    Only the top-level sections the paths reach are dumped and validated again; the others are
+    handed to the validation as the validated records they are (pydantic keeps an instance of
+    the right type as it is), and the study's own cross-section checks run on the whole. The
+    result equals a re-validation of the whole dump (a test checks it on every shipped study's
+    sweep points) at a fraction of the cost: a sweep applies this once per point, twice per run.
+    """
+    fields = type(config).model_fields
+    sections = {path.split(".", 1)[0] for path in values}
+    if sections <= fields.keys():
+        data = {name: getattr(config, name) for name in fields}
+        for name in sections:
+            # A fresh dict of its own (set in place below); an absent optional section is left
+            # out, as the whole dump leaves it out, so that the path creates it.
+            dumped = config.model_dump(mode="json", include={name})
+            if name in dumped:
+                data[name] = dumped[name]
+            else:
+                del data[name]
+    else:  # a path outside the study's keys: the whole dump, whose validation names it
+        data = config.model_dump(mode="json")
     for path, value in values.items():
         assign_path(data, path, value)
     return StudyConfig.model_validate(data)

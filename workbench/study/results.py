@@ -108,6 +108,11 @@ def stable_values(obj, digits: int = SIGNIFICANT_DIGITS):
     Dicts, lists and tuples are walked (tuples become lists, as in JSON); NumPy scalars and
     arrays become Python numbers and lists; bools, ints, strings and None pass unchanged.
     """
+    kind = type(obj)  # the common cells first: this runs for every cell of every case
+    if kind is float:
+        return stable_number(obj, digits)
+    if kind is str or obj is None:
+        return obj
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
     if isinstance(obj, (int, np.integer)):

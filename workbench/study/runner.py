@@ -13,7 +13,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from workbench.numerics.interrupts import held_interrupts, interrupted, noting_interrupts
-from workbench.study.cases import Case, count_cases, group_key, iter_cases, plan_tasks
+from workbench.study.cases import Case, SurveyedCases, count_cases, group_key, iter_cases, plan_tasks
 from workbench.study.design_studies import (DESIGN_DOCUMENTS, has_design_sections,
                                             run_design_sections)
 from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
@@ -282,9 +282,11 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     tracker.total = n_cases
     # One pass over the cases for what the run needs to know before and after them (the
     # disk estimate, the drawn trajectories, each case's torque limit), the next to run
-    # them: the cases are made from the sweep as they are reached, never held all at once.
+    # them: the cases are made from the sweep as they are reached; the first ones are kept
+    # between the passes (SurveyedCases), the rest are never held all at once.
     done = store.finished_case_ids() if n_cases and not fresh else set()
-    survey = CaseSurvey(exe, done).add_all(iter_cases(config)) if n_cases else None
+    cases = SurveyedCases(config)
+    survey = CaseSurvey(exe, done).add_all(cases.survey()) if n_cases else None
     if survey is not None:
         # Before anything is cleared or written: a refused run leaves the folder as it was.
         check_disk_budget(config, survey.disk_estimate())
@@ -302,7 +304,7 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     store.write_config(resolved)
     n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
     tracker.saved = n_cases - n_todo
-    todo = (c for c in iter_cases(config) if c.case_id not in done) if n_todo else iter(())
+    todo = (c for c in cases.again() if c.case_id not in done) if n_todo else iter(())
     tasks = plan_tasks(todo, exe.chunk_size)
     keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
     failed = 0

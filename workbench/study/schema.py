@@ -8,6 +8,7 @@ stability limits to find and how to execute. Units are SI unless the key says ot
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -270,6 +271,12 @@ class ModelSpec(OptionalSections):
 
     def ballbot_params(self) -> BallbotParams:
         """The BallbotParams these overrides describe."""
+        return self.resolved_params
+
+    @functools.cached_property
+    def resolved_params(self) -> BallbotParams:
+        """:meth:`ballbot_params`, made once per spec (a frozen record; a sweep asks for it
+        several times per case: grouping, building, checking)."""
         return BallbotParams(**self.params)
 
     def flat_drive(self) -> Drive:
