@@ -5,7 +5,8 @@ at its own trim (linearization + Riccati) and simulates a 3° initial tilt for 1
 Baseline in the same run: the same kind of cases in one process (``workers: 1``, which spreads
 each batch over both cores with threads), on a 2 000-case sample, compared per case; and that
 sample again with each case's trim solved on its own instead of per chunk
-(:func:`~workbench.numerics.trims.prime_static_trims` switched off), the cost before it.
+(:func:`~workbench.numerics.trims.prime_static_trims` switched off), and with SciPy's Riccati
+solver in place of :func:`~workbench.numerics.riccati.solve_care`: the costs before them.
 
 ``run_dask``: the same sweep through the study executor ``dask`` on a LocalCluster of 1 and of 2
 worker processes (one thread each), LocalCluster start-up included — the cost a user pays for
@@ -60,12 +61,29 @@ def _run_trims_alone(n: int) -> float:
         evaluate.prime_static_trims = saved
 
 
+def _run_scipy_care(n: int) -> float:
+    """The 1-worker run with the Riccati equations solved by
+    ``scipy.linalg.solve_continuous_are`` itself (what :func:`~workbench.numerics.riccati.
+    solve_care` replaces, bit for bit): the same rows, the old cost."""
+    import scipy.linalg as sla
+
+    from workbench.control import lqr
+
+    saved = lqr.solve_care
+    lqr.solve_care = sla.solve_continuous_are
+    try:
+        return _run(n, 1)[0]
+    finally:
+        lqr.solve_care = saved
+
+
 def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
     """Wall time of the full sweep on 2 workers, and a 1-worker baseline per case (also with
-    the trims solved one case at a time)."""
+    the trims solved one case at a time, and with SciPy's own Riccati solver)."""
     wall_2, failed = _run(n_cases, 2)
     wall_1, _ = _run(baseline_cases, 1)
     wall_1_alone = _run_trims_alone(baseline_cases)
+    wall_1_scipy = _run_scipy_care(baseline_cases)
     per_case_1 = wall_1 / baseline_cases
     per_case_2 = wall_2 / n_cases
     return {
@@ -80,6 +98,7 @@ def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
             "workers_1": {"median_ms": 1e3 * per_case_1, "min_ms": 1e3 * per_case_1,
                           "max_ms": 1e3 * per_case_1, "repeats": 1, "ratio_to_baseline": 1.0},
             "workers_1_trims_one_by_one": _row(wall_1_alone / baseline_cases, per_case_1),
+            "workers_1_scipy_care": _row(wall_1_scipy / baseline_cases, per_case_1),
         },
         "wall_s_10k_2_workers": wall_2,
         "failed_cases": failed,
