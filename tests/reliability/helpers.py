@@ -45,9 +45,11 @@ def console() -> list[str]:
 
 
 def environment(tmp: Path) -> dict:
-    """Subprocess environment: JIT build folders of killed runs land under ``tmp``."""
+    """Subprocess environment: JIT build folders of killed runs land under ``tmp``, and the
+    compiled-code cache is a fresh one there (so that the run compiles: an interrupt or a kill
+    during a build is what these tests are about)."""
     tmp.mkdir(parents=True, exist_ok=True)
-    return {**os.environ, "TMPDIR": str(tmp)}
+    return {**os.environ, "TMPDIR": str(tmp), "WORKBENCH_JIT_CACHE": str(tmp / "jit-cache")}
 
 
 def start_run(study: Path, out: Path, tmp: Path, *extra: str, log: Path | None = None) -> subprocess.Popen:

@@ -10,6 +10,16 @@ about a build folder that has gone at exit.
 Worker processes (:mod:`workbench.study.executors`) build in a folder inside their parent's
 (:data:`PARENT_FOLDER_ENV`), so a worker stopped without its own clean-up leaves nothing behind
 once the parent has cleaned up.
+
+**Compiled code is kept between runs.** A built library is also filed in a cache folder under
+the hash of everything that decides its bits (the C text, the headers and objects it includes,
+the compiler's version, the flags and this machine's CPU), and later builds of the same code
+load it instead of compiling it again: a second run of a study, each worker of a pool, each test
+process. The folder is :data:`CACHE_ENV` if set (``off`` switches the cache off), else
+``$XDG_CACHE_HOME/workbench/jit`` (``~/.cache/workbench/jit``); it keeps the most recently used
+:data:`CACHE_MAX_FILES` libraries, at most :data:`CACHE_MAX_BYTES` in all. A library is written
+to the cache only once built, under a temporary name then renamed, so an interrupted or killed
+build leaves nothing there; a cache that cannot be written is not used.
 """
 
 from __future__ import annotations
@@ -18,20 +28,24 @@ import atexit
 import contextlib
 import functools
 import gc
+import hashlib
 import itertools
 import os
+import platform
 import shutil
 import signal
 import subprocess
 import tempfile
 import typing
+from pathlib import Path
 from typing import Literal
 
 import casadi as ca
 
 from workbench.numerics.interrupts import held_interrupts
 
-__all__ = ["COMPILE_MODES", "CompileMode", "PARENT_FOLDER_ENV", "build_folder", "compile_function",
+__all__ = ["CACHE_ENV", "CACHE_MAX_BYTES", "CACHE_MAX_FILES", "COMPILE_MODES", "CompileMode",
+           "PARENT_FOLDER_ENV", "build_folder", "cache_folder", "compile_function",
            "compile_objects", "compile_shared_library", "have_compiler", "register_cache",
            "stop_compilers", "will_compile"]
 
@@ -42,6 +56,100 @@ PARENT_FOLDER_ENV = "WORKBENCH_JIT_PARENT"
 # No fused multiply-adds (GCC's GNU mode contracts where the CPU has them, e.g. aarch64): every
 # compiled function rounds as the C it came from says, on every machine.
 _FLAGS = ("-O2", "-fPIC", "-shared", "-pipe", "-ffp-contract=off")
+
+
+CACHE_ENV = "WORKBENCH_JIT_CACHE"
+CACHE_MAX_FILES = 400
+CACHE_MAX_BYTES = 2_000_000_000
+
+
+def cache_folder() -> str | None:
+    """The folder of the compiled-code cache (made on first use), or None when it is switched
+    off (``WORKBENCH_JIT_CACHE=off``) or cannot be made."""
+    value = os.environ.get(CACHE_ENV)
+    if value is not None and value.strip().lower() in ("", "off", "0", "no", "none"):
+        return None
+    if value:
+        folder = value
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        folder = os.path.join(base, "workbench", "jit")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None
+    return folder if os.access(folder, os.W_OK) else None
+
+
+@functools.lru_cache(maxsize=4)
+def _toolchain(compiler: str) -> str:
+    """What besides the sources decides a build's bits: the compiler's version and the CPU
+    (``-march=native`` builds differ between CPUs)."""
+    try:
+        version = subprocess.run([compiler, "--version"], capture_output=True, text=True,
+                                 timeout=30, stdin=subprocess.DEVNULL).stdout
+    except (OSError, subprocess.SubprocessError):
+        version = ""
+    cpu = ""
+    with contextlib.suppress(OSError):
+        with open("/proc/cpuinfo") as handle:
+            lines = [line for line in handle if line.startswith(("model name", "flags"))]
+        cpu = "".join(sorted(set(lines)))
+    return "\0".join([os.path.realpath(compiler), version, platform.machine(), cpu])
+
+
+def _cache_key(compiler: str, command: list[str], texts, files) -> str:
+    digest = hashlib.sha256(_toolchain(compiler).encode())
+    digest.update("\0".join(command).encode())
+    for text in texts:
+        digest.update(b"\0text\0" + text.encode())
+    for path in files:
+        with open(path, "rb") as handle:
+            digest.update(b"\0file\0" + handle.read())
+    return digest.hexdigest()[:32]
+
+
+def _cached(folder: str | None, name: str) -> str | None:
+    """The cached library ``name``, marked as just used, or None."""
+    if folder is None:
+        return None
+    path = os.path.join(folder, name)
+    if not os.path.isfile(path):
+        return None
+    with contextlib.suppress(OSError):
+        os.utime(path)
+    return path
+
+
+def _file(folder: str | None, built: str, name: str) -> None:
+    """Put a library just built into the cache (best effort), then keep the cache bounded."""
+    if folder is None:
+        return
+    temporary = os.path.join(folder, f".{name}.{os.getpid()}.tmp")
+    try:
+        shutil.copyfile(built, temporary)
+        os.replace(temporary, os.path.join(folder, name))
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.remove(temporary)
+        return
+    _prune(folder)
+
+
+def _prune(folder: str) -> None:
+    entries = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            if entry.name.endswith(".so") and entry.is_file():
+                info = entry.stat()
+                entries.append((info.st_mtime, info.st_size, entry.path))
+    entries.sort(reverse=True)  # the most recently used first
+    total = 0
+    for count, (_, size, path) in enumerate(entries):
+        total += size
+        if count >= CACHE_MAX_FILES or total > CACHE_MAX_BYTES:
+            with contextlib.suppress(OSError):
+                os.remove(path)
 
 
 def _compiler() -> str | None:
@@ -155,13 +263,24 @@ def _need_compiler(what: str) -> str:
 
 def _build(fn: ca.Function) -> ca.Function:
     compiler = _need_compiler(fn.name())
+    # One generator name for every build: its internal symbols carry it, so the same Function
+    # gives the same C text (the cache key) whichever build of the process it is.
+    generator = ca.CodeGenerator(f"{fn.name()}_jit.c")
+    generator.add(fn)
+    text = generator.dump()
+    cache = cache_folder()
+    name = f"{fn.name()}_{_cache_key(compiler, [*_FLAGS, '-lm'], [text], [])}.so"
+    cached = _cached(cache, name)
+    if cached is not None:
+        return ca.external(fn.name(), cached)
     folder = build_folder()
     stem = f"{fn.name()}_{next(_SERIAL)}"
-    generator = ca.CodeGenerator(f"{stem}.c")
-    generator.add(fn)
-    source = generator.generate(folder + os.sep)
+    source = os.path.join(folder, f"{stem}.c")
+    with open(source, "w") as handle:
+        handle.write(text)
     target = os.path.join(folder, f"{stem}.so")
     _run_compiler([compiler, *_FLAGS, source, "-o", target, "-lm"], fn.name(), compiler)
+    _file(cache, target, name)
     return ca.external(fn.name(), target)
 
 
@@ -198,6 +317,17 @@ def compile_shared_library(name: str, sources: dict[str, str], *, include_dirs=(
         No C compiler, or the build failed (its output is in the message).
     """
     compiler = _need_compiler(name)
+    # The key: the sources by name and text, every header of the include folders, the objects'
+    # bytes, the macros and flags (not the build folder's path, which differs every time).
+    headers = sorted(str(h) for d in include_dirs for h in Path(d).glob("*.h"))
+    options = [*_FLAGS, *flags, "-Wl,-Bsymbolic", *(f"-D{d}" for d in defines), "-lm",
+               *sorted(sources)]
+    cache = cache_folder()
+    key = _cache_key(compiler, options, [sources[f] for f in sorted(sources)],
+                     headers + [str(o) for o in objects])
+    cached = _cached(cache, f"lib{name}_{key}.so")
+    if cached is not None:
+        return cached
     folder = os.path.join(build_folder(), f"{name}_{next(_SERIAL)}")
     os.mkdir(folder)
     for file_name, text in sources.items():
@@ -209,6 +339,7 @@ def compile_shared_library(name: str, sources: dict[str, str], *, include_dirs=(
                *(os.path.join(folder, f) for f in sources if f.endswith(".c")),
                *map(str, objects), "-o", target, "-lm"]
     _run_compiler(command, name, compiler)
+    _file(cache, target, f"lib{name}_{key}.so")
     return target
 
 
