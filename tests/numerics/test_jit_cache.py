@@ -92,3 +92,13 @@ def test_the_cache_keeps_the_most_recently_used(compiles, monkeypatch, tmp_path)
     assert len(compiles) == 3
     jit.compile_function(_function(1.0), "jit")
     assert len(compiles) == 4
+
+
+def test_an_entry_that_does_not_load_is_built_anew(compiles, tmp_path):
+    jit.compile_function(_function(2.0), "jit")
+    (entry,) = (tmp_path / "cache").glob("scaled_*.so")
+    entry.write_bytes(b"not a shared object")
+    again = jit.compile_function(_function(2.0), "jit")
+    assert compiles == ["scaled", "scaled"]
+    assert np.array(again(np.ones(3))).ravel() == pytest.approx(2.0 * np.sin(1.0))
+    assert entry.read_bytes()[:4] == b"\x7fELF"  # filed again, whole

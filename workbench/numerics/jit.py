@@ -272,7 +272,11 @@ def _build(fn: ca.Function) -> ca.Function:
     name = f"{fn.name()}_{_cache_key(compiler, [*_FLAGS, '-lm'], [text], [])}.so"
     cached = _cached(cache, name)
     if cached is not None:
-        return ca.external(fn.name(), cached)
+        try:
+            return ca.external(fn.name(), cached)
+        except RuntimeError:  # an entry that does not load (a truncated file): built anew
+            with contextlib.suppress(OSError):
+                os.remove(cached)
     folder = build_folder()
     stem = f"{fn.name()}_{next(_SERIAL)}"
     source = os.path.join(folder, f"{stem}.c")

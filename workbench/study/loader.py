@@ -283,7 +283,7 @@ def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfi
     handed to the validation as the validated records they are (pydantic keeps an instance of
     the right type as it is), and the study's own cross-section checks run on the whole. The
     result equals a re-validation of the whole dump (a test checks it on every shipped study's
-    sweep points) at a fraction of the cost: a sweep applies this once per point, twice per run.
+    sweep points) at a fraction of the cost: a sweep applies this once per point.
     """
     fields = type(config).model_fields
     sections = {path.split(".", 1)[0] for path in values}
