@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 
 from workbench.models.base import Model, TrimPoint
@@ -91,6 +90,8 @@ def complex_pairs(values) -> list[list[float]]:
 
 def observability(A: np.ndarray, C: np.ndarray, outputs: tuple[str, ...]) -> Observability:
     """Rank and PBH margin of the observability of (A, C) (by duality with controllability)."""
+    import control as ct  # here, not at import: python-control takes a second to import
+
     rank = int(np.linalg.matrix_rank(ct.obsv(A, C)))
     return Observability(tuple(outputs), rank, rank == A.shape[0], pbh_margin(A.T, C.T))
 
@@ -153,6 +154,8 @@ def analyze_linear(model: Model, trim: TrimPoint | None = None) -> LinearAnalysi
     trim = model.trim() if trim is None else trim
     if not trim.success:
         raise ValueError(f"no operating point to analyse: {trim.message}")
+    import control as ct  # here, not at import: python-control takes a second to import
+
     A, B = model.linearize(trim.x, trim.u)
     C = ball_angle_output(model)
     siso = ct.ss(A, B, C, np.zeros((1, model.nu))) if model.nu == 1 else None

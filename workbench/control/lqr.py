@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.signal import cont2discrete
 
 from workbench.control.analysis import ball_angle_output
 from workbench.models.base import Model, TrimPoint
@@ -176,6 +175,8 @@ def lqr_gain(
 def zoh(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretization (exact for piecewise-constant input)."""
     n, m = B.shape
+    from scipy.signal import cont2discrete  # here: scipy.signal takes most of a second to import
+
     Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, m))), dt_s, method="zoh")
     return Ad, Bd
 

@@ -21,7 +21,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from workbench.control.feedback import LqrController
 from workbench.control.lqr import StateFeedback
@@ -146,6 +145,8 @@ def simulated_noise_response(model: Model, design: StateFeedback,
     pitch = run.state(model.tilt_states[0])
     # n_k enters u_k, which acts over [t_k, t_k+1): the response is ψ_{k+1} onward.
     x_in, y_out = noise[:n], pitch[1:n + 1] - np.mean(pitch[1:n + 1])
+    from scipy import signal  # here, not at import: scipy.signal takes most of a second
+
     f, p_xy = signal.csd(x_in, y_out, fs=sample_hz, nperseg=segment)
     _, p_xx = signal.welch(x_in, fs=sample_hz, nperseg=segment)
     _, coherence = signal.coherence(x_in, y_out, fs=sample_hz, nperseg=segment)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 
-import control as ct
 import numpy as np
 
 from workbench.control.analysis import analyze_linear, ball_angle_output, complex_pairs
@@ -30,6 +29,8 @@ def linear_analysis(config: StudyConfig) -> dict:
     ``trim``, and per LQR-family or MPC controller: ``Q``, ``R``, ``K``, ``closed_loop_poles``
     (the MPC's entry is its terminal/fallback discrete LQR's continuous twin), or ``error``.
     """
+    import control as ct  # here, not at import: python-control takes a second to import
+
     model = build_model(config.model)
     analysis = analyze_linear(model)
     A, B = analysis.A, analysis.B

@@ -37,8 +37,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint, differential_evolution
-from scipy.stats import qmc
 
 from workbench.study.limits import find_limit
 from workbench.study.points import PointEvaluator, PointResult, point_key
@@ -270,6 +268,8 @@ def compromise(f: np.ndarray) -> int:
 
 
 def _initial_population(space: DesignSpace, size: int, seed: int) -> np.ndarray:
+    from scipy.stats import qmc  # here, not at import: scipy.stats takes half a second
+
     unit = qmc.LatinHypercube(d=len(space.names), seed=np.random.default_rng(seed)).random(size)
     z = space.lower + unit * (space.upper - space.lower)
     integral = space.integrality
@@ -278,6 +278,9 @@ def _initial_population(space: DesignSpace, size: int, seed: int) -> np.ndarray:
 
 
 def _run_differential_evolution(problem: _Problem) -> str:
+    # Here, not at import: scipy.optimize is a tenth of a second every other run need not pay.
+    from scipy.optimize import NonlinearConstraint, differential_evolution
+
     spec, space = problem.spec, problem.space
 
     def objective(z: np.ndarray) -> np.ndarray:  # z: variables × designs

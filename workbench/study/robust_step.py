@@ -7,7 +7,6 @@ its error text instead of results.
 
 from __future__ import annotations
 
-from workbench.robust import ParameterBox, TrustRegion, robust_analysis
 from workbench.study.build import build_model, lqr_design
 from workbench.study.schema import LqrSpec, StudyConfig
 
@@ -16,6 +15,9 @@ __all__ = ["robust_record"]
 
 def robust_record(config: StudyConfig) -> dict:
     """The robust analysis of a study (``analysis.robust``) as a JSON-ready dict."""
+    # Here, not at import: the LMIs' cvxpy is a fifth of a second that other runs need not pay.
+    from workbench.robust import ParameterBox, TrustRegion, robust_analysis
+
     spec = config.analysis.robust
     name = spec.controller or next(n for n, c in config.controllers.items()
                                    if isinstance(c, LqrSpec) and c.integral)

@@ -20,10 +20,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from SALib.analyze import morris as morris_analyze
-from SALib.analyze import sobol as sobol_analyze
-from SALib.sample import morris as morris_sample
-from SALib.sample import sobol as sobol_sample
 
 from workbench.study.points import PointEvaluator
 from workbench.study.schema import StudyConfig
@@ -82,6 +78,10 @@ def sobol_indices(names: list[str], bounds: list[tuple[float, float]],
         ``status`` ``ok`` — or ``undefined`` / ``constant`` with a ``message``.
     """
     problem = _problem(names, bounds)
+    # SALib here, not at import: it brings scipy.stats, half a second other runs need not pay.
+    from SALib.analyze import sobol as sobol_analyze
+    from SALib.sample import sobol as sobol_sample
+
     x = sobol_sample.sample(problem, samples, calc_second_order=False, scramble=True, seed=seed)
 
     def analyze(column: np.ndarray) -> dict:
@@ -102,6 +102,9 @@ def morris_screening(names: list[str], bounds: list[tuple[float, float]],
     """Morris elementary effects of each output of ``function`` (see :func:`sobol_indices` for
     the arguments): per parameter ``mu``, ``mu_star``, ``mu_star_conf`` (half-width), ``sigma``."""
     problem = _problem(names, bounds)
+    from SALib.analyze import morris as morris_analyze
+    from SALib.sample import morris as morris_sample
+
     x = morris_sample.sample(problem, trajectories, num_levels=levels, seed=seed)
 
     def analyze(column: np.ndarray) -> dict:

@@ -11,7 +11,6 @@ import itertools
 import math
 
 import numpy as np
-from scipy.stats import qmc
 
 from workbench.study.schema import RangeSpec, SweepSpec
 
@@ -48,6 +47,8 @@ def _sampled(spec: RangeSpec, latin: bool) -> _Rows:
     lo = np.array([spec.ranges[n][0] for n in names])
     hi = np.array([spec.ranges[n][1] for n in names])
     if latin:
+        from scipy.stats import qmc  # here, not at import: scipy.stats takes half a second
+
         unit = qmc.LatinHypercube(d=len(names), seed=np.random.default_rng(spec.seed)).random(spec.n)
     else:
         unit = np.random.default_rng(spec.seed).random((spec.n, len(names)))

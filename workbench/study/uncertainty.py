@@ -19,7 +19,6 @@ Per base point, controller and criterion (``linear_stable``, ``upright``,
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from workbench.study.loader import apply_overrides, design_value
 from workbench.study.points import PointEvaluator, PointResult
@@ -36,6 +35,8 @@ _BATCH_POINTS = 256
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion k / n (n ≥ 1)."""
+    from scipy import stats  # here, not at import: scipy.stats takes half a second
+
     ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence,
                                                        method="wilson")
     return float(ci.low), float(ci.high)
@@ -43,6 +44,8 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
 def frozen_distribution(spec):
     """The scipy.stats frozen distribution of a distribution spec."""
+    from scipy import stats  # here, not at import: scipy.stats takes half a second
+
     kind = spec.distribution
     if kind == "uniform":
         return stats.uniform(loc=spec.low, scale=spec.high - spec.low)
