@@ -276,24 +276,23 @@ def _check_weights(Q: np.ndarray, R: np.ndarray, n: int, m: int) -> None:
         raise ValueError(f"R: expected shape ({m}, {m}), got {R.shape}")
     if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(R))):
         raise ValueError("Q, R: must be finite")
-    if not _symmetric(Q) or _smallest_eigenvalue(Q) < -1e-12 * max(1.0, np.abs(Q).max()):
+    smallest_q = _smallest_eigenvalue(Q)
+    if smallest_q is None or smallest_q < -1e-12 * max(1.0, np.abs(Q).max()):
         raise ValueError("Q: must be symmetric positive semi-definite")
-    if not _symmetric(R) or _smallest_eigenvalue(R) <= 0:
+    smallest_r = _smallest_eigenvalue(R)
+    if smallest_r is None or smallest_r <= 0:
         raise ValueError("R: must be symmetric positive definite")
 
 
-def _diagonal(M: np.ndarray) -> bool:
-    return not np.any(M[~np.eye(M.shape[0], dtype=bool)])
-
-
-def _symmetric(M: np.ndarray) -> bool:
-    return _diagonal(M) or np.allclose(M, M.T)
-
-
-def _smallest_eigenvalue(M: np.ndarray) -> float:
-    """Of a symmetric matrix; of a diagonal one (Bryson weights, ``q_diag``), its smallest entry
-    without an eigenvalue solver (a sweep checks the weights of every case)."""
-    return float(np.min(np.diagonal(M) if _diagonal(M) else np.linalg.eigvalsh(M)))
+def _smallest_eigenvalue(M: np.ndarray) -> float | None:
+    """The smallest eigenvalue of a symmetric matrix, None for one that is not symmetric; of a
+    diagonal one (Bryson weights, ``q_diag``) its smallest entry, without an eigenvalue solver
+    (a sweep checks the weights of every case)."""
+    if not np.any(M[~np.eye(M.shape[0], dtype=bool)]):
+        return float(np.min(np.diagonal(M)))
+    if not np.allclose(M, M.T):
+        return None
+    return float(np.min(np.linalg.eigvalsh(M)))
 
 
 def spectral_margin(model: Model, design: StateFeedback) -> float:
