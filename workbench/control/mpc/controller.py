@@ -36,6 +36,7 @@ from workbench.control.mpc.rti_c import ERROR_CODE, FALLBACKS, FLAG_INDEX
 from workbench.control.mpc.rti_step import STATUS_TEXT
 from workbench.models.base import Model, TrimPoint, heading_transform
 from workbench.numerics.jit import will_compile
+from workbench.numerics.ordered import ordered_matvec
 from workbench.sim.protocol import Controller, StepInfo
 
 __all__ = ["MpcController", "build_mpc", "mpc_problem"]
@@ -189,7 +190,7 @@ class MpcController(Controller):
             self._plan_left -= 1
             fallback = "shifted_plan"
         else:
-            u = self.design.trim.u - K @ (xhat - XR[:, 0])
+            u = self.design.trim.u - ordered_matvec(K, xhat - XR[:, 0])
             self._plan = None
             fallback = "lqr"
         limit = self.problem.torque_limit_Nm
@@ -197,7 +198,8 @@ class MpcController(Controller):
         u = np.minimum(np.maximum(np.where(np.isnan(u), 0.0, u), -limit), limit)
         self._u_prev = u
         if self.design.integral:
-            self._z = self._z + self.dt_s * (self.design.C_int @ (np.asarray(x, float) - XR[: self.model.nx, 0]))
+            self._z = self._z + self.dt_s * ordered_matvec(
+                self.design.C_int, np.asarray(x, float) - XR[: self.model.nx, 0])
         return u, StepInfo(result.success, result.status, time.perf_counter() - start,
                            result.iterations, fallback, result.preparation_s, result.feedback_s)
 
@@ -297,7 +299,7 @@ class MpcController(Controller):
         X_next[:, -1] = X[:, -1]
         U_next[:, :-1] = U[:, 1:]
         U_next[:, -1] = np.minimum(np.maximum(
-            self.design.trim.u - K @ (X[:, -1] - XR[:, -1]), -lim), lim)
+            self.design.trim.u - ordered_matvec(K, X[:, -1] - XR[:, -1]), -lim), lim)
         return Plan(X_next, U_next)
 
 
