@@ -344,10 +344,15 @@ def test_bad_requests_are_refused_before_anything_is_written(tmp_path):
 def test_the_3d_nmpc_in_single_precision_settles_its_cold_start(tmp_path, monkeypatch):
     """In float the cold start's plan never moves by less than the double settle threshold
     (1e-6 of the limit, below float's rounding), and run to all its rounds the SQP iteration
-    grew a wheel torque the symmetric tilt leaves at 0 (4e-4 -> 19 N m over 20 iterations,
-    measured before the float threshold). Built at -O0: the same IEEE arithmetic, a quicker
-    build of the 3-D Jacobian."""
+    grows a wheel torque the symmetric tilt leaves at 0 from the rounding floor, about 3x per
+    round (to 5 N m at the first step; the round changes were 30, 0.88, 0.026, 0.0052, 0.016,
+    0.046, ... N m). The floor is above the float settle threshold (3 mN m), so the step also
+    stops at the first round that moves the plan more than the last. Built at -O0: the same
+    IEEE arithmetic, a quicker build of the 3-D Jacobian."""
     _, library, ours, theirs = _spatial_runs(tmp_path, monkeypatch, "-O0", "float32")
     assert not any(s & 7 for s in library.statuses) and not metrics(theirs).fell
     assert abs(theirs.u_cmd[0, 0]) < 1e-2  # the first wheel: 0 by symmetry in double
-    assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) < 2e-2
+    # Each later step is one iteration from the shifted plan, which carries its rounding on:
+    # the same mode grows for ~15 steps before the closed loop damps it (measured: 0.05 N m at
+    # this tilt, 0.8 N m at 6.1 degrees); 0.1 N m is a third of a percent of the limit.
+    assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) < 0.1

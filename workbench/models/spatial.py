@@ -17,9 +17,12 @@ rotation with inertia diag(J_roll, J_pitch, J_yaw) about it), each wheel's point
 (R_s + r_w) c_i, and each wheel's spin J_w (φ̇_i + a_i·ω_body)². The inputs are the three motor
 torques τ_i (on wheel i, reaction on the body), entering through their power τ_i φ̇_i.
 
-The wheel spins are not functions of q: the constraint φ̇ = H(q) q̇ is not integrable in 3-D, so
-they enter :func:`~workbench.models.lagrange.euler_lagrange` as constrained rates (the
-Lagrange–d'Alembert term; substituting them into T alone is wrong whenever J_w > 0).
+The equations are Kane's (:mod:`workbench.models.kane`): each body through its velocity, the body
+and the wheels' point masses as one rigid body, the three wheel spins as rotors on the axles. The
+wheel spins are not functions of q (the constraint φ̇ = H(q) q̇ is not integrable in 3-D), which
+Kane's equations take as they are; the energy route needs the Lagrange–d'Alembert term for it
+(:func:`~workbench.models.lagrange.euler_lagrange`), and gives the same equations in about three
+times the operations.
 
 Friction and ball–body damping are not modelled in 3-D yet (the parameters must be zero).
 """
@@ -33,7 +36,8 @@ import numpy as np
 
 from workbench.models.base import Derivation, Model, ModelLayout, assemble_model, model_symbols
 from workbench.models.friction import FrictionModel
-from workbench.models.lagrange import euler_lagrange, power_force
+from workbench.models.kane import kane_system, point_mass, rigid_body, rigid_rotation, rotors
+from workbench.models.lagrange import power_force
 from workbench.params import BallbotParams, Drive
 
 __all__ = ["spatial_model", "body_kinematics", "body_point_specific_force", "wheel_geometry", "torque_map", "wheel_torques", "equivalent_torques",
@@ -188,38 +192,36 @@ def spatial_model(params: BallbotParams | None = None, *, slope: float = 0.0,
     p, P, q, qd, u, w = model_symbols(SPATIAL_LAYOUT)
     Rs, L, g, gamma, rw = P["ball_radius"], P["com_height"], P["gravity"], P["slope"], P["wheel_radius"]
 
-    def rate(expr):
-        return ca.jtimes(expr, q, qd)
-
     ball, R, omega_ball, omega_body = body_kinematics(q, qd, Rs, gamma)
     body = ball + R @ ca.vertcat(0, 0, L)
     omega_rel = R.T @ omega_ball - omega_body  # ball relative to body, body frame
     contacts, _, axles = wheel_geometry(P["wheel_zenith_deg"] * math.pi / 180,
                                         P["wheel_azimuth_deg"] * math.pi / 180)
-
-    def translational(mass, position):
-        v = rate(position)
-        return 0.5 * mass * ca.dot(v, v)
-
     inertia = ca.diag(ca.vertcat(P["body_roll_inertia"], P["body_pitch_inertia"], P["body_yaw_inertia"]))
-    kinetic = (translational(P["ball_mass"], ball) + 0.5 * P["ball_inertia"] * ca.dot(omega_ball, omega_ball)
-               + translational(P["body_mass"], body) + 0.5 * ca.bilin(inertia, omega_body, omega_body))
-    potential = g * (P["ball_mass"] * ball[2] + P["body_mass"] * body[2])
-    forces, spins = [], []
-    spin_symbols = ca.SX.sym("wheel_spin", 3)  # φ̇_i, wheel relative to body [rad/s]
-    for i in range(3):
-        c = ca.vertcat(*contacts[i])
-        a = ca.vertcat(*axles[i])
-        spin = -(Rs / rw) * ca.dot(a, omega_rel)  # no slip along the drive direction
-        wheel_centre = ball + R @ ((Rs + rw) * c)
-        kinetic += translational(P["wheel_mass"], wheel_centre)
-        kinetic += 0.5 * P["wheel_inertia"] * (spin_symbols[i] + ca.dot(a, omega_body)) ** 2
-        potential += g * P["wheel_mass"] * wheel_centre[2]
-        forces.append((u[i], spin))
-        spins.append(spin)
+    # The body and the three wheels' point masses (fixed in it at ρ_i = (R_s + r_w) c_i) move as
+    # one rigid body: their mass at their common centre, their inertia about it (parallel axes).
+    parts = [(P["body_mass"], ca.vertcat(0, 0, L), inertia)] + [
+        (P["wheel_mass"], (Rs + rw) * ca.vertcat(*c), ca.SX.zeros(3, 3)) for c in contacts]
+    total_mass = sum(m for m, _, _ in parts)
+    centre = sum((m * r for m, r, _ in parts), ca.SX.zeros(3, 1)) / total_mass
+    total_inertia = ca.SX.zeros(3, 3)
+    for m, r, own in parts:
+        d = r - centre
+        total_inertia += own + m * (ca.dot(d, d) * ca.DM.eye(3) - d @ d.T)
+    axes = [ca.vertcat(*a) for a in axles]
+    ratio = Rs / rw
+    # Wheel i spins at φ̇_i = −(R_s/r_w) a_i·ω_rel relative to the body (no slip along its drive
+    # direction), so its axle turns at a_i·v in all with v = ω_body − (R_s/r_w) ω_rel.
+    spin_rate = omega_body - ratio * omega_rel
+    bodies = [point_mass(P["ball_mass"], ball, q, qd),
+              rigid_rotation(P["ball_inertia"], omega_ball, q, qd),
+              rigid_body(total_mass, ball + R @ centre, total_inertia, omega_body, q, qd),
+              rotors(P["wheel_inertia"], axes, spin_rate, omega_body, q, qd)]
+    potential = g * (P["ball_mass"] * ball[2] + total_mass * (ball + R @ centre)[2])
+    spins = [-ratio * ca.dot(a, omega_rel) for a in axes]
+    forces = list(zip([u[i] for i in range(3)], spins))
     force = power_force(qd, forces) + w[0] * ca.jacobian(body[0], q).T + w[1] * ca.jacobian(body[1], q).T
-    system = euler_lagrange(q, qd, kinetic, potential, force,
-                            constrained_rates=(spin_symbols, ca.vertcat(*spins)))
+    system = kane_system(q, qd, bodies, potential, force)
     x = ca.vertcat(q, qd)
     qdd = system.accelerations()
     xdot = ca.vertcat(qd, qdd)

@@ -565,6 +565,9 @@ int bb_rti_step(bb_rti *c, const bb_rti_real *x, const bb_rti_real *preview, bb_
     const int sqp = (int)SCALAR(c, SQP_ITERATIONS);
     int *flags = c->flags;
     int i, j, k, round, rounds, code = 0, status = 0, solved, iterations;
+#if BB_RTI_SINGLE
+    bb_rti_real previous = INFINITY;  /* the last round's change of the planned inputs */
+#endif
     STATE(c, TIMES)[0] = STATE(c, TIMES)[1] = 0.0;
     if (!c->ready) {
         /* no QP workspace: the LQR fallback, as for a failed QP */
@@ -634,6 +637,16 @@ int bb_rti_step(bb_rti *c, const bb_rti_real *x, const bb_rti_real *preview, bb_
         if (change <= settled) {
             break;
         }
+#if BB_RTI_SINGLE
+        /* In float the iteration can reach its rounding floor above the settle threshold, and a
+           mode the full-step iteration does not damp then grows from that floor (3x per round
+           on the 3-D model's symmetric tilt): stop at the first round that moves the plan more
+           than the round before it. Double settles long before its rounding matters. */
+        if (change > previous) {
+            break;
+        }
+        previous = change;
+#endif
     }
     flags[BB_RTI_F_QP_STATUS] = solved ? 0 : code;
     flags[BB_RTI_F_ITERATIONS] = iterations;
