@@ -11,6 +11,7 @@ controller falls back, and over the 3-s horizon whose condensed QP is near break
 import dataclasses
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -18,6 +19,7 @@ from workbench import planar_model
 from workbench.control.bryson import bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.control.mpc.controller import MpcController
+from workbench.control.mpc.rti_c import _FAST_MTIMES, _SLOW_MTIMES, _generated
 from workbench.numerics.jit import have_compiler
 from workbench.params import Motor
 from workbench.sim.closed_loop import simulate
@@ -183,3 +185,12 @@ def test_a_whole_step_that_cannot_be_built_leaves_the_python_sequence_in_auto(mo
     assert fallback.step(0.0, model.state(psi=0.05), np.zeros(2))[1].success
     with pytest.raises(RuntimeError, match="unknown option"):
         MpcController(dataclasses.replace(problem, compile_mode="jit"))
+
+
+def test_the_step_library_has_the_faster_dense_product():
+    """The generated C's dense product runs its loops in the contiguous order (rti_c's
+    _FAST_MTIMES); its bits are checked by the tests above, whose Python sequence runs CasADi's
+    own loops. A CasADi whose product text differs would leave the slower loop: this says so."""
+    x, y = ca.MX.sym("x", 13, 13), ca.MX.sym("y", 13, 120)
+    _, text = _generated([ca.Function("f", [x, y], [x @ y])])
+    assert _FAST_MTIMES in text and _SLOW_MTIMES not in text

@@ -172,15 +172,39 @@ _FLOAT_MATH = re.compile(r"(?<![\w.])(sin|cos|tan|asin|acos|atan|atan2|sinh|cosh
                          r"copysign|round|trunc)\(")
 
 
+# CasADi's dense product z += x y (x: nrow × ncol, column-major) runs its inner loop along a row
+# of x, a stride of nrow apart, and stores z at every step: the condensing's products over the
+# horizon (n × n times n × N·nu per stage) take a third of the 3-D step that way. The same sums,
+# each entry of z added in the same order of k, with the inner loop down a column of x and z
+# (contiguous, vectorizable): the same bits, about three times faster. CasADi never passes a z
+# that overlaps x or y (its products write a fresh work vector or accumulate in place into z).
+_SLOW_MTIMES = """    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }"""
+_FAST_MTIMES = """    for (i=0; i<ncol_y; ++i) {
+      for (k=0; k<ncol_x; ++k) {
+        const casadi_real y_ki = y[k + i*ncol_x];
+        for (j=0; j<nrow_x; ++j) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y_ki;
+        }
+      }
+    }"""
+
+
 def _generated(functions: list[ca.Function], real: str = "double") -> tuple[str, str]:
-    """CasADi's C for the functions, in ``real`` arithmetic (``double`` or ``float``). CasADi's
-    calling convention passes work pointers every function does not use; that one warning class
-    is silenced in the file."""
+    """CasADi's C for the functions, in ``real`` arithmetic (``double`` or ``float``), with its
+    dense product's loops in the faster order (:data:`_FAST_MTIMES`). CasADi's calling
+    convention passes work pointers every function does not use; that one warning class is
+    silenced in the file."""
     cg = ca.CodeGenerator("rti_generated.c",
                           {"with_header": True, "prefix": "bb_", "casadi_real": real})
     for fn in functions:
         cg.add(fn)
-    body = cg.dump()
+    body = cg.dump().replace(_SLOW_MTIMES, _FAST_MTIMES)
     if real == "float":
         # CasADi calls the double functions of math.h on its casadi_real: a float build would
         # convert each argument to double and back (soft-float on a single-precision FPU).
