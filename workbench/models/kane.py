@@ -128,7 +128,8 @@ def kane_system(q: ca.SX, qd: ca.SX, bodies: Sequence[Inertia], potential: ca.SX
     q, qd : casadi.SX
         Generalized coordinates [rad or m] and their rates (the generalized speeds).
     bodies : sequence of Inertia
-        From :func:`point_mass`, :func:`rigid_rotation` and :func:`rotor`.
+        From :func:`point_mass`, :func:`rigid_rotation`, :func:`rigid_body`, :func:`rotor` and
+        :func:`rotors`.
     potential : casadi.SX
         Potential energy U(q) [J].
     generalized_force : casadi.SX
