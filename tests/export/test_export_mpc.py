@@ -347,13 +347,13 @@ def test_the_3d_nmpc_in_single_precision_settles_its_cold_start(tmp_path, monkey
     grows a wheel torque the symmetric tilt leaves at 0 from the rounding floor, about 3x per
     round (to 5 N m at the first step; the round changes were 30, 0.88, 0.026, 0.0052, 0.016,
     0.046, ... N m). The floor is above the float settle threshold (3 mN m), so the step also
-    stops at the first round that moves the plan more than the last. Built at -O0: the same
-    IEEE arithmetic, a quicker build of the 3-D Jacobian."""
+    stops at the first round that moves the plan more than the last, keeping the plan from
+    before it. Built at -O0: the same IEEE arithmetic, a quicker build of the 3-D Jacobian."""
     python, library, ours, theirs = _spatial_runs(tmp_path, monkeypatch, "-O0", "float32")
     assert not any(s & 7 for s in library.statuses) and not metrics(theirs).fell
     assert abs(theirs.u_cmd[0, 0]) < 1e-2  # the first wheel: 0 by symmetry in double
     # Cold starts at other pure pitch tilts, where the mode's floor and growth differ: measured
-    # 7e-5 .. 6e-2 N m from the double controller; without the round rule (and with the
+    # 7e-5 .. 1.4e-2 N m from the double controller; without the round rule (and with the
     # energy-route model) 17-20 N m at four of these eight tilts.
     pitch = python.model.index("psi_y")
     for degrees in (3.0, 3.643, 4.5, 6.0, 6.007, 7.0, 7.742, 8.5):
@@ -363,8 +363,9 @@ def test_the_3d_nmpc_in_single_precision_settles_its_cold_start(tmp_path, monkey
         library.reset(x)
         u_py, _ = python.step(0.0, x, np.zeros(6))
         u_c, _ = library.step(0.0, x, np.zeros(6))
-        assert float(np.max(np.abs(u_py - u_c))) < 0.1, degrees
+        assert float(np.max(np.abs(u_py - u_c))) < 0.05, degrees
     # Each later step is one iteration from the shifted plan, which carries its rounding on:
-    # the same mode grows for ~15 steps before the closed loop damps it (measured: 0.05 N m at
-    # this tilt, 0.8 N m at 6.1 degrees); 0.1 N m is a third of a percent of the limit.
-    assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) < 0.1
+    # the same mode grows for ~10 steps before the closed loop damps it. Measured 0.024 N m at
+    # this tilt (the energy-route model without the round rule stayed under the earlier bound,
+    # 2e-2, here, and was 31 N m off at 6.007 degrees); a tenth of a percent of the limit.
+    assert float(np.max(np.abs(ours.u_cmd - theirs.u_cmd))) < 0.03

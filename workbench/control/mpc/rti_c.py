@@ -327,6 +327,7 @@ typedef struct {
     bb_rti_real G[BB_RTI_NV], LBA[BB_RTI_NCON], UBA[BB_RTI_NCON];
     bb_rti_real U_NEW[BB_RTI_NU * BB_RTI_N], X_NEW[BB_RTI_NA * (BB_RTI_N + 1)], STATUS[1];
     bb_rti_real XT[BB_RTI_NA * (BB_RTI_N + 1)], UT[BB_RTI_NU * BB_RTI_N], start_u[BB_RTI_NU * BB_RTI_N];
+    bb_rti_real start_x[BB_RTI_NA * (BB_RTI_N + 1)];  /* the plan before a cold-start round */
     /* DAQP's data in its layout (A row-major, the variables' bounds first). */
     DAQPProblem qp;
     DAQPWorkspace work;
@@ -643,6 +644,9 @@ int bb_rti_step(bb_rti *c, const bb_rti_real *x, const bb_rti_real *preview, bb_
         for (i = 0; i < NU * HORIZON; ++i) {
             c->start_u[i] = c->UT[i];
         }
+        for (i = 0; i < NA * (HORIZON + 1); ++i) {
+            c->start_x[i] = c->XT[i];
+        }
         for (j = 0; j < sqp && solved; ++j) {
             code = iterate(c);
             solved = code == 0;
@@ -664,9 +668,16 @@ int bb_rti_step(bb_rti *c, const bb_rti_real *x, const bb_rti_real *preview, bb_
 #if BB_RTI_SINGLE
         /* In float the iteration can reach its rounding floor above the settle threshold, and a
            mode the full-step iteration does not damp then grows from that floor (3x per round
-           on the 3-D model's symmetric tilt): stop at the first round that moves the plan more
-           than the round before it. Double settles long before its rounding matters. */
+           on the 3-D model's symmetric tilt): at the first round that moves the plan more than
+           the round before it, keep the plan from before that round and stop. Double settles
+           long before its rounding matters. */
         if (change > previous) {
+            for (i = 0; i < NU * HORIZON; ++i) {
+                c->UT[i] = c->start_u[i];
+            }
+            for (i = 0; i < NA * (HORIZON + 1); ++i) {
+                c->XT[i] = c->start_x[i];
+            }
             break;
         }
         previous = change;
