@@ -7,6 +7,9 @@ each batch over both cores with threads), on a 2 000-case sample, compared per c
 sample again with each case's trim solved on its own instead of per chunk
 (:func:`~workbench.numerics.trims.prime_static_trims` switched off), and with SciPy's Riccati
 solver in place of :func:`~workbench.numerics.riccati.solve_care`: the costs before them.
+The 2-worker run loads its compiled loop from the compiled-code cache (warmed by a short run
+first, as every run after a study's first finds it), and runs again with the cache switched off
+(``workers_2_cache_off``: each worker compiles, as on a machine's first run).
 
 ``run_dask``: the same sweep through the study executor ``dask`` on a LocalCluster of 1 and of 2
 worker processes (one thread each), LocalCluster start-up included — the cost a user pays for
@@ -15,9 +18,12 @@ worker processes (one thread each), LocalCluster start-up included — the cost 
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
+
+from workbench.numerics.jit import CACHE_ENV, cache_folder
 
 from workbench.study.loader import validate_study_dict
 from workbench.study.runner import run_study
@@ -77,10 +83,29 @@ def _run_scipy_care(n: int) -> float:
         lqr.solve_care = saved
 
 
+def _run_cache_off(n: int, workers: int) -> float:
+    """The run with the compiled-code cache switched off: every worker compiles its loop, as on
+    a machine's first run of a study."""
+    saved = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = "off"  # read by this process and inherited by the workers
+    try:
+        return _run(n, workers)[0]
+    finally:
+        if saved is None:
+            os.environ.pop(CACHE_ENV, None)
+        else:
+            os.environ[CACHE_ENV] = saved
+
+
 def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
-    """Wall time of the full sweep on 2 workers, and a 1-worker baseline per case (also with
-    the trims solved one case at a time, and with SciPy's own Riccati solver)."""
+    """Wall time of the full sweep on 2 workers (the compiled-code cache warm, as on every run
+    after a study's first, and switched off), and a 1-worker baseline per case (also with the
+    trims solved one case at a time, and with SciPy's own Riccati solver)."""
+    cache_on = cache_folder() is not None
+    if cache_on:
+        _run(500, 2)  # files the loop in the cache (the timed runs then load it)
     wall_2, failed = _run(n_cases, 2)
+    wall_2_cold = _run_cache_off(n_cases, 2)
     wall_1, _ = _run(baseline_cases, 1)
     wall_1_alone = _run_trims_alone(baseline_cases)
     wall_1_scipy = _run_scipy_care(baseline_cases)
@@ -95,6 +120,7 @@ def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
             "workers_2": {"median_ms": 1e3 * per_case_2, "min_ms": 1e3 * per_case_2,
                           "max_ms": 1e3 * per_case_2, "repeats": 1,
                           "ratio_to_baseline": per_case_2 / per_case_1},
+            "workers_2_cache_off": _row(wall_2_cold / n_cases, per_case_1),
             "workers_1": {"median_ms": 1e3 * per_case_1, "min_ms": 1e3 * per_case_1,
                           "max_ms": 1e3 * per_case_1, "repeats": 1, "ratio_to_baseline": 1.0},
             "workers_1_trims_one_by_one": _row(wall_1_alone / baseline_cases, per_case_1),
@@ -103,6 +129,8 @@ def run(n_cases: int = 10_000, baseline_cases: int = 2_000) -> dict:
         "wall_s_10k_2_workers": wall_2,
         "failed_cases": failed,
         "cases_per_s_2_workers": n_cases / wall_2,
+        "compiled_code_cache": "warm" if cache_on else "off (WORKBENCH_JIT_CACHE)",
+        "cases_per_s_2_workers_cache_off": n_cases / wall_2_cold,
         "target_wall_s": 60.0,
     }
 

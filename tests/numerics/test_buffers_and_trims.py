@@ -7,7 +7,7 @@ import pytest
 
 from workbench.models import planar_model
 from workbench.numerics.buffers import call_dense
-from workbench.numerics.trims import prime_static_trims, static_trim
+from workbench.numerics.trims import prime_static_trims, static_linearization, static_trim
 from workbench.params import BallbotParams
 
 
@@ -71,3 +71,32 @@ def test_trims_solved_together_equal_each_solved_alone_bit_for_bit():
         assert np.array_equal(got.u, expected.u, equal_nan=True)
         assert (got.success, got.message) == (expected.success, expected.message)
         assert got.residual == expected.residual or (np.isinf(got.residual) and np.isinf(expected.residual))
+        assert got.friction_torque_Nm == expected.friction_torque_Nm or np.isnan(expected.friction_torque_Nm)
+        # The Jacobians filed with the batch are Model.linearize's at that trim, bit for bit.
+        if expected.success:
+            A, B = static_linearization(model)
+            A_alone, B_alone = model.linearize(expected.x, expected.u)
+            assert np.array_equal(A, A_alone) and np.array_equal(B, B_alone)
+            assert not A.flags.writeable
+        else:
+            with pytest.raises(ValueError, match="cannot linearize"):
+                static_linearization(model)
+
+
+def test_trims_solved_together_with_rolling_friction_equal_each_alone_bit_for_bit():
+    """A model with friction forms: the batch evaluates their rolling-branch torque (zero at
+    rest, where a static trim is; the sign bit too) and the Jacobians of the rolling form."""
+    friction = dict(rolling_resistance_f0=0.02, rolling_resistance_f2=5e-4, static_friction_torque=3)
+    base = planar_model(BallbotParams(**friction), friction="smooth")
+    assert base.friction_forms is not None
+    models = [base.with_values(BallbotParams(body_mass=m, **friction), slope=np.radians(s))
+              for m, s in ((40.0, 2.0), (80.0, -4.0), (110.0, 6.0))]
+    alone = [m.trim() for m in models]
+    prime_static_trims(models)
+    for model, expected in zip(models, alone):
+        got = static_trim(model)
+        assert got.success and got.friction_torque_Nm == expected.friction_torque_Nm
+        assert np.signbit(got.friction_torque_Nm) == np.signbit(expected.friction_torque_Nm)
+        assert np.array_equal(got.x, expected.x) and np.array_equal(got.u, expected.u)
+        A, B = static_linearization(model)
+        assert all(np.array_equal(a, b) for a, b in zip((A, B), model.linearize(got.x, got.u)))

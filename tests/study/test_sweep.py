@@ -55,6 +55,26 @@ def test_paths():
         set_path(config, "scenarios.trapezoid.x", 1)
 
 
+def test_set_path_copies_only_along_the_path_and_never_changes_its_input():
+    import copy
+
+    config = {"model": {"params": {"ball_mass": 2}}, "controllers": {"lqr": {"kind": "lqr"}},
+              "scenarios": [{"kind": "push", "push_s": 1}, {"kind": "slope"}]}
+    before = copy.deepcopy(config)
+    out = set_path(config, "controllers.lqr.bryson.pitch_deg", 5)  # creates "bryson"
+    assert out["controllers"]["lqr"] == {"kind": "lqr", "bryson": {"pitch_deg": 5}}
+    assert config == before
+    assert out["model"] is config["model"] and out["scenarios"] is config["scenarios"]
+    out = set_path(config, "scenarios.push.push_s", 2)
+    assert out["scenarios"][1] is config["scenarios"][1]  # the other scenario: shared
+    assert config == before
+    with pytest.raises(PathError, match="out of range"):
+        set_path(config, "scenarios.5.x", 1)
+    with pytest.raises(PathError, match="cannot set"):
+        set_path(config, "model.params.ball_mass.x", 1)
+    assert config == before
+
+
 def test_assign_path_sets_in_place_what_set_path_sets_in_a_copy():
     config = {"model": {"params": {}}, "scenarios": [{"kind": "push", "push_s": 1}, {"kind": "slope"}]}
     for path, value in (("model.params.body_mass", 3), ("scenarios.push.push_s", 2),

@@ -20,7 +20,7 @@ import scipy.linalg as sla
 from workbench.control.analysis import ball_angle_output
 from workbench.models.base import Model, TrimPoint
 from workbench.numerics.riccati import solve_care
-from workbench.numerics.trims import static_trim
+from workbench.numerics.trims import static_linearization, static_trim
 
 __all__ = [
     "LqrDesign",
@@ -216,10 +216,13 @@ def design_lqr(
         For weights of the wrong shape, Q not symmetric positive semi-definite, R not positive
         definite, a non-positive sample rate, or a Riccati equation without stabilizing solution.
     """
-    trim = static_trim(model) if trim is None else trim
+    static = trim is None
+    trim = static_trim(model) if static else trim
     if not trim.success:
         raise ValueError(f"cannot design at the trim point: {trim.message}")
-    A, B = model.linearize(trim.x, trim.u)
+    # (At the static trim, the memoized Jacobians: a sweep files a chunk's in one call.)
+    A, B = ([np.array(m) for m in static_linearization(model)] if static
+            else model.linearize(trim.x, trim.u))
     names = model.state_names
     C_int = np.zeros((0, model.nx))
     if integral:
@@ -301,10 +304,9 @@ def spectral_margin(model: Model, design: StateFeedback) -> float:
 
     The gain may come from another model (a fixed gain judged on a changed robot).
     """
-    trim = static_trim(model)
-    if not trim.success:
+    if not static_trim(model).success:
         return -math.inf
-    A, B = model.linearize(trim.x, trim.u)
+    A, B = static_linearization(model)
     if design.integral:
         A, B = augment_integral(A, B, ball_angle_output(model))
     Acl = A - B @ design.K

@@ -346,10 +346,18 @@ class Model:
         u_trim = np.array(u_trim).ravel()
         if np.all(np.isfinite(z)):
             xdot = np.array(self.f_rolling_p(x_trim, u_trim, self.p)).ravel()
-            residual = float(np.max(np.abs(xdot[self.nx // 2 :])))
             friction = self.friction_torque(x_trim, u_trim, rolling=True)
         else:
-            residual, friction = float("inf"), float("nan")
+            xdot, friction = None, float("nan")
+        return self.trim_record(x_trim, u_trim, xdot, friction, rolling_speed, message)
+
+    def trim_record(self, x_trim: np.ndarray, u_trim: np.ndarray, xdot: np.ndarray | None,
+                    friction: float, rolling_speed: float = 0.0, message: str = "") -> TrimPoint:
+        """The TrimPoint of a candidate (x_trim, u_trim) whose rolling-form rates ``xdot`` and
+        rolling friction torque [N m] are already evaluated (None: the root finder gave no
+        finite unknowns); :meth:`trim_point` without its Function calls, for a caller that
+        evaluates many candidates in one mapped call."""
+        residual = float("inf") if xdot is None else float(np.max(np.abs(xdot[self.nx // 2 :])))
         success = bool(residual < 1e-9)
         if not success and not message:
             message = (

@@ -21,10 +21,12 @@ import numpy as np
 from workbench.models.base import TRIM_CONTINUATION, Model, TrimPoint
 from workbench.numerics.memo import Memo
 
-__all__ = ["static_trim", "prime_static_trims"]
+__all__ = ["static_trim", "static_linearization", "prime_static_trims"]
 
 _TRIMS = Memo("static trims", max_entries=2048)
 _CONTINUATIONS = Memo("mapped trim continuations")
+_LINEARIZATIONS = Memo("static linearizations", max_entries=2048)
+_MAPS = Memo("mapped trim functions")
 
 
 def _read_only(trim: TrimPoint) -> TrimPoint:
@@ -75,9 +77,77 @@ def _solve_group(group: list[Model]) -> None:
         _solve_group(group[:half])
         _solve_group(group[half:])
         return
+    first = group[0]
+    finite = np.all(np.isfinite(Z), axis=0)
+    P = np.column_stack([m.p for m in group])
+    # What Model.trim_point evaluates per model, one mapped call each for the batch: the same
+    # Functions on the same numbers, so the same bits.
+    X, U = (np.array(v) for v in _mapped(first.trim_map_p, len(group))(Z, 0.0, P))
+    XDOT = np.array(_mapped(first.f_rolling_p, len(group))(X, U, P))
+    forms = first.friction_forms
+    friction = (np.zeros(len(group)) if forms is None else
+                np.array(_mapped(forms.rolling_friction_torque_p, len(group))(X, U, P)).ravel())
+    trims = []
     for k, model in enumerate(group):
-        trim = _read_only(model.trim_point(Z[:, k].copy()))
-        _TRIMS.get("static", lambda: trim, anchors=(model,))
+        if not finite[k]:
+            trim = _read_only(model.trim_point(Z[:, k].copy()))
+        else:
+            trim = _read_only(model.trim_record(X[:, k].copy(), U[:, k].copy(), XDOT[:, k],
+                                                float(friction[k])))
+        trims.append(_TRIMS.get("static", lambda: trim, anchors=(model,)))
+    _prime_linearizations(group, trims)
+
+
+def _mapped(fn: ca.Function, n: int) -> ca.Function:
+    return _MAPS.get(n, lambda: fn.map(n, "serial"), anchors=(fn,))
+
+
+def _read_only_pair(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    for mat in (A, B):
+        mat.setflags(write=False)
+    return A, B
+
+
+def static_linearization(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """``model.linearize()`` at :func:`static_trim` (A, B of the rolling form), memoized per
+    model object.
+
+    Returns
+    -------
+    A : numpy.ndarray, shape (nx, nx)
+    B : numpy.ndarray, shape (nx, nu)
+        Read-only.
+
+    Raises
+    ------
+    ValueError
+        If the model has no static equilibrium (as :meth:`Model.linearize`).
+    """
+    def build():
+        trim = static_trim(model)
+        if not trim.success:
+            raise ValueError(f"cannot linearize at the trim point: {trim.message}")
+        return _read_only_pair(*model.linearize(trim.x, trim.u))
+
+    return _LINEARIZATIONS.get("static", build, anchors=(model,))
+
+
+def _prime_linearizations(group: list[Model], trims: list[TrimPoint]) -> None:
+    """File the static linearizations of a group's models that have a trim: one mapped call of
+    the Jacobians (Model.linearize's Function on the same numbers)."""
+    ready = [(m, t) for m, t in zip(group, trims)
+             if t.success and not _LINEARIZATIONS.has("static", anchors=(m,))]
+    if not ready:
+        return
+    first = ready[0][0]
+    nx, nu = first.nx, first.nu
+    A_all, B_all = (np.array(v) for v in _mapped(first.jacobian_p, len(ready))(
+        np.column_stack([t.x for _, t in ready]), np.column_stack([t.u for _, t in ready]),
+        np.column_stack([m.p for m, _ in ready])))
+    for k, (model, _) in enumerate(ready):
+        pair = _read_only_pair(A_all[:, k * nx:(k + 1) * nx].copy(),
+                               B_all[:, k * nu:(k + 1) * nu].copy())
+        _LINEARIZATIONS.get("static", lambda: pair, anchors=(model,))
 
 
 def prime_static_trims(models: Sequence[Model]) -> None:

@@ -413,14 +413,26 @@ def _simulate_compiled(models, controllers, laws, scenario, options, split=NO_DE
     fall_bound = math.radians(options.fall_pitch_deg)
     limits_all = np.array([[m.drive.torque_limit_Nm for m in models], [fall_bound] * n_cases])
     S, U_cmd, U, RATES = call_dense(loop, [s0, refs, pushes, p_all, thetas, limits_all])
+    finals = _final_rates(models[0], S[:models[0].nx, n_periods - 1::n_periods], p_all)
     return [_unpacked(models[k], sig, slice(k * n_periods, (k + 1) * n_periods), S, U_cmd, U,
-                      RATES, p_all[:, k], dt_c, S.shape[0] - 1)
+                      RATES, p_all[:, k], dt_c, S.shape[0] - 1, final_rate=finals[k])
             for k, sig in enumerate(signals)]
 
 
+def _final_rates(model: Model, x_last: np.ndarray, p_all: np.ndarray) -> np.ndarray:
+    """The drive rates at each case's last state (columns of ``x_last``), one mapped call for
+    a batch (what :func:`_drive_rates` gives per case, bit for bit): (n_cases, nu)."""
+    n = x_last.shape[1]
+    mapped = _DRIVE.get(("final", n), lambda: model.drive_rate_p.map(n, "serial"),
+                        anchors=(model.drive_rate_p,))
+    return np.array(mapped(x_last, p_all)).T.reshape(n, 1, model.nu)
+
+
 def _unpacked(model: Model, sig: ScenarioSignals, cols: slice, S, U_cmd, U, RATES,
-              p: np.ndarray, dt_c: float, fell_row: int, **extra) -> Trajectory:
-    """One case's Trajectory from the columns ``cols`` of a batch's loop outputs."""
+              p: np.ndarray, dt_c: float, fell_row: int, final_rate: np.ndarray | None = None,
+              **extra) -> Trajectory:
+    """One case's Trajectory from the columns ``cols`` of a batch's loop outputs
+    (``final_rate``: the drive rates at its last state, if the caller has them, (1, nu))."""
     nx, nu = model.nx, model.nu
     n_periods = cols.stop - cols.start
     states = S[:, cols]
@@ -430,7 +442,8 @@ def _unpacked(model: Model, sig: ScenarioSignals, cols: slice, S, U_cmd, U, RATE
         t=sig.t, x=x,
         u=U[:, cols].T.reshape(n_periods, nu), u_cmd=U_cmd[:, cols].T.reshape(n_periods, nu),
         reference=sig.reference, reference_names=model.reference_states, push=sig.push,
-        drive_rate=np.vstack([RATES[:, cols].T, _drive_rates(model, x[-1:], p)]),
+        drive_rate=np.vstack([RATES[:, cols].T,
+                              _drive_rates(model, x[-1:], p) if final_rate is None else final_rate]),
         tilt_names=model.tilt_states,
         fell=fell, fall_time_s=fall_time, state_names=model.state_names, dt_control_s=dt_c,
         torque_limit_Nm=model.drive.torque_limit_Nm, window=sig.window, scenario=sig.name,

@@ -60,6 +60,7 @@ def execute(
     trajectories: TrajectoryKeep = KEEP_ALL,
     pad_to: int | None = None,
     on_result: Callable[[ChunkResult], None],
+    session: "ExecutorSession | None" = None,
 ) -> None:
     """Run every task (a chunk of cases) and hand each result to ``on_result`` as it finishes.
 
@@ -74,9 +75,15 @@ def execute(
         ``scheduler`` or, without one, to a LocalCluster of ``workers`` processes.
     trajectories : TrajectoryKeep
         Which sampled trajectories the chunks return (see :mod:`workbench.study.retention`).
+    session : ExecutorSession, optional
+        Workers the caller started already (:func:`executor_session`, e.g. to let them start
+        while it prepares the run); ``executor``, ``workers`` and ``scheduler`` are then theirs.
     """
-    with executor_session(executor, workers, scheduler) as session:
+    if session is not None:
         session.run(tasks, trajectories=trajectories, pad_to=pad_to, on_result=on_result)
+        return
+    with executor_session(executor, workers, scheduler) as started:
+        started.run(tasks, trajectories=trajectories, pad_to=pad_to, on_result=on_result)
 
 
 class ExecutorSession:
@@ -110,6 +117,17 @@ class ExecutorSession:
             return
         _run_dask(self._client, wire, self._window, kwargs, on_result)
 
+    def start_workers(self) -> None:
+        """Have a process pool start its workers now (they spawn on demand): each imports the
+        workbench and its numerical libraries, about 1.5 s of CPU, while the caller goes on (a
+        study surveys its cases meanwhile). A no-op in-process, and on Dask, whose workers are
+        up once the client is."""
+        if self._pool is None:
+            return
+        with _deaf_children():
+            for _ in range(self.workers):
+                self._pool.submit(_ready)
+
     @property
     def _window(self) -> int:
         return 2 * max(self.workers, len(self._client.nthreads()))
@@ -142,6 +160,11 @@ def executor_session(executor: str = "local", workers: int = 1,
         return
     with _dask_client(workers, scheduler) as client:
         yield ExecutorSession(executor, workers, client=client)
+
+
+def _ready() -> None:
+    """A pool worker's first task (:meth:`ExecutorSession.start_workers`): receiving it imports
+    this module, and with it everything a chunk needs."""
 
 
 @contextlib.contextmanager

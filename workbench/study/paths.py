@@ -9,7 +9,6 @@ is a valid study is decided by re-validating it against the schema.
 
 from __future__ import annotations
 
-import copy
 import difflib
 from typing import Any
 
@@ -67,10 +66,34 @@ def get_path(config: dict, path: str) -> Any:
 
 
 def set_path(config: dict, path: str, value: Any) -> dict:
-    """A deep copy of config with the value at path replaced."""
-    out = copy.deepcopy(config)
-    assign_path(out, path, value)
+    """A copy of config with the value at path replaced (raises PathError).
+
+    Only the mappings and lists along the path are copied; the branches off it are ``config``'s
+    own (a sweep's validation sets the points of a 10 000-case study one by one, and a deep copy
+    of the whole study per path took most of that). ``config`` itself is never changed; change
+    the result only along the path, or use :func:`assign_path` on a fresh dump.
+    """
+    if not path or any(not part for part in path.split(".")):
+        raise PathError(f"{path!r}: not a dotted path")
+    parts = path.split(".")
+    out = _shallow(config)
+    node: Any = out
+    for part in parts[:-1]:
+        key = _step(node, part, path, create=True)  # (a created mapping is new: no copy needed)
+        node[key] = _shallow(node[key])
+        node = node[key]
+    last = parts[-1]
+    if isinstance(node, list):
+        node[_step(node, last, path, create=False)] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise PathError(f"{path}: cannot set {last!r} inside a {type(node).__name__}")
     return out
+
+
+def _shallow(node: Any) -> Any:
+    return list(node) if isinstance(node, list) else dict(node) if isinstance(node, dict) else node
 
 
 def assign_path(config: dict, path: str, value: Any) -> None:

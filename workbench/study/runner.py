@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import math
 import time
 from collections.abc import Iterable
@@ -17,7 +19,7 @@ from workbench.study.cases import Case, SurveyedCases, count_cases, group_key, i
 from workbench.study.design_studies import (DESIGN_DOCUMENTS, has_design_sections,
                                             run_design_sections)
 from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
-from workbench.study.executors import execute
+from workbench.study.executors import execute, executor_session
 from workbench.study.limits import find_limits, limit_searches
 from workbench.study.linear_analysis import linear_analysis, noise_analysis
 from workbench.study.lock import run_lock
@@ -285,46 +287,54 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     # them: the cases are made from the sweep as they are reached; the first ones are kept
     # between the passes (SurveyedCases), the rest are never held all at once.
     done = store.finished_case_ids() if n_cases and not fresh else set()
-    cases = SurveyedCases(config)
-    survey = CaseSurvey(exe, done).add_all(cases.survey()) if n_cases else None
-    if survey is not None:
-        # Before anything is cleared or written: a refused run leaves the folder as it was.
-        check_disk_budget(config, survey.disk_estimate())
-    if not fresh and run_cases:
-        ok, why = store.resumable(resolved)
-        if not ok:
-            # Rows from other code must not mix into this table (the same configuration
-            # again, so the run recreates what it replaces).
-            print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
-            fresh = True
-    if fresh:
-        tracker.saved = 0  # from here the folder is not as it was
-        store.clear()
-        done = set()
-    store.write_config(resolved)
-    n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
-    tracker.saved = n_cases - n_todo
-    todo = (c for c in cases.again() if c.case_id not in done) if n_todo else iter(())
-    tasks = plan_tasks(todo, exe.chunk_size)
-    keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
-    failed = 0
-    with tqdm(total=n_todo, desc=config.name, unit="case", disable=not progress or not n_todo) as bar:
-        def on_result(result: ChunkResult) -> None:
-            nonlocal failed
-            if interrupted():
-                # The interrupt may have become a case's error on its way: not a finished chunk.
-                raise KeyboardInterrupt
-            # Held so that the count and the folder agree: a SIGINT between the chunk's file
-            # and the count made the message report fewer cases than were saved.
-            with held_interrupts():
-                store.write_chunk(result)
-                tracker.saved += len(result.rows)
-            failed += sum(1 for r in result.rows if r.error)
-            bar.update(len(result.rows))
+    # A fresh run on a process pool starts its workers first: they import while the cases are
+    # surveyed (a resumed run may have nothing left to run, and starts them only if it has).
+    early = executor == "local" and workers > 1 and n_cases and not done
+    with (executor_session(executor, workers, scheduler) if early
+          else contextlib.nullcontext()) as session:
+        if session is not None:
+            session.start_workers()
+        cases = SurveyedCases(config)
+        survey = CaseSurvey(exe, done).add_all(cases.survey()) if n_cases else None
+        if survey is not None:
+            # Before anything is cleared or written: a refused run leaves the folder as it was.
+            check_disk_budget(config, survey.disk_estimate())
+        if not fresh and run_cases:
+            ok, why = store.resumable(resolved)
+            if not ok:
+                # Rows from other code must not mix into this table (the same configuration
+                # again, so the run recreates what it replaces).
+                print(f"{config.name}: not resuming earlier results ({why}); starting fresh")
+                fresh = True
+        if fresh:
+            tracker.saved = 0  # from here the folder is not as it was
+            store.clear()
+            done = set()
+        store.write_config(resolved)
+        n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
+        tracker.saved = n_cases - n_todo
+        todo = (c for c in cases.again() if c.case_id not in done) if n_todo else iter(())
+        tasks = plan_tasks(todo, exe.chunk_size)
+        keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
+        failed = 0
+        with tqdm(total=n_todo, desc=config.name, unit="case", disable=not progress or not n_todo) as bar:
+            def on_result(result: ChunkResult) -> None:
+                nonlocal failed
+                if interrupted():
+                    # The interrupt may have become a case's error on its way: not a finished chunk.
+                    raise KeyboardInterrupt
+                # Held so that the count and the folder agree: a SIGINT between the chunk's file
+                # and the count made the message report fewer cases than were saved.
+                with held_interrupts():
+                    store.write_chunk(result)
+                    tracker.saved += len(result.rows)
+                failed += sum(1 for r in result.rows if r.error)
+                bar.update(len(result.rows))
 
-        execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
-                trajectories=keep,
-                pad_to=exe.chunk_size if n_todo > exe.chunk_size else None, on_result=on_result)
+            execute(tasks, executor=executor, workers=workers, scheduler=scheduler,
+                    trajectories=keep,
+                    pad_to=exe.chunk_size if n_todo > exe.chunk_size else None,
+                    on_result=on_result, session=session)
     if n_cases:
         store.assemble_cases(n_cases, csv=writes_csv(exe),
                              parquet=writes_parquet(exe, n_cases))
