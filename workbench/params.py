@@ -84,25 +84,26 @@ def check_bounds(record, owner: str) -> None:
         if value is None and optional:
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            first = bounds[0]
+            first, limit = bounds[0]
             raise ValueError(f"{owner}.{name}: must be a finite number "
-                             f"{_BOUND_TEXT[type(first)]} {_bound_value(first)}, got {value!r}")
-        for bound in bounds:
-            if not _BOUND_TEST[type(bound)](value, _bound_value(bound)):
+                             f"{_BOUND_TEXT[type(first)]} {limit}, got {value!r}")
+        for bound, limit in bounds:
+            if not _BOUND_TEST[type(bound)](value, limit):
                 raise ValueError(f"{owner}.{name}: must be {_BOUND_TEXT[type(bound)]} "
-                                 f"{_bound_value(bound):g}, got {value!r}")
+                                 f"{limit:g}, got {value!r}")
 
 
 @functools.lru_cache(maxsize=None)
 def _declared_bounds(cls: type) -> tuple:
-    """(field, may be None, bounds) of every bounded field of a dataclass; resolving the type
-    hints costs ~0.3 ms, far more than checking them, so it happens once per class."""
+    """(field, may be None, ((bound, its value), ...)) of every bounded field of a dataclass;
+    resolving the type hints costs ~0.3 ms, far more than checking them, so it happens once per
+    class."""
     hints = typing.get_type_hints(cls, include_extras=True)
     out = []
     for field in dataclasses.fields(cls):
         optional, bounds = _bounds(hints[field.name])
         if bounds:
-            out.append((field.name, optional, tuple(bounds)))
+            out.append((field.name, optional, tuple((b, _bound_value(b)) for b in bounds)))
     return tuple(out)
 
 

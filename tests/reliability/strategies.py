@@ -505,7 +505,15 @@ def non_mapping(draw) -> Broken:
         return Broken(yaml.safe_dump(value), (), "non_mapping")
     if how == "empty":
         return Broken(draw(st.sampled_from(["", "\n", "# only a comment\n", "---\n", "...\n"])), (), "non_mapping")
-    return Broken(draw(st.binary(min_size=1, max_size=64)), (), "bytes")
+    # Random bytes can be a mapping after all (b"::" is {":": None}): those are not drawn.
+    return Broken(draw(st.binary(min_size=1, max_size=64).filter(_not_a_mapping)), (), "bytes")
+
+
+def _not_a_mapping(data: bytes) -> bool:
+    try:
+        return not isinstance(yaml.safe_load(data.decode("utf-8")), dict)
+    except (UnicodeDecodeError, yaml.YAMLError):
+        return True
 
 
 _KEY_LINE = re.compile(r"^( *)([A-Za-z_][A-Za-z0-9_]*):( |$)")

@@ -71,6 +71,36 @@ def test_process_pool_and_dask_give_the_same_table(write_study, tmp_path):
     pd.testing.assert_frame_equal(serial, _cases(tmp_path / "dask" / "small" / "cases.csv"))
 
 
+def test_a_fresh_pool_run_starts_its_workers_before_the_survey(write_study, tmp_path,
+                                                              monkeypatch):
+    """Both workers are spawned (and import) while the main process surveys the cases; a run
+    with nothing left to do starts none; the table is the in-process one."""
+    from workbench.study import executors, runner
+
+    config = load_study(write_study(SMALL_STUDY))
+    events = []
+    real_start = executors.ExecutorSession.start_workers
+    real_survey = runner.CaseSurvey.add_all
+
+    def start(self):
+        real_start(self)
+        events.append(("started", len(self._pool._processes)))
+
+    def survey(self, cases):
+        events.append(("survey", None))
+        return real_survey(self, cases)
+
+    monkeypatch.setattr(executors.ExecutorSession, "start_workers", start)
+    monkeypatch.setattr(runner.CaseSurvey, "add_all", survey)
+    run_study(config, tmp_path / "pool", progress=False, workers=2)
+    assert events == [("started", 2), ("survey", None)]
+    run_study(config, tmp_path / "pool", progress=False, workers=2)  # all finished: resumed
+    assert events[2:] == [("survey", None)]
+    run_study(config, tmp_path / "serial", progress=False)
+    pd.testing.assert_frame_equal(_cases(tmp_path / "serial" / "small" / "cases.csv"),
+                                  _cases(tmp_path / "pool" / "small" / "cases.csv"))
+
+
 def test_sigkill_then_resume_gives_the_uninterrupted_table(write_study, tmp_path):
     text = SMALL_STUDY.replace("[40, 60, 80]", "[40, 45, 50, 55, 60, 65, 70, 75, 80]").replace(
         "duration_s: 2}", "duration_s: 6}")

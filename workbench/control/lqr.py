@@ -138,8 +138,12 @@ def augment_integral(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.nd
         ``[[B], [0]]``.
     """
     n, m = A.shape[0], C.shape[0]
-    A_aug = np.block([[A, np.zeros((n, m))], [C, np.zeros((m, m))]])
-    B_aug = np.vstack([B, np.zeros((m, B.shape[1]))])
+    # (Filled in place: np.block's generality costs more than the copy, once per design.)
+    A_aug = np.zeros((n + m, n + m), dtype=np.result_type(A, C, float))
+    A_aug[:n, :n] = A
+    A_aug[n:, :n] = C
+    B_aug = np.zeros((n + m, B.shape[1]), dtype=np.result_type(B, float))
+    B_aug[:n] = B
     return A_aug, B_aug
 
 

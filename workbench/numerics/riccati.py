@@ -19,6 +19,7 @@ subspace, symmetrized.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -71,9 +72,47 @@ def _check(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> None:
         # (An exactly symmetric matrix passes: 0 is never above the threshold.)
         if not np.array_equal(mat, mat.T) and _norm1(mat - mat.T) > np.spacing(_norm1(mat)) * 100:
             raise ValueError(f"Matrix {name} should be symmetric/hermitian.")
-    min_sv = sla.svd(r, compute_uv=False, check_finite=False)[-1]
+    min_sv = _singular_values(r)[-1]
     if min_sv == 0. or min_sv < np.spacing(1.) * _norm1(r):
         raise ValueError("Matrix r is numerically singular.")
+
+
+@functools.lru_cache(maxsize=1)
+def _gesdd():
+    """SciPy's float64 ``gesdd`` and its work-size query, as ``scipy.linalg.svd`` finds them."""
+    return lapack.get_lapack_funcs(("gesdd", "gesdd_lwork"), (np.zeros((1, 1)),),
+                                   ilp64="preferred")
+
+
+def _singular_values(mat: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.svd(mat, compute_uv=False)``: its LAPACK call (``dgesdd``, its work size)."""
+    m, n = mat.shape
+    gesdd, gesdd_lwork = _gesdd()
+    lwork = _work_size(("gesdd", m, n), lambda: lapack._compute_lwork(
+        gesdd_lwork, m, n, compute_uv=0, full_matrices=1))
+    _, s, _, info = gesdd(mat, compute_uv=0, lwork=lwork, full_matrices=1)
+    if info > 0:
+        raise np.linalg.LinAlgError("SVD did not converge")
+    if info < 0:
+        raise ValueError("A has a NaN entry" if info == -4 else
+                         f"illegal value in {-info}th argument of internal gesdd")
+    return s
+
+
+def _solve_triangular(a: np.ndarray, b: np.ndarray, lower: bool = False,
+                      unit_diagonal: bool = False) -> np.ndarray:
+    """``scipy.linalg.solve_triangular(a, b, lower, unit_diagonal=...)`` of real float arrays:
+    its LAPACK call (``dtrtrs``, on a or, for a C-ordered a, on its transpose), its errors."""
+    if a.flags.f_contiguous:
+        x, info = lapack.dtrtrs(a, b, overwrite_b=0, lower=lower, trans=0, unitdiag=unit_diagonal)
+    else:  # SciPy solves the transposed system: trtrs wants Fortran order
+        x, info = lapack.dtrtrs(a.T, b, overwrite_b=0, lower=not lower, trans=1,
+                                unitdiag=unit_diagonal)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"singular matrix: resolution failed at diagonal {info - 1}")
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}-th argument of internal trtrs")
+    return x
 
 
 def solve_care(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -183,9 +222,8 @@ def solve_care(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np
     up, ul, uu = sla.lu(u00, check_finite=False)
     if 1 / _condition(uu) < np.spacing(1.):
         raise np.linalg.LinAlgError("Failed to find a finite solution.")
-    x = sla.solve_triangular(
-        ul.T, sla.solve_triangular(uu.T, u10.T, lower=True, check_finite=False),
-        unit_diagonal=True, check_finite=False).T.dot(up.T)
+    x = _solve_triangular(ul.T, _solve_triangular(uu.T, u10.T, lower=True),
+                          unit_diagonal=True).T.dot(up.T)
     if balanced:
         x *= sca[:n, None] * sca[:n]
     # A stable subspace that is not Lagrangian: eigenvalues too close to the imaginary axis.

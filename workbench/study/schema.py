@@ -266,7 +266,7 @@ class ModelSpec(OptionalSections):
         if unknown:
             named = ", ".join(f"{name}{did_you_mean(name, param_names())}" for name in unknown)
             raise ValueError(f"unknown parameter {named}; valid names: {', '.join(param_names())}")
-        BallbotParams(**value)  # raises ValueError naming the field
+        _ballbot_params(_params_key(value))  # raises ValueError naming the field
         return value
 
     def ballbot_params(self) -> BallbotParams:
@@ -277,7 +277,7 @@ class ModelSpec(OptionalSections):
     def resolved_params(self) -> BallbotParams:
         """:meth:`ballbot_params`, made once per spec (a frozen record; a sweep asks for it
         several times per case: grouping, building, checking)."""
-        return BallbotParams(**self.params)
+        return _ballbot_params(_params_key(self.params))
 
     def flat_drive(self) -> Drive:
         """The flat torque limit of the drives (without the motor; see ``build_model``)."""
@@ -296,6 +296,19 @@ class ModelSpec(OptionalSections):
     def layout(self) -> ModelLayout:
         """State, input and integral names of this model (its sizes)."""
         return model_layout(self.kind, self.coordinates)
+
+
+def _params_key(params: dict[str, float]) -> tuple:
+    # The type too: 1 and True are equal keys, and only one of them is a valid number.
+    return tuple(sorted((name, type(value), value) for name, value in params.items()))
+
+
+@functools.lru_cache(maxsize=4096)
+def _ballbot_params(key: tuple) -> BallbotParams:
+    """BallbotParams of a spec's overrides, made once for the validator and the spec's
+    ``resolved_params`` (a sweep validates every point's model in the main process and again
+    where its case runs; a frozen record, so shared). An invalid one raises (never cached)."""
+    return BallbotParams(**{name: value for name, _, value in key})
 
 
 BrysonSpec = create_model(
