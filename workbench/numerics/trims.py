@@ -7,8 +7,10 @@ memo answers the repeats. :func:`prime_static_trims` solves the trims of a chunk
 call of the continuation mapped over them and files each in the memo, bit for bit what
 :func:`static_trim` would compute: the same root finder on the same inputs. A model whose
 continuation fails somewhere is found by halving the batch and left to :func:`static_trim` (and
-its message). The arrays of a memoized trim are read-only, so no caller can change what the next
-one reads.
+its message). With the trims it files their records (rates, friction torque) and the Jacobians
+at each trim (:func:`static_linearization`, what the LQR designs linearize at), one mapped call
+each for the batch. The arrays of a memoized trim or linearization are read-only, so no caller
+can change what the next one reads.
 """
 
 from __future__ import annotations
@@ -153,8 +155,9 @@ def _prime_linearizations(group: list[Model], trims: list[TrimPoint]) -> None:
 def prime_static_trims(models: Sequence[Model]) -> None:
     """File the static trims of ``models`` in :func:`static_trim`'s memo, solved together.
 
-    Models of one structure (one root finder) are solved in one mapped call. A model whose trim
-    is already filed is skipped; one whose continuation fails is left for :func:`static_trim` to
+    Models of one structure (one root finder) are solved in one mapped call, and the
+    :func:`static_linearization` of each that has a trim is filed too. A model whose trim is
+    already filed is skipped; one whose continuation fails is left for :func:`static_trim` to
     solve on its own (which reports why).
     """
     groups: dict[int, list[Model]] = {}
