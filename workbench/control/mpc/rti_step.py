@@ -129,12 +129,23 @@ class RtiStep:
 _SX_STAGE_MAX = 5_000
 
 
-def _forward(lin_map_out, N: int, n: int, nu: int):
-    """c̄_k, Φ_k, Γ_k for k = 0..N (c̄_0 = 0, Φ_0 = I, Γ_0 = 0) by one mapaccum."""
+def _forward(lin_map_out, N: int, n: int, nu: int, triangular: bool | None = None):
+    """c̄_k, Φ_k, Γ_k for k = 0..N (c̄_0 = 0, Φ_0 = I, Γ_0 = 0).
+
+    A small problem: one mapaccum of an SX stage (straight-line generated code, twice as fast).
+    A large one (3-D: 20 000 multiply-adds a stage) in MX, whose generated loops compile in a
+    fraction of the time, with the stages unrolled (``triangular``, the default there): Γ_k's
+    columns of the inputs of stages ≥ k are zero, so A_k Γ_k needs only its first k·nu columns —
+    half the products of the dense stage over the horizon, the same sums in the same order for
+    every other entry, so the same bits (a test compares it with the dense mapaccum).
+    """
     M = N * nu
-    # A small stage is SX (straight-line generated code, twice as fast); a large one (3-D: 20 000
-    # multiply-adds) MX, whose generated loops compile in a fraction of the time.
-    sym = ca.SX.sym if n * n * M <= _SX_STAGE_MAX else ca.MX.sym
+    small = n * n * M <= _SX_STAGE_MAX
+    if triangular is None:
+        triangular = not small
+    if triangular:
+        return _forward_triangular(lin_map_out, N, n, nu)
+    sym = ca.SX.sym if small else ca.MX.sym
     c = sym("c", n)
     Phi = sym("Phi", n, n)
     G = sym("G", n, M)
@@ -154,6 +165,27 @@ def _forward(lin_map_out, N: int, n: int, nu: int):
     Phi_cols = out[n:n + n * n, :]  # column k: vec Φ_k
     G_cols = out[n + n * n:, :]  # column k: vec Γ_k
     return cbar, Phi_cols, G_cols
+
+
+def _forward_triangular(lin_map_out, N: int, n: int, nu: int):
+    """:func:`_forward`'s outputs with the stages unrolled and Γ_k's zero columns skipped."""
+    M = N * nu
+    A_all, B_all, d_all = lin_map_out
+    c = ca.MX.zeros(n, 1)
+    Phi = ca.MX(ca.DM.eye(n))
+    G = ca.MX.zeros(n, 0)  # Γ_k's first k·nu columns (the rest are zero)
+    c_cols, Phi_cols, G_cols = [c], [ca.vec(Phi)], [ca.MX.zeros(n * M, 1)]
+    for k in range(N):
+        A = A_all[:, k * n:(k + 1) * n]
+        B = B_all[:, k * nu:(k + 1) * nu]
+        c = A @ c + d_all[:, k]
+        Phi = A @ Phi
+        G = ca.horzcat(A @ G, B) if k else B
+        c_cols.append(c)
+        Phi_cols.append(ca.vec(Phi))
+        width = (k + 1) * nu
+        G_cols.append(ca.vec(G) if width == M else ca.vertcat(ca.vec(G), ca.MX.zeros(n * (M - width), 1)))
+    return ca.horzcat(*c_cols), ca.horzcat(*Phi_cols), ca.horzcat(*G_cols)
 
 
 def _backward(A_all, B_all, ebar, Phi_cols, P, q, N: int, n: int, nu: int):
