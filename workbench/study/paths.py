@@ -73,38 +73,33 @@ def set_path(config: dict, path: str, value: Any) -> dict:
     of the whole study per path took most of that). ``config`` itself is never changed; change
     the result only along the path, or use :func:`assign_path` on a fresh dump.
     """
-    if not path or any(not part for part in path.split(".")):
-        raise PathError(f"{path!r}: not a dotted path")
-    parts = path.split(".")
     out = _shallow(config)
-    node: Any = out
-    for part in parts[:-1]:
-        key = _step(node, part, path, create=True)  # (a created mapping is new: no copy needed)
-        node[key] = _shallow(node[key])
-        node = node[key]
-    last = parts[-1]
-    if isinstance(node, list):
-        node[_step(node, last, path, create=False)] = value
-    elif isinstance(node, dict):
-        node[last] = value
-    else:
-        raise PathError(f"{path}: cannot set {last!r} inside a {type(node).__name__}")
+    _put(out, path, value, copy_along=True)
     return out
+
+
+def assign_path(config: dict, path: str, value: Any) -> None:
+    """Replace the value at a dotted path of ``config`` in place (raises PathError); for a
+    caller that owns ``config`` (a fresh dump), where :func:`set_path`'s copy would be waste."""
+    _put(config, path, value, copy_along=False)
 
 
 def _shallow(node: Any) -> Any:
     return list(node) if isinstance(node, list) else dict(node) if isinstance(node, dict) else node
 
 
-def assign_path(config: dict, path: str, value: Any) -> None:
-    """Replace the value at a dotted path of ``config`` in place (raises PathError); for a
-    caller that owns ``config`` (a fresh dump), where :func:`set_path`'s copy would be waste."""
+def _put(root: Any, path: str, value: Any, copy_along: bool) -> None:
+    """Set ``value`` at ``path`` under ``root``, replacing each container on the way by a shallow
+    copy of it first when ``copy_along`` (a created mapping is new: nothing to copy)."""
     if not path or any(not part for part in path.split(".")):
         raise PathError(f"{path!r}: not a dotted path")
-    node: Any = config
+    node: Any = root
     parts = path.split(".")
     for part in parts[:-1]:
-        node = node[_step(node, part, path, create=True)]
+        key = _step(node, part, path, create=True)
+        if copy_along:
+            node[key] = _shallow(node[key])
+        node = node[key]
     last = parts[-1]
     if isinstance(node, list):
         node[_step(node, last, path, create=False)] = value
