@@ -119,9 +119,9 @@ class ExecutorSession:
 
     def start_workers(self) -> None:
         """Have a process pool start its workers now (they spawn on demand): each imports the
-        workbench and its numerical libraries, about 1.5 s of CPU, while the caller goes on (a
-        study surveys its cases meanwhile). A no-op in-process, and on Dask, whose workers are
-        up once the client is."""
+        workbench and its numerical libraries (about half a second of CPU here) while the caller
+        goes on (a study surveys its cases meanwhile). A no-op in-process, and on Dask, whose
+        workers are up once the client is."""
         if self._pool is None:
             return
         with _deaf_children():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-
 import math
 import time
 from collections.abc import Iterable
@@ -289,7 +288,7 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     done = store.finished_case_ids() if n_cases and not fresh else set()
     # A fresh run on a process pool starts its workers first: they import while the cases are
     # surveyed (a resumed run may have nothing left to run, and starts them only if it has).
-    early = executor == "local" and workers > 1 and n_cases and not done
+    early = executor == "local" and workers > 1 and bool(n_cases) and not done
     with (executor_session(executor, workers, scheduler) if early
           else contextlib.nullcontext()) as session:
         if session is not None:
