@@ -174,3 +174,22 @@ def test_the_check_refuses_the_facade_from_inside(tmp_path):
                                     "models/__init__.py": "", "models/base.py": "import fake\n"})
     assert back_imports(import_graph(root, "fake"), "fake") == [
         "fake.models.base imports the package facade fake"]
+
+
+def test_a_sweep_worker_imports_neither_the_runner_nor_pandas():
+    """What a pool or Dask worker imports to run a chunk (the executors module, whose chunk
+    function it unpickles): not the runner, the results store with pandas, or the limit searches
+    (``workbench.study`` imports its public names on first use), half a worker's start-up."""
+    import subprocess
+    import sys
+
+    code = ("import sys, workbench.study.executors; "
+            "print(sorted(m for m in ('pandas', 'workbench.study.runner', 'workbench.study.results', "
+            "'workbench.study.limits', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+    # The package's names are still there for everyone else.
+    import workbench.study as study
+
+    assert study.run_study.__module__ == "workbench.study.runner"
+    assert set(study.__all__) <= set(dir(study))
