@@ -197,23 +197,23 @@ def test_the_step_library_has_the_faster_dense_product():
 
 
 @pytest.mark.parametrize("compiled", [False, True], ids=["virtual machine", "compiled"])
-def test_the_triangular_forward_pass_gives_the_dense_passes_bits(compiled):
-    """The condensing's forward pass with Γ_k's zero columns skipped (what the 3-D problem's
-    preparation runs) equals the dense mapaccum over the whole horizon, entry for entry, on
-    random stage data of the 3-D problem's sizes (13 states, 3 inputs, 40 stages)."""
+def test_the_blocked_forward_pass_gives_the_dense_passes_bits(compiled):
+    """The condensing's forward pass in blocks that skip Γ_k's zero columns (what the 3-D
+    problem's preparation runs) equals the dense mapaccum over the whole horizon, entry for
+    entry, on random stage data of the 3-D problem's sizes (13 states, 3 inputs, 40 stages)."""
     from workbench.control.mpc.rti_step import _forward
     from workbench.numerics.jit import compile_function
 
     N, n, nu = 40, 13, 3
     A, B, d = ca.MX.sym("A", n, n * N), ca.MX.sym("B", n, nu * N), ca.MX.sym("d", n, N)
     passes = []
-    for triangular in (False, True):
-        fn = ca.Function(f"forward_{triangular}", [A, B, d], list(_forward((A, B, d), N, n, nu, triangular)))
+    for blocked in (False, True):
+        fn = ca.Function(f"forward_{blocked}", [A, B, d], list(_forward((A, B, d), N, n, nu, blocked)))
         passes.append(compile_function(fn, "jit") if compiled else fn)
     rng = np.random.default_rng(3)
     for _ in range(3):
         args = [np.tile(np.eye(n), N) + 0.1 * rng.standard_normal((n, n * N)),
                 rng.standard_normal((n, nu * N)), 1e-3 * rng.standard_normal((n, N))]
-        dense, triangular = ([np.array(v) for v in f(*args)] for f in passes)
-        assert all(np.array_equal(a, b) for a, b in zip(dense, triangular))
+        dense, blocked = ([np.array(v) for v in f(*args)] for f in passes)
+        assert all(np.array_equal(a, b) for a, b in zip(dense, blocked))
         assert np.count_nonzero(dense[2][:, 1]) == n * nu  # Γ_1 = [B_0, 0, ...]: the zeros are there

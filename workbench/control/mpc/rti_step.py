@@ -129,63 +129,59 @@ class RtiStep:
 _SX_STAGE_MAX = 5_000
 
 
-def _forward(lin_map_out, N: int, n: int, nu: int, triangular: bool | None = None):
-    """c̄_k, Φ_k, Γ_k for k = 0..N (c̄_0 = 0, Φ_0 = I, Γ_0 = 0).
+# Stages per block of the 3-D forward pass (see _forward): at most eight blocks.
+_FORWARD_BLOCKS = 8
+
+
+def _forward(lin_map_out, N: int, n: int, nu: int, blocked: bool | None = None):
+    """c̄_k, Φ_k, Γ_k for k = 0..N (c̄_0 = 0, Φ_0 = I, Γ_0 = 0), by mapaccums of one stage.
 
     A small problem: one mapaccum of an SX stage (straight-line generated code, twice as fast).
     A large one (3-D: 20 000 multiply-adds a stage) in MX, whose generated loops compile in a
-    fraction of the time, with the stages unrolled (``triangular``, the default there): Γ_k's
-    columns of the inputs of stages ≥ k are zero, so A_k Γ_k needs only its first k·nu columns —
-    half the products of the dense stage over the horizon, the same sums in the same order for
-    every other entry, so the same bits (a test compares it with the dense mapaccum).
+    fraction of the time, in blocks of stages (``blocked``, the default there): Γ_k's columns of
+    the inputs of stages ≥ k are zero, so the stages of a block that ends at stage k₁ need only
+    Γ's first k₁·nu columns. Eight blocks do 56% of the dense stage's products over the horizon
+    (the unrolled minimum is 51%, and one C function of forty stages took the compiler ten times
+    as long). Every entry they compute is the dense stage's sum in its order, the rest are the
+    zeros it would add up: the same bits (a test compares the two).
     """
     M = N * nu
     small = n * n * M <= _SX_STAGE_MAX
-    if triangular is None:
-        triangular = not small
-    if triangular:
-        return _forward_triangular(lin_map_out, N, n, nu)
+    if blocked is None:
+        blocked = not small
     sym = ca.SX.sym if small else ca.MX.sym
-    c = sym("c", n)
-    Phi = sym("Phi", n, n)
-    G = sym("G", n, M)
-    A = sym("A", n, n)
-    B = sym("B", n, nu)
-    d = sym("d", n)
-    sel = sym("sel", nu, M)  # places B_k in the stage's columns
-    state = ca.vertcat(c, ca.vec(Phi), ca.vec(G))
-    stage = ca.Function("forward", [state, A, B, d, sel],
-                        [ca.vertcat(A @ c + d, ca.vec(A @ Phi), ca.vec(A @ G + B @ sel))])
     A_all, B_all, d_all = lin_map_out
-    selectors = ca.DM(np.hstack([np.kron(np.eye(N)[k], np.eye(nu)) for k in range(N)]))
-    start = ca.vertcat(ca.DM.zeros(n, 1), ca.vec(ca.DM.eye(n)), ca.DM.zeros(n * M, 1))
-    out = stage.mapaccum("forward_pass", N)(start, A_all, B_all, d_all, selectors)
-    out = ca.horzcat(start, out)  # column k: stage k = 0..N
+    size = -(-N // _FORWARD_BLOCKS) if blocked else N  # stages per block
+    state = ca.vertcat(ca.DM.zeros(n, 1), ca.vec(ca.DM.eye(n)))  # c̄_0, Φ_0; Γ_0 has no columns
+    cols, width = [ca.vertcat(state, ca.DM.zeros(n * M, 1))], 0
+    for k0 in range(0, N, size):
+        k1 = min(k0 + size, N)
+        wide = k1 * nu  # Γ_k's nonzero columns for every k ≤ k1
+        start = ca.vertcat(state, ca.DM.zeros(n * (wide - width), 1))  # Γ widened by zeros
+        selectors = ca.DM(np.hstack([np.kron(np.eye(k1)[k], np.eye(nu)) for k in range(k0, k1)]))
+        out = _forward_stage(sym, n, nu, wide).mapaccum("forward_pass", k1 - k0)(
+            start, A_all[:, k0 * n:k1 * n], B_all[:, k0 * nu:k1 * nu], d_all[:, k0:k1], selectors)
+        cols.append(ca.vertcat(out, ca.DM.zeros(n * (M - wide), k1 - k0)))
+        state, width = out[:, -1], wide
+    out = ca.horzcat(*cols)  # column k: stage k = 0..N
     cbar = out[:n, :]
     Phi_cols = out[n:n + n * n, :]  # column k: vec Φ_k
     G_cols = out[n + n * n:, :]  # column k: vec Γ_k
     return cbar, Phi_cols, G_cols
 
 
-def _forward_triangular(lin_map_out, N: int, n: int, nu: int):
-    """:func:`_forward`'s outputs with the stages unrolled and Γ_k's zero columns skipped."""
-    M = N * nu
-    A_all, B_all, d_all = lin_map_out
-    c = ca.MX.zeros(n, 1)
-    Phi = ca.MX(ca.DM.eye(n))
-    G = ca.MX.zeros(n, 0)  # Γ_k's first k·nu columns (the rest are zero)
-    c_cols, Phi_cols, G_cols = [c], [ca.vec(Phi)], [ca.MX.zeros(n * M, 1)]
-    for k in range(N):
-        A = A_all[:, k * n:(k + 1) * n]
-        B = B_all[:, k * nu:(k + 1) * nu]
-        c = A @ c + d_all[:, k]
-        Phi = A @ Phi
-        G = ca.horzcat(A @ G, B) if k else B
-        c_cols.append(c)
-        Phi_cols.append(ca.vec(Phi))
-        width = (k + 1) * nu
-        G_cols.append(ca.vec(G) if width == M else ca.vertcat(ca.vec(G), ca.MX.zeros(n * (M - width), 1)))
-    return ca.horzcat(*c_cols), ca.horzcat(*Phi_cols), ca.horzcat(*G_cols)
+def _forward_stage(sym, n: int, nu: int, width: int) -> ca.Function:
+    """One stage on (c, vec Φ, vec Γ's first ``width`` columns): A c + d, A Φ, A Γ + B sel."""
+    c = sym("c", n)
+    Phi = sym("Phi", n, n)
+    G = sym("G", n, width)
+    A = sym("A", n, n)
+    B = sym("B", n, nu)
+    d = sym("d", n)
+    sel = sym("sel", nu, width)  # places B_k in the stage's columns
+    state = ca.vertcat(c, ca.vec(Phi), ca.vec(G))
+    return ca.Function("forward", [state, A, B, d, sel],
+                       [ca.vertcat(A @ c + d, ca.vec(A @ Phi), ca.vec(A @ G + B @ sel))])
 
 
 def _backward(A_all, B_all, ebar, Phi_cols, P, q, N: int, n: int, nu: int):
