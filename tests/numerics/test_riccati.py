@@ -90,3 +90,27 @@ def test_complex_data_is_handed_to_scipy():
     B = np.array([[1.0]])
     X = solve_care(A, B, np.eye(1), np.eye(1))
     assert np.array_equal(X, sla.solve_continuous_are(A, B, np.eye(1), np.eye(1)))
+
+
+def test_the_lu_and_singular_values_are_scipys_and_numpys_bit_for_bit():
+    # solve_care calls dgetrf and dgesdd itself (riccati._lu, riccati._condition): P, L and U
+    # as scipy.linalg.lu returns them, signed zeros included, on C- and Fortran-ordered and
+    # sliced matrices like the stable subspace's upper block; the condition number as numpy's.
+    from workbench.numerics.riccati import _condition, _lu
+
+    rng = np.random.default_rng(11)
+    for trial in range(2000):
+        n = int(rng.integers(1, 14))
+        a = rng.normal(size=(n + 3, n + 2)) * 10.0 ** rng.integers(-6, 6)
+        if trial % 5 == 0:
+            a[rng.integers(0, n), :] = 0.0  # a zero row: ties in the pivoting
+        if trial % 7 == 0:
+            a = -np.abs(a)
+        a = np.asfortranarray(a) if trial % 2 else a
+        block = a[1:n + 1, :n]
+        ours = _lu(block)
+        for mine, theirs in zip(ours, sla.lu(block, check_finite=False)):
+            assert np.array_equal(mine, theirs)
+            assert np.array_equal(np.signbit(mine), np.signbit(theirs))
+        if np.all(np.diagonal(ours[2])):
+            assert _condition(ours[2]) == np.linalg.cond(ours[2])

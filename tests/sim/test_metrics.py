@@ -179,3 +179,86 @@ def test_metrics_report_the_overshoot_definition_and_a_fall_its_whole_swing():
     traj = dataclasses.replace(make_traj(T, fallen, zeros, np.zeros(T.size - 1)), fell=True,
                                fall_time_s=3.07)
     assert metrics(traj).pitch_overshoot_deg == pytest.approx(46.0, rel=1e-12)
+
+
+def _same_metrics(a, b):
+    """Field by field, bit for bit (NaN equal to NaN)."""
+    for name, x in dataclasses.asdict(a).items():
+        y = getattr(b, name)
+        if isinstance(x, float):
+            assert (math.isnan(x) and math.isnan(y)) or (x == y and math.copysign(1, x) ==
+                                                          math.copysign(1, y)), (name, x, y)
+        else:
+            assert x == y, (name, x, y)
+
+
+def test_batched_metrics_equal_each_runs_own_on_a_planar_batch_with_falls(planar, monkeypatch):
+    # A sweep's chunk: runs of one scenario on heavier and lighter robots with gains of
+    # different aggressiveness, some of which fall; metrics_batch shares the reductions.
+    from workbench.control.bryson import BrysonMaxima, bryson_weights
+    from workbench.control.feedback import LqrController
+    from workbench.control.lqr import design_lqr
+    from workbench.sim.closed_loop import SimOptions, simulate_batch
+    from workbench.sim.metrics import metrics_batch
+    from workbench.sim.scenarios import InitialTilt, VelocityPulse
+
+    model, _ = planar
+    rng = np.random.default_rng(7)
+    models, controllers = [], []
+    for _ in range(12):
+        variant = model.with_values(model.params.replace(
+            body_mass=float(rng.uniform(30, 120)), com_height=float(rng.uniform(0.3, 1.5))))
+        Q, R = bryson_weights(variant, BrysonMaxima(pitch_deg=float(rng.uniform(5, 40))))
+        models.append(variant)
+        controllers.append(LqrController(variant, design_lqr(variant, Q=Q, R=R)))
+    for scenario in (InitialTilt(pitch_deg=12, duration_s=3),
+                     VelocityPulse(rate_rad_s=4, hold_s=1.5, after_s=1.5)):
+        trajs = simulate_batch(models, controllers, scenario, SimOptions())
+        assert 0 < sum(t.fell for t in trajs) < len(trajs) or scenario.kind != "initial_tilt"
+        alone = []  # the runs metrics_batch hands to metrics one by one: only those that fell
+        with monkeypatch.context() as patch:
+            patch.setattr("workbench.sim.metrics.metrics",
+                          lambda traj: alone.append(traj) or metrics(traj))
+            batched = metrics_batch(trajs)
+        assert len(alone) == sum(t.fell for t in trajs)
+        for value, traj in zip(batched, trajs):
+            _same_metrics(value, metrics(traj))
+
+
+def test_batched_metrics_equal_each_runs_own_on_odd_batches():
+    # Three inputs (the 3-D drive's shape), relative ball coordinates, a non-finite sample,
+    # a window that leaves out the first second, runs that never leave the band, a run of
+    # another length (its own metrics), and one that fell.
+    from workbench.sim.metrics import metrics_batch
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 3.0001, 0.01)
+    n = t.size
+
+    def run(psi, window=(1.0, 3.0), nu=3, relative=False, fell=False, times=t):
+        k = times.size
+        x = np.column_stack([np.zeros(k), psi[:k], rng.normal(size=k), rng.normal(size=k)])
+        u_cmd = rng.normal(scale=20, size=(k - 1, nu))
+        names = ("phi", "psi", "phi_dot", "psi_dot") if relative else \
+            ("theta", "psi", "theta_dot", "psi_dot")
+        refs = ("phi", "phi_dot") if relative else ("theta", "theta_dot")
+        return Trajectory(
+            t=times, x=x, u=np.clip(u_cmd, -25, 25), u_cmd=u_cmd,
+            reference=rng.normal(size=(k, 2)), reference_names=refs, push=np.zeros((k - 1, 1)),
+            drive_rate=rng.normal(size=(k, nu)), tilt_names=("psi",), fell=fell,
+            fall_time_s=1.0 if fell else math.nan, state_names=names,
+            dt_control_s=0.01, torque_limit_Nm=25.0, window=window, scenario="synthetic")
+
+    decaying = [math.radians(4) * np.exp(-t / rng.uniform(0.1, 2)) * np.cos(rng.uniform(0, 9) * t)
+                for _ in range(6)]
+    broken = decaying[0].copy()
+    broken[200] = np.nan
+    for batch in (
+        [run(p) for p in decaying] + [run(broken), run(np.zeros(n)), run(np.full(n, 1e-5))],
+        [run(p, relative=True, nu=1, window=(0.0, 3.0)) for p in decaying],
+        [run(decaying[1], fell=True), run(decaying[2]), run(decaying[3], times=t[:200]),
+         run(decaying[4]), run(decaying[5], window=(0.5, 2.0))],
+        [run(decaying[0])],
+    ):
+        for batched, traj in zip(metrics_batch(batch), batch):
+            _same_metrics(batched, metrics(traj))

@@ -101,6 +101,65 @@ def test_a_fresh_pool_run_starts_its_workers_before_the_survey(write_study, tmp_
                                   _cases(tmp_path / "pool" / "small" / "cases.csv"))
 
 
+AHEAD_STUDY = SMALL_STUDY.replace("execution: {chunk_size: 2}",
+                                  "execution: {chunk_size: 2, trajectories: none}")
+
+
+@pytest.mark.parametrize("executor", ["local", "dask"])
+def test_a_fresh_run_on_workers_starts_its_first_chunks_while_it_surveys(
+        write_study, tmp_path, monkeypatch, executor):
+    """With trajectories known before the survey (none, all), the first chunks start on the
+    workers (up to two per worker at a time) while the survey is still making cases; the
+    chunks are plan_tasks's and the table is the in-process one."""
+    from workbench.study import executors, runner
+    from workbench.study.cases import iter_cases, plan_tasks
+
+    config = load_study(write_study(AHEAD_STUDY))
+    surveyed, events = [0], []
+    real_add, real_start = runner.CaseSurvey.add, executors.ExecutorSession.start
+    real_run = executors.ExecutorSession.run
+
+    def add(self, case):
+        surveyed[0] += 1
+        real_add(self, case)
+
+    def start(self, task, **options):
+        events.append(("start", surveyed[0], [c.index for c in task]))
+        real_start(self, task, **options)
+
+    def run(self, tasks, **options):
+        def listed():
+            for task in tasks:
+                events.append(("run", surveyed[0], [c.index for c in task]))
+                yield task
+        real_run(self, listed(), **options)
+
+    monkeypatch.setattr(runner.CaseSurvey, "add", add)
+    monkeypatch.setattr(executors.ExecutorSession, "start", start)
+    monkeypatch.setattr(executors.ExecutorSession, "run", run)
+    run_study(config, tmp_path / "ahead", progress=False, workers=2, executor=executor)
+    started = [e for e in events if e[0] == "start"]
+    # At least the window (two per worker), all before the survey had made its 24 cases.
+    assert len(started) >= 4
+    assert all(n < 24 for _, n, _ in started) and all(n == 24 for k, n, _ in events if k == "run")
+    planned = [[c.index for c in task] for task in plan_tasks(iter_cases(config), 2)]
+    assert [task for _, _, task in events] == planned
+    run_study(config, tmp_path / "serial", progress=False)
+    pd.testing.assert_frame_equal(_cases(tmp_path / "serial" / "small" / "cases.csv"),
+                                  _cases(tmp_path / "ahead" / "small" / "cases.csv"))
+
+
+def test_a_refused_run_writes_nothing_though_its_first_chunks_ran(write_study, tmp_path):
+    from workbench.study.retention import DiskBudgetExceeded
+
+    text = SMALL_STUDY.replace("execution: {chunk_size: 2}",
+                               "execution: {chunk_size: 2, trajectories: all, disk_budget_MB: 0.01}")
+    with pytest.raises(DiskBudgetExceeded):
+        run_study(load_study(write_study(text)), tmp_path, progress=False, workers=2)
+    assert not (tmp_path / "small").exists() or not any((tmp_path / "small").rglob("chunk-*"))
+    assert not (tmp_path / "small" / "cases.csv").exists()
+
+
 def test_sigkill_then_resume_gives_the_uninterrupted_table(write_study, tmp_path):
     text = SMALL_STUDY.replace("[40, 60, 80]", "[40, 45, 50, 55, 60, 65, 70, 75, 80]").replace(
         "duration_s: 2}", "duration_s: 6}")

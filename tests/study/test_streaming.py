@@ -2,6 +2,8 @@
 the table is merged from the chunk files in expansion order without holding it whole."""
 
 
+import itertools
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -119,3 +121,57 @@ def test_the_run_pass_repeats_the_survey_pass_from_kept_cases_and_made_ones():
         assert all(a is b for a, b in zip(again[:kept], surveyed[:kept]))
         assert not any(a is b for a, b in zip(again[kept:], surveyed[kept:]))
     assert [c.model_dump() for c in iter_cases(config, first_point=3)] == whole[3 * per_point:]
+
+
+def test_the_chunk_planner_keys_every_shipped_studys_cases_as_group_key_does():
+    # The planner keeps the keys' spec parts by identity (_GroupKeys); every case of every
+    # shipped study (sweeps of the model, of controller weights, several scenarios, drives,
+    # sensing) must get exactly group_key's text.
+    from pathlib import Path
+
+    from workbench.study.cases import _GroupKeys, group_key
+    from workbench.study.loader import load_study
+
+    root = Path(__file__).resolve().parents[2] / "studies"
+    # (thesis/printed.yaml is the thesis's printed numbers, not a study)
+    studies = [p for p in sorted(root.rglob("*.yaml")) if p.name != "printed.yaml"]
+    assert len(studies) >= 15
+    checked = 0
+    for path in studies:
+        config = load_study(path)
+        keys = _GroupKeys(limit=4)  # small: the bound's clearing is exercised too
+        for case in itertools.islice(iter_cases(config), 400):
+            assert keys(case) == group_key(case), (path.name, case.index)
+            checked += 1
+    assert checked > 500
+
+
+def test_the_chunk_planner_does_not_reuse_a_key_for_equal_looking_new_specs():
+    config = validate_study_dict({**STUDY, "sweep": {"grid": {
+        "controllers.b.bryson.pitch_deg": [10, 20], "model.slope_deg": [0, 2]}}})
+    cases = list(iter_cases(config))
+    from workbench.study.cases import _GroupKeys, group_key
+
+    keys = _GroupKeys()
+    assert [keys(c) for c in cases] == [group_key(c) for c in cases]
+    # Weights only: controller b's cases at both weights share one loop structure.
+    assert len({keys(c) for c in cases if c.controller_name == "b"}) == 1
+
+
+def test_case_ids_made_from_kept_spec_texts_are_the_hash_of_the_whole_payload():
+    # point_cases composes each id's JSON from the texts of its specs, kept by identity across
+    # the sweep's points (SpecDumps); every shipped study's cases must get case_id(payload).
+    from pathlib import Path
+
+    from workbench.study.cases import case_id
+    from workbench.study.loader import load_study
+
+    root = Path(__file__).resolve().parents[2] / "studies"
+    checked = 0
+    for path in sorted(root.rglob("*.yaml")):
+        if path.name == "printed.yaml":
+            continue
+        for case in itertools.islice(iter_cases(load_study(path)), 300):
+            assert case.case_id == case_id(case.hash_payload()), (path.name, case.index)
+            checked += 1
+    assert checked > 500

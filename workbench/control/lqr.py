@@ -281,7 +281,7 @@ def _check_weights(Q: np.ndarray, R: np.ndarray, n: int, m: int) -> None:
         raise ValueError(f"Q: expected shape ({n}, {n}), got {Q.shape}")
     if R.shape != (m, m):
         raise ValueError(f"R: expected shape ({m}, {m}), got {R.shape}")
-    if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(R))):
+    if not (np.isfinite(Q).all() and np.isfinite(R).all()):
         raise ValueError("Q, R: must be finite")
     smallest_q = _smallest_eigenvalue(Q)
     if smallest_q is None or smallest_q < -1e-12 * max(1.0, np.abs(Q).max()):
@@ -295,8 +295,10 @@ def _smallest_eigenvalue(M: np.ndarray) -> float | None:
     """The smallest eigenvalue of a symmetric matrix, None for one that is not symmetric; of a
     diagonal one (Bryson weights, ``q_diag``) its smallest entry, without an eigenvalue solver
     (a sweep checks the weights of every case)."""
-    if not np.any(M[~np.eye(M.shape[0], dtype=bool)]):
-        return float(np.min(np.diagonal(M)))
+    diagonal = M.diagonal()
+    # No nonzero off the diagonal (the caller has checked that M is finite).
+    if np.count_nonzero(M) == np.count_nonzero(diagonal):
+        return float(diagonal.min())
     if not np.allclose(M, M.T):
         return None
     return float(np.min(np.linalg.eigvalsh(M)))

@@ -31,6 +31,7 @@ __all__ = ["solve_care"]
 # LAPACK's optimal work sizes by (routine, sizes): they depend on the sizes alone, and SciPy
 # queries them on every call.
 _WORK_SIZES: dict[tuple, int] = {}
+_SPACING_1000 = float(np.spacing(1000.))
 
 
 def _work_size(key: tuple, query) -> int:
@@ -46,8 +47,13 @@ def _norm1(mat: np.ndarray) -> float:
 
 
 def _condition(mat: np.ndarray) -> float:
-    """numpy.linalg.cond(mat) (2-norm; inf for a singular matrix) of a finite matrix."""
-    singular_values = np.linalg.svd(mat, compute_uv=False)
+    """numpy.linalg.cond(mat) (2-norm; inf for a singular matrix) of a finite matrix.
+
+    The singular values come from SciPy's ``gesdd`` (:func:`_singular_values`) rather than
+    NumPy's: half the call's cost, the same values on the random systems of the tests, and the
+    same error when they do not converge. Only a threshold is decided from the ratio.
+    """
+    singular_values = _singular_values(mat)
     with np.errstate(all="ignore"):
         ratio = singular_values[0] / singular_values[-1]
     return np.inf if np.isnan(ratio) else ratio
@@ -97,6 +103,24 @@ def _singular_values(mat: np.ndarray) -> np.ndarray:
         raise ValueError("A has a NaN entry" if info == -4 else
                          f"illegal value in {-info}th argument of internal gesdd")
     return s
+
+
+def _lu(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``scipy.linalg.lu(mat, check_finite=False)`` of a square float matrix: its LAPACK call
+    (``dgetrf``, whose factors SciPy returns as they are), and P, L, U built as SciPy builds them
+    (a test compares the three bit for bit on random matrices), without its Python layers."""
+    n = mat.shape[0]
+    factors, pivots, info = lapack.dgetrf(mat)
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}th argument of internal getrf")
+    order = np.arange(n)
+    for i, j in enumerate(pivots):  # the row interchanges, applied in LAPACK's order
+        order[i], order[j] = order[j], order[i]
+    permutation = np.zeros((n, n))
+    permutation[order, np.arange(n)] = 1.0
+    lower = np.tril(factors, -1)
+    np.fill_diagonal(lower, 1.0)
+    return permutation, lower, np.triu(factors)
 
 
 def _solve_triangular(a: np.ndarray, b: np.ndarray, lower: bool = False,
@@ -219,7 +243,7 @@ def solve_care(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np
 
     u00 = U[:n, :n]
     u10 = U[n:, :n]
-    up, ul, uu = sla.lu(u00, check_finite=False)
+    up, ul, uu = _lu(u00)
     if 1 / _condition(uu) < np.spacing(1.):
         raise np.linalg.LinAlgError("Failed to find a finite solution.")
     x = _solve_triangular(ul.T, _solve_triangular(uu.T, u10.T, lower=True),
@@ -230,7 +254,10 @@ def solve_care(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np
     u_sym = u00.T.dot(u10)
     n_u_sym = _norm1(u_sym)
     u_sym = u_sym - u_sym.T
-    if _norm1(u_sym) > np.max([np.spacing(1000.), 0.1 * n_u_sym]):
+    bound = 0.1 * n_u_sym
+    if not bound > _SPACING_1000 and not np.isnan(bound):  # np.max([...]): NaN wins
+        bound = _SPACING_1000
+    if _norm1(u_sym) > bound:
         raise np.linalg.LinAlgError("The associated Hamiltonian pencil has eigenvalues too "
                                     "close to the imaginary axis")
     return (x + x.T) / 2

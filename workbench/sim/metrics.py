@@ -93,13 +93,14 @@ on):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from workbench.sim.closed_loop import Trajectory
 
-__all__ = ["Metrics", "DriveMetrics", "SensingMetrics", "metrics", "drive_metrics",
+__all__ = ["Metrics", "DriveMetrics", "SensingMetrics", "metrics", "metrics_batch", "drive_metrics",
            "sensing_metrics", "METRIC_NAMES", "DRIVE_METRIC_NAMES", "SENSING_METRIC_NAMES", "tilt",
            "settling_time", "overshoot"]
 
@@ -320,3 +321,151 @@ def metrics(traj: Trajectory) -> Metrics:
         failed_steps=sum(1 for info in traj.step_info if not info.success),
         fallback_steps=sum(1 for info in traj.step_info if info.fallback),
     )
+
+
+def metrics_batch(trajs: Sequence[Trajectory]) -> list[Metrics]:
+    """:func:`metrics` of each trajectory, bit for bit, the array work shared by the batch.
+
+    A sweep's chunk holds hundreds of runs of one scenario: the same sample times and window,
+    arrays of the same shapes. Their metrics are some thirty NumPy reductions each, whose calls
+    cost more than their arithmetic on a thousand samples. Here each reduction runs once over
+    the stacked runs (a reduction along a row gives the number it gives on the row alone, in
+    the same order) and the per-run decisions are :func:`settling_time`'s and :func:`overshoot`'s
+    own scalar steps. Runs that fell, report step times, or differ in shape or sampling from the
+    first such run get :func:`metrics` itself.
+
+    Parameters
+    ----------
+    trajs : sequence of Trajectory
+
+    Returns
+    -------
+    list of Metrics
+        In the order of ``trajs``.
+    """
+    out: list[Metrics | None] = [None] * len(trajs)
+    batch: list[int] = []
+    for i, traj in enumerate(trajs):
+        if batch and _shares_batch(trajs[batch[0]], traj) or not batch and _batchable(traj):
+            batch.append(i)
+        else:
+            out[i] = metrics(traj)
+    if len(batch) < 2:
+        for i in batch:
+            out[i] = metrics(trajs[i])
+        return out  # type: ignore[return-value]
+    for i, value in zip(batch, _stacked_metrics([trajs[i] for i in batch])):
+        out[i] = value
+    return out  # type: ignore[return-value]
+
+
+def _batchable(traj: Trajectory) -> bool:
+    return not traj.fell and not traj.step_info and traj.u_cmd.size > 0
+
+
+def _shares_batch(first: Trajectory, traj: Trajectory) -> bool:
+    return (_batchable(traj) and traj.window == first.window
+            and traj.dt_control_s == first.dt_control_s
+            and traj.tilt_names == first.tilt_names
+            and traj.reference_names == first.reference_names
+            and traj.state_names == first.state_names
+            and traj.x.shape == first.x.shape and traj.u.shape == first.u.shape
+            and traj.u_cmd.shape == first.u_cmd.shape
+            and traj.drive_rate.shape == first.drive_rate.shape
+            and traj.reference.shape == first.reference.shape
+            and (traj.t is first.t or np.array_equal(traj.t, first.t)))
+
+
+def _stacked_metrics(trajs: list[Trajectory]) -> list[Metrics]:
+    """:func:`metrics` of runs that :func:`_shares_batch` (none fell, none timed steps)."""
+    first = trajs[0]
+    t, window, dt = first.t, first.window, first.dt_control_s
+    psi = np.stack([tilt(traj) for traj in trajs])
+    u = np.stack([traj.u for traj in trajs])
+    u_cmd = np.stack([traj.u_cmd for traj in trajs])
+    drive = np.stack([traj.drive_rate for traj in trajs])
+    n = len(trajs)
+
+    # settling_time and overshoot share the window's samples.
+    t0, t1 = window
+    inside = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+    tw, yw = t[inside], psi[:, inside]
+    size = tw.size
+    finite = np.isfinite(yw).all(axis=1)
+    start_finite = np.isfinite(psi[:, 0])
+    if size >= 2:
+        last = yw[:, -1]
+        deviation = np.abs(yw - last[:, None])
+        peaks = np.max(deviation, axis=1)
+        floor = math.radians(SETTLING_FLOOR_DEG)
+        bands = np.array([max(SETTLING_FRACTION * float(p), floor) for p in peaks])
+        outside = deviation > bands[:, None]
+        any_outside = outside.any(axis=1)
+        last_outside = size - 1 - np.argmax(outside[:, ::-1], axis=1)
+        tail = tw >= tw[-1] - 0.1 * (tw[-1] - tw[0])
+        spread = np.ptp(yw[:, tail], axis=1)
+        y_max, y_min = np.max(yw, axis=1), np.min(yw, axis=1)
+
+    energy = np.sum(np.abs(u * 0.5 * (drive[:, 1:] + drive[:, :-1])).reshape(n, -1), axis=1)
+    tracking = _stacked_tracking_errors(trajs)
+    rms = np.sqrt(np.mean(np.sum(tracking ** 2, axis=2), axis=1))
+    limits = np.array([traj.torque_limit_Nm * (1 + 1e-12) for traj in trajs])
+    saturated = np.mean(np.any(np.abs(u_cmd) > limits[:, None, None], axis=2), axis=1)
+    max_pitch = np.max(np.abs(psi), axis=1)
+    peak_torque = np.max(np.abs(u_cmd).reshape(n, -1), axis=1)
+
+    out = []
+    for k, traj in enumerate(trajs):
+        if size < 2 or not finite[k]:
+            settle, peak = math.inf, math.nan
+        else:
+            # settling_time's steps on this run's numbers
+            band = float(bands[k])
+            if not any_outside[k]:
+                settle = 0.0
+            elif spread[k] > band:
+                settle = math.inf
+            else:
+                settle = float(tw[min(int(last_outside[k]) + 1, size - 1)] - t0)
+            # overshoot's
+            if not start_finite[k]:
+                peak = math.nan
+            else:
+                y0, yf = psi[k, 0], yw[k, -1]
+                low, high = min(y0, yf), max(y0, yf)
+                peak = float(max(y_max[k] - high, low - y_min[k], 0.0))
+        out.append(Metrics(
+            settling_time_s=settle,
+            pitch_overshoot_deg=math.degrees(peak),
+            max_pitch_deg=math.degrees(float(max_pitch[k])),
+            peak_torque_Nm=float(peak_torque[k]),
+            saturated_fraction=float(saturated[k]),
+            tracking_rms_rad_s=float(rms[k]),
+            control_energy_J=float(energy[k] * dt),
+            fell=traj.fell,
+            fall_time_s=traj.fall_time_s,
+            solve_time_median_ms=math.nan,
+            solve_time_max_ms=math.nan,
+            failed_steps=0,
+            fallback_steps=0,
+        ))
+    return out
+
+
+def _stacked_tracking_errors(trajs: list[Trajectory]) -> np.ndarray:
+    """:func:`_tracking_errors` of each run, stacked: (runs, samples, ball axes)."""
+    first = trajs[0]
+    errors = []
+    half = len(first.reference_names) // 2
+    for name in first.reference_names[half:]:
+        if name == "psi_z_dot":
+            continue
+        column = first.state_names.index(name) if name != "phi_dot" else None
+        ref_column = first.reference_names.index(name)
+        if column is None:  # relative coordinates: the ball rate is φ̇ + ψ̇
+            phi, psi = first.state_names.index("phi_dot"), first.state_names.index("psi_dot")
+            rate = np.stack([traj.x[:, phi] + traj.x[:, psi] for traj in trajs])
+        else:
+            rate = np.stack([traj.x[:, column] for traj in trajs])
+        errors.append(rate - np.stack([traj.reference[:, ref_column] for traj in trajs]))
+    return np.stack(errors, axis=2)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.models.base import Model
+from workbench.numerics.memo import Memo
 
 __all__ = [
     "Scenario",
@@ -116,19 +117,36 @@ def reference_samples(model: Model, t: np.ndarray, speed: np.ndarray, heading: n
 
 def _signals(scenario, model, dt, duration, rate=None, x0=None, push=None, slope=None, window=None,
              heading=None, yaw_rate=None):
-    n, t = _samples(duration, dt)
-    speed = np.zeros(n + 1) if rate is None else rate(t)
-    heading = np.zeros(n + 1) if heading is None else heading(t)
-    yaw = np.zeros(n + 1) if yaw_rate is None else yaw_rate(t)
+    # The samples and references follow from the scenario's fields, the model's reference
+    # states and the period alone (the rate, heading and yaw callables are made from the
+    # fields): a batch of one scenario on hundreds of robots shares them, read-only, and only
+    # the initial state (and a push scaled to the body's weight) is made per robot.
+    key = (scenario, model.reference_states, model.nw, dt, duration)
+    t, reference, no_push = _SAMPLES.get(
+        key, lambda: _shared_samples(model, dt, duration, rate, heading, yaw_rate))
     return ScenarioSignals(
         name=scenario.label,
         t=t,
         x0=model.state() if x0 is None else x0,
-        reference=reference_samples(model, t, speed, heading, yaw),
-        push=np.zeros((n, model.nw)) if push is None else push(t[:-1]),
+        reference=reference,
+        push=no_push if push is None else push(t[:-1]),
         slope_rad=slope,
         window=(0.0, duration) if window is None else window,
     )
+
+
+_SAMPLES = Memo("scenario samples", max_entries=32)
+
+
+def _shared_samples(model, dt, duration, rate, heading, yaw_rate):
+    n, t = _samples(duration, dt)
+    speed = np.zeros(n + 1) if rate is None else rate(t)
+    heading = np.zeros(n + 1) if heading is None else heading(t)
+    yaw = np.zeros(n + 1) if yaw_rate is None else yaw_rate(t)
+    arrays = (t, reference_samples(model, t, speed, heading, yaw), np.zeros((n, model.nw)))
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 def tilted(model: Model, x: np.ndarray, tilt_rad: float) -> np.ndarray:

@@ -100,7 +100,20 @@ def weights(spec: WeightsSpec, model: Model) -> tuple[np.ndarray, np.ndarray]:
     if spec.q_diag is not None:
         return np.diag(spec.q_diag), np.diag(spec.r_diag)
     maxima = spec.bryson.maxima() if spec.bryson is not None else None
-    return bryson_weights(model, maxima, integral=spec.integral)
+    # Bryson's Q and R depend on the maxima and the model's state names alone: a sweep's cases
+    # share one pair (read-only, as the designs that hold them never change them).
+    key = (maxima, model.state_names, model.integral_names, model.nu, spec.integral)
+    return _BRYSON.get(key, lambda: _read_only(*bryson_weights(model, maxima,
+                                                               integral=spec.integral)))
+
+
+_BRYSON = Memo("Bryson weights", max_entries=64)
+
+
+def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
 
 
 @functools.singledispatch

@@ -21,12 +21,15 @@ from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, Mode
                                     TimingSpec, build_sensing)
 from workbench.study.sweep import count_sweep_points, iter_sweep_points
 
-__all__ = ["Case", "SurveyedCases", "KEPT_CASES", "cases_per_point", "expand", "iter_cases", "point_cases", "plan_tasks", "count_cases", "case_id", "group_key"]
+__all__ = ["Case", "SurveyedCases", "KEPT_CASES", "cases_per_point", "expand", "iter_cases", "point_cases", "plan_tasks", "ChunkPlanner", "count_cases", "case_id", "group_key"]
 
 
 def case_id(payload: dict) -> str:
     """Stable id: the first 16 hex digits of the SHA-256 of the canonical JSON of a case."""
-    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return _id_of(_canonical(payload))
+
+
+def _id_of(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -134,6 +137,73 @@ def _sensing_dump(sensors, estimator) -> dict | None:
             "estimator": None if estimator is None else estimator.model_dump(mode="json")}
 
 
+def _canonical(value) -> str:
+    """The JSON text :func:`case_id` hashes a value as."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def _payload_text(model: str, controller: str, scenario: str, sim: str, design_model: str | None,
+                  physical_recovery: bool, timing: str | None, sensing: str | None) -> str:
+    """``_canonical(_payload(...))`` from the canonical texts of its parts: the encoder writes a
+    dict's entries in key order as ``"key":value``, each value as it writes it alone, so the
+    text is the same (a test compares the ids of every shipped study's cases)."""
+    parts = {"model": model, "controller": controller, "scenario": scenario, "sim": sim}
+    if design_model is not None:
+        parts["design_model"] = design_model
+    if physical_recovery:
+        parts["physical_recovery"] = "true"
+    if timing is not None:
+        parts["timing"] = timing
+    if sensing is not None:
+        parts["sensing"] = sensing
+    return "{" + ",".join(f"{json.dumps(key)}:{parts[key]}" for key in sorted(parts)) + "}"
+
+
+class SpecDumps:
+    """Canonical JSON texts of spec records, kept by the records' identity.
+
+    A sweep point re-validates only the sections its paths reach; the controllers, scenarios
+    and simulation settings it does not reach are the same records at every point, and their
+    texts are made once. The records are held with their texts (so that no other object can
+    take their ids); at most ``limit`` are kept.
+    """
+
+    def __init__(self, limit: int = 256):
+        self._limit = limit
+        self._texts: dict[tuple, tuple[tuple, str]] = {}
+
+    def _kept(self, key: tuple, records: tuple, make) -> str:
+        ident = key + tuple(map(id, records))
+        kept = self._texts.get(ident)
+        if kept is not None and all(a is b for a, b in zip(kept[0], records)):
+            return kept[1]
+        if len(self._texts) >= self._limit:
+            self._texts.clear()
+        text = make()
+        self._texts[ident] = (records, text)
+        return text
+
+    def text(self, record) -> str:
+        """The canonical text of ``record.model_dump(mode="json")``."""
+        return self._kept(("spec",), (record,), lambda: _canonical(record.model_dump(mode="json")))
+
+    def text_of(self, dump: dict) -> str:
+        """The canonical text of a dump the caller made (and keeps unchanged)."""
+        return self._kept(("dump",), (dump,), lambda: _canonical(dump))
+
+    def controller_text(self, name: str, spec) -> str:
+        """The payload's controller entry: the spec's dump with its name."""
+        return self._kept(("controller", name), (spec,),
+                          lambda: _canonical({"name": name, **spec.model_dump(mode="json")}))
+
+    def sensing_text(self, sensors, estimator) -> str | None:
+        """The payload's sensing entry (None without sensors and estimator)."""
+        if sensors is None and estimator is None:
+            return None
+        return self._kept(("sensing",), (sensors, estimator),
+                          lambda: _canonical(_sensing_dump(sensors, estimator)))
+
+
 def _noise_seed(sensors, point: dict, scenario_index: int | None) -> int:
     text = json.dumps([0 if sensors is None else sensors.seed, point, scenario_index],
                       sort_keys=True)
@@ -176,6 +246,11 @@ class SurveyedCases:
         self._kept: list[Case] = []
         self._surveyed = False
 
+    @property
+    def kept_limit(self) -> int:
+        """How many of the first cases the survey keeps for the run."""
+        return self._limit
+
     def survey(self) -> Iterator[Case]:
         """Every case in expansion order (the first pass), keeping the first ones."""
         for case in iter_cases(self._config):
@@ -204,47 +279,50 @@ def iter_cases(config: StudyConfig, first_point: int = 0):
     (the earlier points are skipped without being built)."""
     index = first_point * cases_per_point(config)
     nominal_dump = config.model.model_dump(mode="json")
+    dumps = SpecDumps()
     for point in itertools.islice(iter_sweep_points(config.sweep), first_point, None):
         at_point = apply_overrides(config, point) if point else config
-        cases = point_cases(config, at_point, point, index, nominal_dump)
+        cases = point_cases(config, at_point, point, index, nominal_dump, dumps=dumps)
         index += len(cases)
         yield from cases
 
 
 def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, float],
                 start_index: int = 0, nominal_dump: dict | None = None,
-                designed_at: ModelSpec | None = None) -> list[Case]:
+                designed_at: ModelSpec | None = None, *,
+                dumps: "SpecDumps | None" = None) -> list[Case]:
     """The cases of one design point: every controller × scenario of ``at_point`` (the study
     with ``point`` applied), indexed from ``start_index``. A gain fixed at the nominal design
     (``design_at: nominal``) is designed at ``config``'s own model; with ``designed_at`` every
     other controller is designed at that model and run on this point's (an uncertainty
     sample: the robot built to its base design, on a plant that differs from it)."""
-    if nominal_dump is None:
-        nominal_dump = config.model.model_dump(mode="json")
-    designed_dump = None if designed_at is None else designed_at.model_dump(mode="json")
+    dumps = SpecDumps() if dumps is None else dumps
+    # The canonical JSON of each spec in the hash payload: the specs a sweep point does not
+    # reach are the same records at every point (see SpecDumps), made into text once.
+    nominal_text = (dumps.text(config.model) if nominal_dump is None
+                    else dumps.text_of(nominal_dump))
+    designed_text = None if designed_at is None else dumps.text(designed_at)
     scenario_indices: list[int | None] = list(range(len(at_point.scenarios))) or [None]
-    # The hash payload of every case at this point, from one dump of each spec.
-    model_dump = at_point.model.model_dump(mode="json")
-    sim_dump = at_point.execution.sim.model_dump(mode="json")
-    scenario_dumps = [s.model_dump(mode="json") for s in at_point.scenarios]
-    timing_dump = None if at_point.timing is None else at_point.timing.model_dump(mode="json")
-    sensing_dump = _sensing_dump(at_point.sensors, at_point.estimator)
+    model_text = dumps.text(at_point.model)
+    sim_text = dumps.text(at_point.execution.sim)
+    scenario_texts = [dumps.text(s) for s in at_point.scenarios]
+    timing_text = None if at_point.timing is None else dumps.text(at_point.timing)
+    sensing_text = dumps.sensing_text(at_point.sensors, at_point.estimator)
     out: list[Case] = []
     index = start_index
     for name, spec in at_point.controllers.items():
         nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
         design_model = config.model if nominal else designed_at  # None: at this point's model
-        design_dump = nominal_dump if nominal else designed_dump
-        controller_dump = {"name": name, **spec.model_dump(mode="json")}
+        design_text = nominal_text if nominal else designed_text
+        controller_text = dumps.controller_text(name, spec)
         for s in scenario_indices:
             scenario = None if s is None else at_point.scenarios[s]
             recovery = config.analysis.recoverable and scenario is not None
-            payload = _payload(model_dump, controller_dump,
-                               None if s is None else scenario_dumps[s], sim_dump,
-                               design_dump, recovery, timing_dump,
-                               sensing_dump)
+            text = _payload_text(model_text, controller_text,
+                                 "null" if s is None else scenario_texts[s], sim_text,
+                                 design_text, recovery, timing_text, sensing_text)
             out.append(Case(
-                case_id=case_id(payload), index=index, point=dict(point),
+                case_id=_id_of(text), index=index, point=dict(point),
                 controller_name=name, scenario_index=s, model=at_point.model,
                 controller=spec, scenario=scenario, sim=at_point.execution.sim,
                 design_model=design_model, physical_recovery=recovery,
@@ -261,14 +339,19 @@ def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, flo
 _WEIGHT_FIELDS = ("bryson", "q_diag", "r_diag", "requirements", "search")
 
 
+def _model_key(model: ModelSpec) -> tuple:
+    """The model's part of :func:`group_key`."""
+    # The torque limit is a loop input per case, like the parameters and the slope.
+    return ((model.kind, model.friction_model().mode, model.coordinates)
+            # A motor's numbers are loop inputs; only whether it has electrical dynamics is
+            # structure.
+            + (() if model.drive is None else ("motor", model.drive.inductance_H > 0)))
+
+
 def group_key(case: Case) -> str:
     """Cases with equal keys can share one compiled, vectorized loop."""
-    model = case.model
     key = {
-        # The torque limit is a loop input per case, like the parameters and the slope.
-        "model": [model.kind, model.friction_model().mode, model.coordinates]
-        # A motor's numbers are loop inputs; only whether it has electrical dynamics is structure.
-        + ([] if model.drive is None else ["motor", model.drive.inductance_H > 0]),
+        "model": list(_model_key(case.model)),
         # Everything but the weights fixes a controller's compiled structure.
         "controller": case.controller.model_dump(mode="json", exclude=set(_WEIGHT_FIELDS)),
         "scenario": None if case.scenario is None else case.scenario.model_dump(mode="json"),
@@ -281,17 +364,72 @@ def group_key(case: Case) -> str:
     return json.dumps(key, sort_keys=True)
 
 
+class _GroupKeys:
+    """:func:`group_key` of case after case, each distinct set of specs serialized once.
+
+    A sweep point re-validates only the sections its paths reach (:func:`~workbench.study.
+    loader.apply_overrides`); the others — controllers, scenarios, simulation settings — are
+    the same records at every point. So the key's parts from them are kept by the records'
+    identity (held here, so that no other object can take their ids), and only the model's
+    part is made per case. At most ``limit`` sets are kept: a sweep over controller weights
+    makes new records at every point.
+    """
+
+    def __init__(self, limit: int = 64):
+        self._limit = limit
+        self._keys: dict[tuple, tuple[tuple, str]] = {}
+
+    def __call__(self, case: Case) -> str:
+        parts = (case.controller, case.scenario, case.sim, case.timing, case.sensors,
+                 case.estimator)
+        ident = (*_model_key(case.model), *map(id, parts))
+        kept = self._keys.get(ident)
+        if kept is not None and all(a is b for a, b in zip(kept[0], parts)):
+            return kept[1]
+        if len(self._keys) >= self._limit:
+            self._keys.clear()
+        key = group_key(case)
+        self._keys[ident] = (parts, key)
+        return key
+
+
 def plan_tasks(cases: Iterable[Case], chunk_size: int) -> Iterator[list[Case]]:
     """Chunks of cases that share a compiled loop, in expansion order within each group; a
     chunk is handed on as soon as it is full (the rest when the cases run out), so the cases are
     never all held at once."""
-    groups: dict[str, list[Case]] = {}
+    planner = ChunkPlanner(chunk_size)
     for case in cases:
-        members = groups.setdefault(group_key(case), [])
+        full = planner.add(case)
+        if full is not None:
+            yield full
+    yield from planner.rest()
+
+
+class ChunkPlanner:
+    """:func:`plan_tasks` one case at a time, for a caller that interleaves the planning with
+    other work (the runner starts chunks while it surveys the cases).
+
+    Parameters
+    ----------
+    chunk_size : int
+        Cases per chunk.
+    """
+
+    def __init__(self, chunk_size: int):
+        self._size = chunk_size
+        self._groups: dict[str, list[Case]] = {}
+        self._keys = _GroupKeys()
+
+    def add(self, case: Case) -> list[Case] | None:
+        """Take the next case (in expansion order); the chunk it fills, if it fills one."""
+        key = self._keys(case)
+        members = self._groups.setdefault(key, [])
         members.append(case)
-        if len(members) == chunk_size:
-            yield members
-            groups[group_key(case)] = []
-    for members in groups.values():
-        if members:
-            yield members
+        if len(members) < self._size:
+            return None
+        self._groups[key] = []
+        return members
+
+    def rest(self) -> list[list[Case]]:
+        """The chunks not yet full, once the cases have run out."""
+        return [members for members in self._groups.values() if members]

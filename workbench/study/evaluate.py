@@ -18,8 +18,8 @@ from workbench.control.lqr import spectral_margin
 from workbench.models.spatial import torque_map
 from workbench.sim.closed_loop import Trajectory, simulate_batch
 from workbench.sim.metrics import (DRIVE_METRIC_NAMES, METRIC_NAMES, SENSING_METRIC_NAMES,
-                                   DriveMetrics, Metrics, SensingMetrics, drive_metrics, metrics,
-                                   sensing_metrics)
+                                   DriveMetrics, Metrics, SensingMetrics, drive_metrics,
+                                   metrics_batch, sensing_metrics)
 from workbench.numerics.blas import one_blas_thread
 from workbench.numerics.memo import Memo
 from workbench.numerics.trims import prime_static_trims
@@ -273,9 +273,12 @@ def run_chunk(cases: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
             planar = (_compare_with_planar(runnable, trajs, scenario, options)
                       if first.model.kind == "spatial" and first.model.compare_planar
                       else [(r.row.planar, "") for r in runnable])
-            for r, traj, (comparison, problem) in zip(runnable, trajs, planar):
+            # (The padding's runs are not measured.)
+            measured = metrics_batch(trajs[:len(runnable)])
+            for r, traj, (comparison, problem), run_metrics in zip(runnable, trajs, planar,
+                                                                   measured):
                 rows.append(dataclasses.replace(
-                    r.row, metrics=metrics(traj), scenario=traj.scenario,
+                    r.row, metrics=run_metrics, scenario=traj.scenario,
                     drive=drive_metrics(traj) or r.row.drive,
                     sensing=sensing_metrics(traj) or r.row.sensing,
                     scenario_kind=scenario.kind, planar=comparison,

@@ -94,10 +94,13 @@ class ExecutorSession:
     def __init__(self, executor: str, workers: int, pool=None, client=None):
         self.executor, self.workers = executor, workers
         self._pool, self._client = pool, client
+        self._started: list[tuple[object, dict]] = []  # (future, options) of started chunks
+        self._room_window: int | None = None
 
     def run(self, tasks: Iterable[list[Case]], *, trajectories: TrajectoryKeep = KEEP_ALL,
             pad_to: int | None = None, on_result: Callable[[ChunkResult], None]) -> None:
-        """Run the tasks on the session's workers (as :func:`execute`)."""
+        """Run the tasks on the session's workers (as :func:`execute`); the chunks started
+        with :meth:`start` come first."""
         # One process uses both cores through the batch's threads; several processes get one each.
         threads = 2 if self._pool is None and self._client is None else 1
         kwargs = {"trajectories": trajectories, "pad_to": pad_to, "threads": threads}
@@ -105,17 +108,49 @@ class ExecutorSession:
             for task in tasks:
                 on_result(run_chunk(task, **kwargs))
             return
+        started, self._started = self._started, []
+        if any(options != kwargs for _, options in started):
+            raise ValueError("chunks started with other options than the run's")
         wire = ([case.to_wire() for case in task] for task in tasks)
         if self._pool is not None:
-            pool = self._pool
-            def submit(task):
-                # The pool starts a worker inside submit when none is idle.
-                with _deaf_children():
-                    return pool.submit(run_wire_chunk, task, **kwargs)
-
-            _bounded(submit, wire, 2 * self.workers, on_result)
+            _bounded(lambda task: self._submit(task, kwargs), wire, self._window, on_result,
+                     [future for future, _ in started])
             return
-        _run_dask(self._client, wire, self._window, kwargs, on_result)
+        _run_dask(self._client, wire, self._window, kwargs, on_result,
+                  [future for future, _ in started])
+
+    def start(self, task: list[Case], *, trajectories: TrajectoryKeep = KEEP_ALL,
+              pad_to: int | None = None) -> None:
+        """Start one chunk now, before the run that takes its result (:meth:`run`, which must
+        be given the same options): a study starts its first chunks while it still surveys
+        the cases. Only on worker processes (pool or Dask)."""
+        if self._pool is None and self._client is None:
+            raise ValueError("chunks can be started ahead only on worker processes")
+        kwargs = {"trajectories": trajectories, "pad_to": pad_to, "threads": 1}
+        self._started.append((self._submit([case.to_wire() for case in task], kwargs), kwargs))
+
+    def room(self, held: int) -> int:
+        """How many more chunks :meth:`start` may start now: the window (two per worker) less
+        the started chunks still running, and at most ``held`` started chunks in all (their
+        results wait for the run in this process's memory); 0 in this process."""
+        if self._pool is None and self._client is None:
+            return 0
+        if self._room_window is None:  # (on Dask, asking the scheduler is a round trip)
+            self._room_window = self._window
+        running = sum(1 for future, _ in self._started if not future.done())
+        return max(min(self._room_window - running, held - len(self._started)), 0)
+
+    @property
+    def window(self) -> int:
+        """Chunks in flight at most (0 in this process)."""
+        return 0 if self._pool is None and self._client is None else self._window
+
+    def _submit(self, wire: list[str], kwargs: dict):
+        if self._pool is not None:
+            # The pool starts a worker inside submit when none is idle.
+            with _deaf_children():
+                return self._pool.submit(run_wire_chunk, wire, **kwargs)
+        return self._client.submit(run_wire_chunk, wire, pure=False, **kwargs)
 
     def start_workers(self) -> None:
         """Have a process pool start its workers now (they spawn on demand): each imports the
@@ -130,6 +165,9 @@ class ExecutorSession:
 
     @property
     def _window(self) -> int:
+        """Chunks in flight at most: two per worker."""
+        if self._client is None:
+            return 2 * self.workers
         return 2 * max(self.workers, len(self._client.nthreads()))
 
 
@@ -257,15 +295,16 @@ def _first_done(pending: set, poll_s: float = 0.2) -> tuple[set, set]:
 
 
 def _bounded(submit: Callable, tasks: Iterable, window: int,
-             on_result: Callable[[ChunkResult], None]) -> None:
-    """Submit tasks keeping at most ``window`` unfinished; hand results on as they finish."""
-    pending: set = set()
+             on_result: Callable[[ChunkResult], None], started: Iterable = ()) -> None:
+    """Submit tasks keeping at most ``window`` unfinished (counting the ``started`` futures);
+    hand results on as they finish."""
+    pending: set = set(started)
     for task in tasks:
-        pending.add(submit(task))
-        if len(pending) >= window:
+        while len(pending) >= window:
             done, pending = _first_done(pending)
             for future in done:
                 on_result(future.result())
+        pending.add(submit(task))
     while pending:
         done, pending = _first_done(pending)
         for future in done:
@@ -302,17 +341,17 @@ def _dask_client(workers: int, scheduler: str | None) -> Iterator:
 
 
 def _run_dask(client, tasks: Iterable[list[str]], window: int, kwargs: dict,
-              on_result: Callable[[ChunkResult], None]) -> None:
+              on_result: Callable[[ChunkResult], None], started: list = ()) -> None:
     from distributed import as_completed as dask_completed
 
-    pending = dask_completed()
-    in_flight = 0
+    pending = dask_completed(list(started))
+    in_flight = len(started)
     for task in tasks:
-        pending.add(client.submit(run_wire_chunk, task, pure=False, **kwargs))
-        in_flight += 1
-        if in_flight >= window:
+        while in_flight >= window:
             on_result(next(pending).result())
             in_flight -= 1
+        pending.add(client.submit(run_wire_chunk, task, pure=False, **kwargs))
+        in_flight += 1
     for future in pending:
         on_result(future.result())
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,11 +14,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from workbench.numerics.interrupts import held_interrupts, interrupted, noting_interrupts
-from workbench.study.cases import Case, SurveyedCases, count_cases, group_key, iter_cases, plan_tasks
+from workbench.study.cases import (Case, ChunkPlanner, SurveyedCases, count_cases, group_key,
+                                   iter_cases, plan_tasks)
 from workbench.study.design_studies import (DESIGN_DOCUMENTS, has_design_sections,
                                             run_design_sections)
 from workbench.study.evaluate import KEEP_NONE, ChunkResult, TrajectoryKeep
-from workbench.study.executors import execute, executor_session
+from workbench.study.executors import ExecutorSession, execute, executor_session
 from workbench.study.limits import find_limits, limit_searches
 from workbench.study.linear_analysis import linear_analysis, noise_analysis
 from workbench.study.lock import run_lock
@@ -270,6 +271,66 @@ def _uninterrupted(value):
     return value
 
 
+class _ChunksAhead:
+    """The first chunks of a fresh run, started on the workers while the cases are surveyed.
+
+    The survey makes every case once before the run (the disk estimate, the drawn trajectories);
+    a large sweep's survey takes as long as several chunks, and the workers would wait for it.
+    So the cases the survey keeps for the run are planned into chunks as they are surveyed,
+    and each full chunk starts as soon as a worker's window has room. Their results are taken,
+    and written, by the run (after the survey's checks: a refused run still writes nothing);
+    until then at most ``held`` of them wait in memory. The run plans the cases after the
+    planned ones with the same planner, so the chunks are the ones :func:`plan_tasks` makes.
+    """
+
+    def __init__(self, session: ExecutorSession, chunk_size: int, keep: TrajectoryKeep,
+                 pad_to: int | None, kept_limit: int):
+        self._session = session
+        self._planner = ChunkPlanner(chunk_size)
+        self._keep, self._pad_to, self._kept_limit = keep, pad_to, kept_limit
+        # Rows alone are small; kept trajectories are not: then only the window's worth waits.
+        self._held = session.window * (4 if keep == KEEP_NONE else 1)
+        self._ready: list[list[Case]] = []  # planned, not yet started
+        self.fed = 0  # the cases planned so far (the first ones, all kept by the survey)
+
+    def feed(self, cases: Iterable[Case]) -> Iterator[Case]:
+        """Pass the surveyed cases on, planning the kept ones and starting their chunks."""
+        for case in cases:
+            if self.fed < self._kept_limit:
+                self.fed += 1
+                full = self._planner.add(case)
+                if full is not None:
+                    self._ready.append(full)
+                # (A worker's room is looked at now and then, not for every case.)
+                if self._ready and (full is not None or self.fed % 32 == 0):
+                    for _ in range(self._session.room(self._held)):
+                        if not self._ready:
+                            break
+                        self._session.start(self._ready.pop(0), trajectories=self._keep,
+                                            pad_to=self._pad_to)
+            yield case
+
+    def tasks(self, todo: Iterable[Case]) -> Iterator[list[Case]]:
+        """The run's chunks after the started ones: those planned and not started, then
+        ``todo`` (every case again, in order) from the first case not yet planned."""
+        yield from self._ready
+        self._ready = []
+        for i, case in enumerate(todo):
+            if i >= self.fed:
+                full = self._planner.add(case)
+                if full is not None:
+                    yield full
+        yield from self._planner.rest()
+
+
+def _ahead_keep(config: StudyConfig) -> TrajectoryKeep | None:
+    """What the chunks of a run keep when that is known before the survey (``none``, ``all``);
+    None when the survey decides it (``report``: the drawn cases)."""
+    if config.execution.trajectories == "report":
+        return None
+    return trajectory_keep(config, ())
+
+
 def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, start: float,
                 workers: int, executor: str, scheduler: str | None, fresh: bool, progress: bool,
                 run_cases: bool, run_limits: bool) -> RunSummary:
@@ -286,15 +347,21 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     # them: the cases are made from the sweep as they are reached; the first ones are kept
     # between the passes (SurveyedCases), the rest are never held all at once.
     done = store.finished_case_ids() if n_cases and not fresh else set()
-    # A fresh run on a process pool starts its workers first: they import while the cases are
-    # surveyed (a resumed run may have nothing left to run, and starts them only if it has).
-    early = executor == "local" and workers > 1 and bool(n_cases) and not done
+    # A fresh run on worker processes starts them first: they import while the cases are
+    # surveyed, and run the first chunks meanwhile (a resumed run may have nothing left to run,
+    # and starts them only if it has).
+    early = (executor == "dask" or workers > 1) and bool(n_cases) and not done
     with (executor_session(executor, workers, scheduler) if early
           else contextlib.nullcontext()) as session:
         if session is not None:
             session.start_workers()
         cases = SurveyedCases(config)
-        survey = CaseSurvey(exe, done).add_all(cases.survey()) if n_cases else None
+        ahead = (_ChunksAhead(session, exe.chunk_size, _ahead_keep(config),
+                              exe.chunk_size if n_cases > exe.chunk_size else None,
+                              cases.kept_limit)
+                 if session is not None and _ahead_keep(config) is not None else None)
+        surveyed = cases.survey() if ahead is None else ahead.feed(cases.survey())
+        survey = CaseSurvey(exe, done).add_all(surveyed) if n_cases else None
         if survey is not None:
             # Before anything is cleared or written: a refused run leaves the folder as it was.
             check_disk_budget(config, survey.disk_estimate())
@@ -313,7 +380,7 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
         n_todo = 0 if survey is None else survey.cases - (survey.finished if done else 0)
         tracker.saved = n_cases - n_todo
         todo = (c for c in cases.again() if c.case_id not in done) if n_todo else iter(())
-        tasks = plan_tasks(todo, exe.chunk_size)
+        tasks = plan_tasks(todo, exe.chunk_size) if ahead is None else ahead.tasks(todo)
         keep = trajectory_keep(config, survey) if survey is not None else KEEP_NONE
         failed = 0
         with tqdm(total=n_todo, desc=config.name, unit="case", disable=not progress or not n_todo) as bar:

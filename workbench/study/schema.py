@@ -320,7 +320,15 @@ BrysonSpec = create_model(
 
 def _bryson_maxima(self) -> BrysonMaxima:
     """The BrysonMaxima with defaults filled in."""
-    return BrysonMaxima().replace(**{k: v for k, v in self.model_dump().items() if v is not None})
+    return _maxima_of(tuple((name, value) for name in bryson_field_names()
+                            if (value := getattr(self, name)) is not None))
+
+
+@functools.lru_cache(maxsize=256)
+def _maxima_of(given: tuple[tuple[str, float], ...]) -> BrysonMaxima:
+    # A frozen record, made once per set of values: a sweep designs every case's controller
+    # from the same spec.
+    return BrysonMaxima().replace(**dict(given))
 
 
 BrysonSpec.maxima = _bryson_maxima
