@@ -141,8 +141,14 @@ def _row(per_case_s: float, baseline_s: float) -> dict:
             "ratio_to_baseline": per_case_s / baseline_s}
 
 
-def run_dask(n_cases: int = 2_000) -> dict:
-    """Dask LocalCluster scaling: the sweep on 1 and 2 Dask workers (time per case)."""
+def run_dask(n_cases: int = 10_000) -> dict:
+    """Dask LocalCluster scaling: the sweep on 1 and 2 Dask workers (time per case).
+
+    The issue's size (the 10 000-case sweep); the compiled loop is in the cache first, as for
+    :func:`run`, so that neither cluster's workers compile it inside the timed run.
+    """
+    if cache_folder() is not None:
+        _run(500, 2)
     walls, failed = {}, 0
     for workers in (1, 2):
         walls[workers], f = _run(n_cases, workers, executor="dask")
