@@ -178,19 +178,24 @@ def run() -> dict:
         traj = min(runs, key=lambda run: statistics.median(i.solve_time_s for i in run.step_info))
         times[name] = [1e3 * i.solve_time_s for i in traj.step_info]
         costs[name] = _closed_loop_cost(traj, controllers["workbench_ipopt"].design)
+        if name == "workbench_rti_sparse":
+            phases["rti_sparse_preparation_median_ms"] = statistics.median(
+                1e3 * i.preparation_time_s for i in traj.step_info)
+            phases["rti_sparse_feedback_median_ms"] = statistics.median(
+                1e3 * i.feedback_time_s for i in traj.step_info)
         if name == "workbench_rti":
             prep = [1e3 * i.preparation_time_s for i in traj.step_info]
             feedback = [1e3 * i.feedback_time_s for i in traj.step_info]
             python = [1e3 * (i.solve_time_s - i.preparation_time_s - i.feedback_time_s)
                       for i in traj.step_info]
-            phases = {"rti_preparation_median_ms": statistics.median(prep),
-                      "rti_feedback_median_ms": statistics.median(feedback),
-                      # Python, the foreign call and the C outside the two timed phases.
-                      "rti_python_overhead_median_us": 1e3 * statistics.median(python),
-                      "rti_max_over_median": max(times[name]) / statistics.median(times[name]),
-                      # The cold start, done when the run starts (the first step's
-                      # initialization; the step itself only applies it).
-                      "rti_first_step_prepared_ms": 1e3 * traj.step_info[0].initialization_time_s}
+            phases |= {"rti_preparation_median_ms": statistics.median(prep),
+                       "rti_feedback_median_ms": statistics.median(feedback),
+                       # Python, the foreign call and the C outside the two timed phases.
+                       "rti_python_overhead_median_us": 1e3 * statistics.median(python),
+                       "rti_max_over_median": max(times[name]) / statistics.median(times[name]),
+                       # The cold start, done when the run starts (the first step's
+                       # initialization; the step itself only applies it).
+                       "rti_first_step_prepared_ms": 1e3 * traj.step_info[0].initialization_time_s}
     base = statistics.median(times["workbench_ipopt"])
     for name in controllers:
         results[name] = _row(times[name], base, costs[name], costs["workbench_ipopt"])

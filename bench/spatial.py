@@ -100,6 +100,10 @@ def run() -> dict:
         "nmpc_3d_whole_step_equals_phases": float(np.array_equal(traj.u, traj_phases.u)),
         "nmpc_3d_fell": float(traj.fell),
         "nmpc_3d_failed_steps": float(sum(not i.success for i in traj.step_info)),
+        "nmpc_3d_sparse_preparation_median_ms": statistics.median(
+            1e3 * i.preparation_time_s for i in traj_sparse.step_info),
+        "nmpc_3d_sparse_feedback_median_ms": statistics.median(
+            1e3 * i.feedback_time_s for i in traj_sparse.step_info),
         "nmpc_3d_sparse_failed_steps": float(sum(not i.success for i in traj_sparse.step_info)),
         "nmpc_3d_max_torque_difference_Nm": float(np.max(np.abs(traj.u - traj_sparse.u))),
     }

@@ -20,7 +20,8 @@ are the motor's drive rate ω linearized at the planned state (D_k = ∂ω/∂x)
 variable of the stage, they are stage-wise rows, not the condensed back end's rows in δu.
 
 :class:`OcpQpLayout` holds the sparsity and, for every block, where its entries sit among the
-matrix nonzeros, so filling the QP at run time is a handful of vectorized numpy scatters.
+matrix nonzeros, so filling the QP at run time is a handful of scatters (in the compiled
+preparation of :mod:`workbench.control.mpc.sparse_step`).
 """
 
 from __future__ import annotations
@@ -116,6 +117,9 @@ class OcpQpLayout:
         Ã_{k+1}ᵀ π_{k+1} = 0 (r: gradient plus the known multiplier terms, Ã_k = blockdiag(A_k,
         1) on (δx, σ)), so π follows by one backward recursion. The caller's KKT check then tests
         what this does not use: stationarity in u and σ_0, feasibility, complementarity.
+
+        The sparse RTI's feedback does the same inside its compiled graph; this NumPy form is
+        its reference (tested against it).
 
         Parameters
         ----------

@@ -42,7 +42,8 @@ from workbench.control.mpc.qp import SLACK_CURVATURE
 from workbench.numerics.jit import compile_function
 
 __all__ = ["RtiStep", "KktTolerances", "KKT_TOLERANCES", "STATUS_TEXT", "PREPARE_INPUTS", "POST_INPUTS", "QP_ITERATION_LIMIT",
-           "build_rti_step", "step_constants", "qp_solver"]
+           "build_rti_step", "step_constants", "qp_solver", "kkt_status", "problem_linearization",
+           "prepare_symbols"]
 
 # Status codes of the feedback (0 is success). The texts are kkt_problem's.
 STATUS_TEXT = {
@@ -225,30 +226,31 @@ def _backward(A_all, B_all, ebar, Phi_cols, P, q, N: int, n: int, nu: int):
 _INLINE_MAX_OPS = 20_000
 
 
-def _linearization(problem: MpcProblem) -> ca.Function:
+def problem_linearization(problem: MpcProblem) -> ca.Function:
+    """(x, u, p, r) -> (x_next, A, B) of ``problem``'s stage (:func:`stage_linearization`):
+    expanded into one SX expression when that stays small, else the compiled-Jacobian form."""
     args = (problem.model, problem.config.dt_s, problem.integral, problem.design.C_int)
     inline = stage_linearization(*args, inline=True)
     return inline if inline.n_instructions() <= _INLINE_MAX_OPS else stage_linearization(*args)
 
 
+def prepare_symbols(problem: MpcProblem, n_ref: int, names: tuple[str, ...],
+                    n_limits: int) -> dict[str, ca.MX]:
+    """The symbols of a preparation's inputs ``names`` (of :data:`PREPARE_INPUTS`' kinds), in
+    that order: the plan and reference over the horizon, weights, trim and limits."""
+    N, n, nu = problem.N, problem.n, problem.nu
+    shapes = {"X": (n, N + 1), "U": (nu, N), "p": (len(problem.model.p), 1), "REF": (n_ref, N + 1),
+              "XR": (n, N + 1), "P": (n, n), "u_prev": (nu, 1), "q": (n, 1), "R": (nu, nu),
+              "u_trim": (nu, 1), "limits": (n_limits, 1), "speed_gain": (nu, 1), "bound": (nu, 1)}
+    return {name: ca.MX.sym(name, *shapes[name]) for name in names}
+
+
 def _prepare(problem: MpcProblem) -> tuple[ca.Function, int]:
     model, N, n, nu = problem.model, problem.N, problem.n, problem.nu
     M = N * nu
-    lin = _linearization(problem)
-    n_ref = lin.size1_in(3)
-    X = ca.MX.sym("X", n, N + 1)
-    U = ca.MX.sym("U", nu, N)
-    p = ca.MX.sym("p", len(model.p))
-    REF = ca.MX.sym("REF", n_ref, N + 1)
-    XR = ca.MX.sym("XR", n, N + 1)
-    P = ca.MX.sym("P", n, n)
-    u_prev = ca.MX.sym("u_prev", nu)
-    q = ca.MX.sym("q", n)
-    R = ca.MX.sym("R", nu, nu)
-    u_trim = ca.MX.sym("u_trim", nu)
-    limits = ca.MX.sym("limits", 5)
-    speed_gain = ca.MX.sym("speed_gain", nu)
-    bound = ca.MX.sym("bound", nu)
+    lin = problem_linearization(problem)
+    sym = prepare_symbols(problem, lin.size1_in(3), PREPARE_INPUTS, n_limits=5)
+    X, U, p, REF, XR, P, u_prev, q, R, u_trim, limits, speed_gain, bound = sym.values()
     lim, tilt_lim, rate_step, penalty, slack_ub = (limits[i] for i in range(5))
 
     x_next, A_all, B_all = lin.map(N)(X[:, :N], U, ca.repmat(p, 1, N), REF[:, :N])
@@ -342,6 +344,27 @@ def _qp_data(prepare: ca.Function, n: int) -> ca.Function:
                        ["g0", "Gd", "lba0", "uba0", "Ld", "X0", "xhat"], ["g", "lba", "uba"])
 
 
+def kkt_status(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol: KktTolerances,
+               otherwise: ca.MX) -> ca.MX:
+    """Why (w, λ) is not a KKT point of the QP, as a status code, in the graph: 1 non-finite, 2
+    infeasible, 3 not stationary, 4 complementarity violated (the checks and the order of
+    :func:`workbench.control.mpc.qp.kkt_problem`, to ``tol``); ``otherwise`` when it is."""
+    finite = (ca.sum1(ca.fabs(w)) + ca.sum1(ca.fabs(lam_a)) + ca.sum1(ca.fabs(lam_x))) < ca.inf
+    Aw = A @ w
+    infeasible = _any_positive(ca.vertcat(lbx - tol.bound - w, w - ubx - tol.bound,
+                                          lba - tol.row - Aw, Aw - uba - tol.row))
+    scale = 1.0 + ca.mmax(ca.fabs(g))
+    not_stationary = ca.mmax(ca.fabs(H @ w + g + A.T @ lam_a + lam_x)) > tol.stationarity * scale
+    slack = tol.complementarity * scale
+    violated = _any_positive(ca.vertcat(
+        ca.logic_and(lam_x > slack, w < ubx - tol.complementarity),
+        ca.logic_and(lam_x < -slack, w > lbx + tol.complementarity)) - 0.5)
+    return ca.if_else(ca.logic_not(finite), 1,
+                      ca.if_else(infeasible, 2,
+                                 ca.if_else(not_stationary, 3,
+                                            ca.if_else(violated, 4, otherwise))))
+
+
 POST_INPUTS = ("H", "g", "A", "lba", "uba", "lbx", "ubx", "Xc", "Phi", "Gamma", "X0", "U", "xhat",
                "w", "lam_a", "lam_x")
 
@@ -359,16 +382,6 @@ def _post(prepare: ca.Function, N: int, n: int, nu: int,
     Xc, Phi, Gamma = ca.MX.sym("Xc", sp["Xc"]), ca.MX.sym("Phi", sp["Phi"]), ca.MX.sym("Gamma", sp["Gamma"])
     X0, U, xhat = ca.MX.sym("X0", n), ca.MX.sym("U", nu, N), ca.MX.sym("xhat", n)
     w, lam_a, lam_x = ca.MX.sym("w", nv), ca.MX.sym("lam_a", n_con), ca.MX.sym("lam_x", nv)
-    finite = (ca.sum1(ca.fabs(w)) + ca.sum1(ca.fabs(lam_a)) + ca.sum1(ca.fabs(lam_x))) < ca.inf
-    Aw = A @ w
-    infeasible = _any_positive(ca.vertcat(lbx - tol.bound - w, w - ubx - tol.bound,
-                                          lba - tol.row - Aw, Aw - uba - tol.row))
-    scale = 1.0 + ca.mmax(ca.fabs(g))
-    not_stationary = ca.mmax(ca.fabs(H @ w + g + A.T @ lam_a + lam_x)) > tol.stationarity * scale
-    slack = tol.complementarity * scale
-    violated = _any_positive(ca.vertcat(
-        ca.logic_and(lam_x > slack, w < ubx - tol.complementarity),
-        ca.logic_and(lam_x < -slack, w > lbx + tol.complementarity)) - 0.5)
     du = w[:M]
     U_new = U + ca.reshape(du, nu, N)
     Gs, Ps = ca.SX.sym("G", n * M), ca.SX.sym("Phi", n * n)
@@ -378,11 +391,8 @@ def _post(prepare: ca.Function, N: int, n: int, nu: int,
     X_pred = Xc + stage.map(N)(Gamma, Phi, du, xhat - X0)
     X_new = ca.horzcat(xhat, X_pred)
     pred_finite = ca.sum1(ca.fabs(ca.vec(X_pred))) < ca.inf
-    status = ca.if_else(ca.logic_not(finite), 1,
-                        ca.if_else(infeasible, 2,
-                                   ca.if_else(not_stationary, 3,
-                                              ca.if_else(violated, 4,
-                                                         ca.if_else(pred_finite, 0, 5)))))
+    status = kkt_status(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol,
+                        otherwise=ca.if_else(pred_finite, 0, 5))
     return ca.Function("bb_rti_post", [H, g, A, lba, uba, lbx, ubx, Xc, Phi, Gamma, X0, U, xhat,
                                     w, lam_a, lam_x], [U_new, X_new, status],
                        list(POST_INPUTS), ["U_new", "X_new", "status"])
