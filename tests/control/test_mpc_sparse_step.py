@@ -183,3 +183,22 @@ def test_a_hard_infeasible_start_fails_with_the_checks_words(setup):
     assert not info.success and info.fallback == "lqr"
     assert info.status in STATUS_TEXT.values()
     assert np.all(np.isfinite(u))
+
+
+def test_hpipm_wrapper_takes_a_graph_that_uses_only_the_primal(setup):
+    """A graph that reads only x from the wrapper: the solver still gets every output buffer
+    (CasADi's HPIPM interface writes lam_a unconditionally; called directly with lam_a unused,
+    this process crashed)."""
+    model, problem, step = setup
+    L = step.layout
+    X, U, REF, XR = _plan(problem, 0)
+    qp = _prepared(problem, step, X, U, REF, XR)
+    lbx, ubx = _vec(qp["lbx"]).copy(), _vec(qp["ubx"]).copy()
+    lbx[L.x_cols[0]] = ubx[L.x_cols[0]] = 0.0
+    wrapper = hpipm_solver(L, "speed_abs", 50)
+    ins = [ca.MX.sym(name, wrapper.sparsity_in(i)) for i, name in enumerate(wrapper.name_in())]
+    primal = ca.Function("primal", ins, [wrapper(*ins)[0]])
+    data = [qp["h"], qp["g"], qp["a"], qp["lba"], qp["uba"], lbx, ubx]
+    w = _vec(primal(*data))
+    np.testing.assert_array_equal(w, _vec(wrapper(*data)[0]))
+    assert np.all(np.isfinite(w)) and np.max(np.abs(w[L.x_cols[0]])) < 1e-9  # δx₀ fixed at 0

@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from workbench.control.mpc.problem import MpcProblem, Plan, SolveResult, StepData
-from workbench.control.mpc.qp import BufferedCall, one_blas_thread
+from workbench.control.mpc.qp import BufferedCall
 from workbench.control.mpc.rti_step import STATUS_TEXT
 from workbench.control.mpc.sparse_step import (QP_DATA, SPARSE_PREPARE_INPUTS, SparseStep,
                                                build_sparse_step, sparse_step_constants)
@@ -60,13 +60,14 @@ class SparseRti:
         self._feedback_args = self._feedback.args[len(QP_DATA):]  # X, U, xhat
 
     def solve(self, guess: Plan, data: StepData) -> SolveResult:
-        """``sqp_iterations`` sparse SQP steps from ``guess`` with one BLAS thread; each QP
-        answer is KKT-checked inside the feedback (with the multipliers HPIPM does not return
-        recovered, :meth:`OcpQpLayout.completed_multipliers`)."""
-        with one_blas_thread():
-            return self._solve(guess, data)
+        """``sqp_iterations`` sparse SQP steps from ``guess``; each QP answer is KKT-checked
+        inside the feedback (with the multipliers HPIPM does not return recovered, as
+        :meth:`OcpQpLayout.completed_multipliers` does).
 
-    def _solve(self, guess: Plan, data: StepData) -> SolveResult:
+        No BLAS thread limit around it (the condensed back end has one): the phases are
+        generated C and HPIPM, which computes with BLASFEO's own kernels, so no BLAS pool is
+        woken, and setting the limit cost 7 % of the step.
+        """
         pb = self._problem
         X, U = guess.X, guess.U
         prep_args, fb_args = self._prepare_args, self._feedback_args

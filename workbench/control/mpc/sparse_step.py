@@ -181,7 +181,9 @@ def hpipm_solver(layout: OcpQpLayout, mode: str, iter_max: int) -> ca.Function:
 
     Given (zero) x0 / lam_x0 / lam_a0 buffers, CasADi's HPIPM interface starts from them and
     returns wrong answers on most problems after the first; called through this wrapper they
-    are left unset, as in a plain call.
+    are left unset, as in a plain call. And every output of the wrapper is one of the solver's,
+    so the solver always has somewhere to write: CasADi's interface writes ``lam_a`` without
+    checking for it, and a graph that called it directly but left ``lam_a`` unused crashed.
 
     Parameters
     ----------
