@@ -14,11 +14,14 @@ first, as every run after a study's first finds it), and runs again with the cac
 ``run_dask``: the same sweep through the study executor ``dask`` on a LocalCluster of 1 and of 2
 worker processes (one thread each), LocalCluster start-up included — the cost a user pays for
 ``execution: {executor: dask}`` without a scheduler address. Baseline: the 1-worker cluster.
+Each run also reports the CPU of the main process and of the workers: on 2 cores the 2-worker
+run cannot take less than half their sum (``speedup_2_over_1_cpu_bound``).
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -46,12 +49,27 @@ def _study(n: int, workers: int, executor: str = "local") -> dict:
 
 
 def _run(n: int, workers: int, executor: str = "local") -> tuple[float, int]:
+    wall, failed, _ = _run_measured(n, workers, executor)
+    return wall, failed
+
+
+def _run_measured(n: int, workers: int, executor: str = "local"):
+    """(wall [s], failed cases, (main-process CPU [s], worker-process CPU [s])) of the timed
+    run (the study's validation before it is in neither)."""
     config = validate_study_dict(_study(n, workers, executor))
     with tempfile.TemporaryDirectory() as tmp:
+        before = _cpu_s()
         start = time.perf_counter()
         summary = run_study(config, Path(tmp), progress=False)
         wall = time.perf_counter() - start
-    return wall, summary.failed
+        after = _cpu_s()
+    return wall, summary.failed, (after[0] - before[0], after[1] - before[1])
+
+
+def _cpu_s() -> tuple[float, float]:
+    """CPU seconds so far of this process and of its finished children."""
+    me, children = (resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime, children.ru_utime + children.ru_stime
 
 
 def _run_trims_alone(n: int) -> float:
@@ -149,9 +167,11 @@ def run_dask(n_cases: int = 10_000) -> dict:
     """
     if cache_folder() is not None:
         _run(500, 2)
-    walls, failed = {}, 0
+    walls, cpu, failed = {}, {}, 0
     for workers in (1, 2):
-        walls[workers], f = _run(n_cases, workers, executor="dask")
+        # CPU (main process, worker processes): the workers are this process's children,
+        # counted once the cluster has closed and waited for them.
+        walls[workers], f, cpu[workers] = _run_measured(n_cases, workers, executor="dask")
         failed += f
     per_case = {w: wall / n_cases for w, wall in walls.items()}
     return {
@@ -164,5 +184,10 @@ def run_dask(n_cases: int = 10_000) -> dict:
         "cases_per_s_dask_1": n_cases / walls[1],
         "cases_per_s_dask_2": n_cases / walls[2],
         "speedup_2_over_1": walls[1] / walls[2],
+        "main_cpu_s_dask_1": cpu[1][0], "worker_cpu_s_dask_1": cpu[1][1],
+        "main_cpu_s_dask_2": cpu[2][0], "worker_cpu_s_dask_2": cpu[2][1],
+        # The 2-worker run on 2 cores cannot take less than half its CPU (main process and
+        # workers together): the speed-up that bound allows against the 1-worker run.
+        "speedup_2_over_1_cpu_bound": walls[1] / (0.5 * sum(cpu[2])),
         "failed_cases": failed,
     }
