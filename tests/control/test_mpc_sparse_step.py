@@ -17,7 +17,8 @@ from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.control.mpc.qp import SLACK_CURVATURE, kkt_problem
 from workbench.control.mpc.rti_step import STATUS_TEXT, problem_linearization
-from workbench.control.mpc.sparse_step import (QP_DATA, SPARSE_PREPARE_INPUTS, build_sparse_step,
+from workbench.control.mpc.sparse_step import (CAREFUL_ITERATIONS, FAST_ITERATIONS, QP_DATA,
+                                               SPARSE_PREPARE_INPUTS, build_sparse_step,
                                                hpipm_solver, sparse_step_constants)
 
 SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
@@ -122,7 +123,7 @@ def test_feedback_multipliers_and_verdict_are_the_numpy_ones(setup, seed):
     X, U, REF, XR = _plan(problem, seed)
     qp = _prepared(problem, step, X, U, REF, XR)
     xhat = X[:, 0] + 0.02 * np.random.default_rng(seed + 10).standard_normal(problem.n)
-    fast = hpipm_solver(L, "speed_abs", 50)
+    fast = hpipm_solver(L, "speed_abs", FAST_ITERATIONS)
     w, lam_a, lam_x, text, lbx, ubx = _reference_feedback(problem, step, qp, X, U, xhat, fast)
     sol = fast(qp["h"], qp["g"], qp["a"], qp["lba"], qp["uba"], lbx, ubx)
     X_new, U_new, status, lam_a_full, lam_x_full = step.post(
@@ -156,7 +157,8 @@ def test_careful_solve_is_taken_exactly_when_the_fast_answer_fails(setup):
     needs the careful solve and passes with it."""
     model, problem, step = setup
     L, N = step.layout, problem.N
-    fast, careful = hpipm_solver(L, "speed_abs", 50), hpipm_solver(L, "balance", 200)
+    fast = hpipm_solver(L, "speed_abs", FAST_ITERATIONS)
+    careful = hpipm_solver(L, "balance", CAREFUL_ITERATIONS)
     X = np.repeat(_trim_state(problem)[:, None], N + 1, axis=1)
     U = np.repeat(problem.design.trim.u[:, None], N, axis=1)
     REF = np.zeros((2, N + 1))
@@ -195,7 +197,7 @@ def test_hpipm_wrapper_takes_a_graph_that_uses_only_the_primal(setup):
     qp = _prepared(problem, step, X, U, REF, XR)
     lbx, ubx = _vec(qp["lbx"]).copy(), _vec(qp["ubx"]).copy()
     lbx[L.x_cols[0]] = ubx[L.x_cols[0]] = 0.0
-    wrapper = hpipm_solver(L, "speed_abs", 50)
+    wrapper = hpipm_solver(L, "speed_abs", FAST_ITERATIONS)
     ins = [ca.MX.sym(name, wrapper.sparsity_in(i)) for i, name in enumerate(wrapper.name_in())]
     primal = ca.Function("primal", ins, [wrapper(*ins)[0]])
     data = [qp["h"], qp["g"], qp["a"], qp["lba"], qp["uba"], lbx, ubx]

@@ -28,11 +28,19 @@ from workbench.control.mpc.rti_step import (KKT_TOLERANCES, KktTolerances, kkt_s
                                             prepare_symbols, problem_linearization)
 from workbench.numerics.jit import compile_function
 
-__all__ = ["SparseStep", "SPARSE_PREPARE_INPUTS", "QP_DATA", "build_sparse_step", "sparse_step_constants",
-           "hpipm_solver"]
+__all__ = ["SparseStep", "SPARSE_PREPARE_INPUTS", "QP_DATA", "FAST_ITERATIONS", "CAREFUL_ITERATIONS",
+           "build_sparse_step", "sparse_step_constants", "hpipm_solver"]
 
 SPARSE_PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "q", "R", "u_trim", "limits",
                          "speed_gain", "bound")
+# Interior-point iterations at most per HPIPM solve: the fast solve, and the careful re-solve
+# after a failed check. HPIPM's balance mode rarely meets its own tolerances on these QPs and ran
+# to any cap (200 iterations: 20 ms, a whole 20-ms sample, planar N = 25), while its iterate
+# passed the KKT check after 20 on every start tried, the rescued one included (23° beyond the
+# soft bound, where the fast answer fails): 50 leaves a margin at about 3 ms.
+FAST_ITERATIONS = 50
+CAREFUL_ITERATIONS = 50
+
 # The QP data the preparation hands the feedback (CasADi's conic names), in this order.
 QP_DATA = ("h", "g", "a", "lba", "uba", "lbx", "ubx")
 
@@ -259,8 +267,8 @@ def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
     # speed_abs is fast and every answer is KKT-checked; where the check fails (a QP whose soft
     # tilt bound is violated from the first stage, e.g. a start beyond the bound), the QP is
     # solved again in HPIPM's balance mode, which checks its residuals.
-    feedback = _feedback(layout, post, hpipm_solver(layout, "speed_abs", 50),
-                         hpipm_solver(layout, "balance", 200))
+    feedback = _feedback(layout, post, hpipm_solver(layout, "speed_abs", FAST_ITERATIONS),
+                         hpipm_solver(layout, "balance", CAREFUL_ITERATIONS))
     return SparseStep(prepare, feedback, post, layout)
 
 
