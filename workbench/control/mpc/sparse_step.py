@@ -35,9 +35,9 @@ SPARSE_PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "q", "R", "u_trim", "l
                          "speed_gain", "bound")
 # Interior-point iterations at most per HPIPM solve: the fast solve, and the careful re-solve
 # after a failed check. HPIPM's balance mode rarely meets its own tolerances on these QPs and ran
-# to any cap (200 iterations: 20 ms, a whole 20-ms sample, planar N = 25), while its iterate
-# passed the KKT check after 20 on every start tried, the rescued one included (23° beyond the
-# soft bound, where the fast answer fails): 50 leaves a margin at about 3 ms.
+# to any cap (200 iterations: 20 ms at planar N = 25, 80 ms at N = 100), while its iterate passed
+# the KKT check after 20 (N = 25) to 50 (N = 100) on every start tried, 5-35° from the trim plan,
+# the rescued ones included (where the fast answer fails its check): 3 ms and 13 ms at 50.
 FAST_ITERATIONS = 50
 CAREFUL_ITERATIONS = 50
 
