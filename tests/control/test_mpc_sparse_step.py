@@ -2,7 +2,7 @@
 
 Facts: the QP the preparation fills is the linearized multiple-shooting problem (block by block,
 from the stage linearization itself); the feedback's multipliers are those of the NumPy
-recursion (OcpQpLayout.completed_multipliers) and its verdict is kkt_problem's; the careful
+recursion and its verdict is kkt_problem's (the NumPy references in qp_reference); the careful
 HPIPM solve is taken exactly when the fast answer fails its check.
 """
 
@@ -15,8 +15,9 @@ import pytest
 from workbench import planar_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
-from workbench.control.mpc.qp import SLACK_CURVATURE, kkt_problem
+from workbench.control.mpc.qp import SLACK_CURVATURE
 from workbench.control.mpc.rti_step import STATUS_TEXT, problem_linearization
+from tests.control.qp_reference import completed_multipliers, csc, kkt_problem
 from workbench.control.mpc.sparse_step import (CAREFUL_ITERATIONS, FAST_ITERATIONS, QP_DATA,
                                                SPARSE_PREPARE_INPUTS, build_sparse_step,
                                                hpipm_solver, sparse_step_constants)
@@ -109,9 +110,9 @@ def _reference_feedback(problem, step, qp, X, U, xhat, solver):
     lbx[L.x_cols[0]] = ubx[L.x_cols[0]] = xhat - X[:, 0]
     sol = solver(qp["h"], data["g"], qp["a"], data["lba"], data["uba"], lbx, ubx)
     w, lam_a, lam_x = (_vec(sol[i]) for i in (0, 2, 3))
-    Hm, Am = L.csc(np.ravel(qp["h"].nonzeros()), L.h_sparsity), L.csc(np.ravel(qp["a"].nonzeros()), L.a_sparsity)
+    Hm, Am = csc(np.ravel(qp["h"].nonzeros()), L.h_sparsity), csc(np.ravel(qp["a"].nonzeros()), L.a_sparsity)
     a_nz = np.ravel(qp["a"].nonzeros())
-    lam_a, lam_x = L.completed_multipliers(a_nz[L.a_A], Hm, data["g"], Am, w, lam_a, lam_x)
+    lam_a, lam_x = completed_multipliers(L, a_nz[L.a_A], Hm, data["g"], Am, w, lam_a, lam_x)
     problem_text = kkt_problem(Hm, data["g"], Am, data["lba"], data["uba"], lbx, ubx, w, lam_a, lam_x)
     return w, lam_a, lam_x, problem_text, lbx, ubx
 

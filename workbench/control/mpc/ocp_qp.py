@@ -32,7 +32,6 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from workbench.numerics.memo import Memo
 
 __all__ = ["OcpQpLayout", "ocp_qp_layout"]
 
@@ -104,69 +103,6 @@ class OcpQpLayout:
     def n_con(self) -> int:
         """Number of constraint rows."""
         return self.a_sparsity.size1()
-
-    def completed_multipliers(self, A_blocks: np.ndarray, H: sp.csc_matrix, g: np.ndarray,
-                              A: sp.csc_matrix, w: np.ndarray, lam_a: np.ndarray,
-                              lam_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(lam_a, lam_x)`` with the multipliers HPIPM does not return recovered.
-
-        CasADi's HPIPM interface returns the inequality and bound multipliers but zeros for the
-        equality (dynamics) rows, and only approximate ones for the fixed initial state. The
-        bound multiplier of a fixed variable is free (any sign), so it is the one value that
-        makes stationarity in x_0 hold. Stationarity in x_{k+1} reads r_{k+1} − π_k +
-        Ã_{k+1}ᵀ π_{k+1} = 0 (r: gradient plus the known multiplier terms, Ã_k = blockdiag(A_k,
-        1) on (δx, σ)), so π follows by one backward recursion. The caller's KKT check then tests
-        what this does not use: stationarity in u and σ_0, feasibility, complementarity.
-
-        The sparse RTI's feedback does the same inside its compiled graph; this NumPy form is
-        its reference (tested against it).
-
-        Parameters
-        ----------
-        A_blocks : numpy.ndarray, shape (N, n, n)
-        H, A : scipy.sparse.csc_matrix
-            Hessian and constraint matrix (:meth:`csc`).
-        g : numpy.ndarray
-            Gradient.
-        w, lam_a, lam_x : numpy.ndarray
-            Primal solution and multipliers as returned (CasADi sign convention).
-        """
-        N, n = self.N, self.n
-        rows = np.concatenate([self.dyn_rows, self.dyn_rows[:, -1:] + 1], axis=1)
-        cols = np.concatenate([self.x_cols, self.slack_cols[:, None]], axis=1)
-        lam = lam_a.copy()
-        lam[rows] = 0.0
-        # A diverged answer (non-finite numbers) is reported by the caller's KKT check; the
-        # recursion just carries its NaNs there without a warning.
-        with np.errstate(invalid="ignore", over="ignore"):
-            base = H @ w + g
-            r = base + A.T @ lam + lam_x
-            rx = r[cols]  # (N+1, n+1)
-            pi = np.zeros((N, n + 1))
-            pi[N - 1] = rx[N]
-            for k in range(N - 2, -1, -1):
-                pi[k, :n] = rx[k + 1, :n] + A_blocks[k + 1].T @ pi[k + 1, :n]
-                pi[k, n] = rx[k + 1, n] + pi[k + 1, n]
-        lam[rows] = pi
-        lam_x = lam_x.copy()
-        first = self.x_cols[0]
-        lam_x[first] = -(base[first] + (A.T @ lam)[first])
-        return lam, lam_x
-
-    def csc(self, nonzeros: np.ndarray, sparsity: ca.Sparsity) -> sp.csc_matrix:
-        """A scipy matrix from nonzeros in CasADi's (column-compressed) order."""
-        rows, colind = _pattern_arrays(sparsity)
-        return sp.csc_matrix((nonzeros, rows, colind), shape=(sparsity.size1(), sparsity.size2()))
-
-
-_PATTERNS = Memo("sparsity patterns")
-
-
-def _pattern_arrays(sparsity: ca.Sparsity) -> tuple[np.ndarray, np.ndarray]:
-    # Sparsity.row() / colind() build Python lists on every call: keep numpy copies.
-    return _PATTERNS.get((), lambda: (np.asarray(sparsity.row(), dtype=np.int32),
-                                      np.asarray(sparsity.colind(), dtype=np.int32)),
-                         anchors=(sparsity,))
 
 
 def _positions(rows: list[int], cols: list[int], shape: tuple[int, int]):

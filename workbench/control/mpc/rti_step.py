@@ -24,7 +24,7 @@ stage k > j only through Φ(k, j+1) B_j.
 The QP is the one :mod:`workbench.control.mpc.condensed` documents: variables δu (stage-major)
 and the tilt slack s, the soft tilt rows, optional rate and motor-voltage rows, the torque box.
 The feedback's status code is 0 (ok) or one of :data:`STATUS_TEXT`, checked exactly as
-:func:`workbench.control.mpc.qp.kkt_problem` checks a QP answer, inside the compiled graph.
+:func:`kkt_status` (the check of a QP answer both RTI back ends build into their graphs).
 
 The feedback solves the QP with CasADi's DAQP plugin in process; exported C
 (:mod:`workbench.export.mpc_c`) calls ``qp_data`` and ``post`` around DAQP's own C sources.
@@ -45,7 +45,7 @@ __all__ = ["RtiStep", "KktTolerances", "KKT_TOLERANCES", "STATUS_TEXT", "PREPARE
            "build_rti_step", "step_constants", "qp_solver", "kkt_status", "problem_linearization",
            "prepare_symbols"]
 
-# Status codes of the feedback (0 is success). The texts are kkt_problem's.
+# Status codes of the feedback (0 is success).
 STATUS_TEXT = {
     1: "qp: non-finite solution",
     2: "qp: infeasible answer",
@@ -85,7 +85,7 @@ class KktTolerances:
     complementarity: float = 1e-5
 
 
-# Per arithmetic. Double: as in kkt_problem. Float (an exported single-precision controller):
+# Per arithmetic. Double: the tolerances the Python check used before it was a graph. Float (an exported single-precision controller):
 # rounding alone moves a solved QP's answer by about ε_float · cond(H) · |w| (ε ≈ 1.2e-7; the
 # condensed Hessian's condition is ~1e4 at a 0.5-s horizon and ~1e6 at 1 s here), which fails
 # the double tests on a third of the steps of the export tests' scenarios. Float's accept bounds to 10 mN·m (3e-4 of a 30 N·m
@@ -347,8 +347,16 @@ def _qp_data(prepare: ca.Function, n: int) -> ca.Function:
 def kkt_status(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol: KktTolerances,
                otherwise: ca.MX) -> ca.MX:
     """Why (w, λ) is not a KKT point of the QP, as a status code, in the graph: 1 non-finite, 2
-    infeasible, 3 not stationary, 4 complementarity violated (the checks and the order of
-    :func:`workbench.control.mpc.qp.kkt_problem`, to ``tol``); ``otherwise`` when it is."""
+    infeasible, 3 not stationary, 4 complementarity violated (checked in that order, to ``tol``);
+    ``otherwise`` when it is. CasADi's sign convention: H w + g + Aᵀλ_a + λ_x = 0, λ > 0 on
+    active upper bounds, λ < 0 on active lower bounds.
+
+    Buffered calls carry no solver status, so the answer itself is checked. DAQP is a dual
+    active-set method: its iterates stay dual feasible and it stops once the primal is feasible,
+    so an iterate that stopped early shows up as primal infeasibility here. Complementarity is
+    checked on the variable bounds only: on the pair of soft-tilt rows of one stage DAQP may
+    return degenerate multipliers that cancel (+ρ on one, −ρ on the other) at an optimal primal.
+    """
     finite = (ca.sum1(ca.fabs(w)) + ca.sum1(ca.fabs(lam_a)) + ca.sum1(ca.fabs(lam_x))) < ca.inf
     Aw = A @ w
     infeasible = _any_positive(ca.vertcat(lbx - tol.bound - w, w - ubx - tol.bound,
@@ -371,7 +379,7 @@ POST_INPUTS = ("H", "g", "A", "lba", "uba", "lbx", "ubx", "Xc", "Phi", "Gamma", 
 
 def _post(prepare: ca.Function, N: int, n: int, nu: int,
           tol: KktTolerances = KKT_TOLERANCES["double"]) -> ca.Function:
-    """The QP answer's KKT check (as kkt_problem, to ``tol``) and the new plan:
+    """The QP answer's KKT check (:func:`kkt_status`, to ``tol``) and the new plan:
     -> (U_new, X_new, status)."""
     M = N * nu
     sp = {name: prepare.sparsity_out(name) for name in ("H", "A", "lbx", "ubx", "Xc", "Phi", "Gamma")}

@@ -61,8 +61,7 @@ class SparseRti:
 
     def solve(self, guess: Plan, data: StepData) -> SolveResult:
         """``sqp_iterations`` sparse SQP steps from ``guess``; each QP answer is KKT-checked
-        inside the feedback (with the multipliers HPIPM does not return recovered, as
-        :meth:`OcpQpLayout.completed_multipliers` does).
+        inside the feedback (with the multipliers HPIPM does not return recovered).
 
         No BLAS thread limit around it (the condensed back end has one): the phases are
         generated C and HPIPM, which computes with BLASFEO's own kernels, so no BLAS pool is

@@ -5,9 +5,8 @@ stage-wise QP of :mod:`workbench.control.mpc.ocp_qp`. **Preparation** linearizes
 multiple-shooting problem along the plan and fills the whole QP (Hessian, gradient, constraint
 matrix, the bounds) but for the initial-state bounds δx₀ = x̂ − X̄₀, which is all the measured
 state changes. **Feedback** sets them, solves the QP with HPIPM, recovers the multipliers HPIPM
-does not return (:meth:`OcpQpLayout.completed_multipliers`, here as one backward recursion in the
-graph), checks the answer's KKT conditions exactly as
-:func:`workbench.control.mpc.qp.kkt_problem` does, solves again in HPIPM's careful mode when the
+does not return (one backward recursion, below), checks the answer's KKT conditions
+(:func:`~workbench.control.mpc.rti_step.kkt_status`), solves again in HPIPM's careful mode when the
 check fails, and updates the plan. Each phase is one call; the arithmetic of both (everything
 but the two HPIPM solves) is compiled C.
 
@@ -153,8 +152,12 @@ def _post(layout: OcpQpLayout, tol: KktTolerances) -> ca.Function:
     X, U = ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N)
     w, lam_a_in, lam_x_in = (ca.MX.sym("w", L.n_var), ca.MX.sym("lam_a", L.n_con),
                              ca.MX.sym("lam_x", L.n_var))
-    # As OcpQpLayout.completed_multipliers: π by one backward recursion over the dynamics rows
-    # (state and slack row of each stage), λ_x of the fixed x_0 from stationarity.
+    # CasADi's HPIPM interface returns zeros for the dynamics rows' multipliers and only
+    # approximate ones for the fixed x_0. Stationarity in x_{k+1} reads r_{k+1} − π_k +
+    # Ã_{k+1}ᵀ π_{k+1} = 0 (r: gradient plus the known multiplier terms, Ã_k = blockdiag(A_k, 1)
+    # on (δx, σ)), so π follows by one backward recursion; the bound multiplier of the fixed x_0
+    # is free, so it is the value that makes stationarity in x_0 hold. The check then tests what
+    # this does not use: stationarity in u and σ_0, feasibility, complementarity.
     rows = np.concatenate([L.dyn_rows, L.dyn_rows[:, -1:] + 1], axis=1)
     cols = np.concatenate([L.x_cols, L.slack_cols[:, None]], axis=1)
     lam_a = ca.MX(lam_a_in)
@@ -258,7 +261,7 @@ def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
         Compile the arithmetic (preparation, answer check) to C; the feedback, which calls
         HPIPM, is evaluated as built around the compiled pieces.
     tolerances : KktTolerances
-        When a QP answer is accepted (double's by default, as :func:`~workbench.control.mpc.qp.kkt_problem`).
+        When a QP answer is accepted (double's by default).
     """
     layout = ocp_qp_layout(problem.N, problem.n, problem.nu, list(problem.tilt_indices),
                            problem.envelope is not None)
