@@ -9,7 +9,9 @@ its ``discrete`` dynamics) and the identical cost, bounds and soft constraint, s
 Baseline: the workbench's IPOPT back end. The ``rti`` row is one compiled call per step; its
 preparation and feedback phases (timed inside the C) and the rest of ``MpcController.step``
 (Python, the foreign call, the C outside the phases) are reported separately; the
-``rti_phases`` row is the same controller as the Python sequence of its compiled phases; the
+``rti_phases`` row is the same controller as the Python sequence of its compiled phases (and
+likewise ``rti_sparse``, whose whole step with HPIPM is one compiled call too, and
+``rti_sparse_phases``); the
 exported C row is the same controller through ``workbench export`` (``-O2``, its time measured
 inside the library).
 TinyMPC solves the OCP linearized at upright with box bounds and one cached Riccati
@@ -157,6 +159,9 @@ def run() -> dict:
         "workbench_rti_phases": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", horizon_s=1.0),
                                           whole_step=False),
         "workbench_rti_sparse": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse", horizon_s=1.0)),
+        # Likewise for rti_sparse: its Python sequence of two compiled phases around HPIPM.
+        "workbench_rti_sparse_phases": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse", horizon_s=1.0),
+                                                 whole_step=False),
         "workbench_ipopt": build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="ipopt", horizon_s=1.0)),
     }
     try:
@@ -183,6 +188,10 @@ def run() -> dict:
                 1e3 * i.preparation_time_s for i in traj.step_info)
             phases["rti_sparse_feedback_median_ms"] = statistics.median(
                 1e3 * i.feedback_time_s for i in traj.step_info)
+            phases["rti_sparse_python_overhead_median_us"] = 1e3 * statistics.median(
+                1e3 * (i.solve_time_s - i.preparation_time_s - i.feedback_time_s)
+                for i in traj.step_info)
+            phases["rti_sparse_max_over_median"] = max(times[name]) / statistics.median(times[name])
         if name == "workbench_rti":
             prep = [1e3 * i.preparation_time_s for i in traj.step_info]
             feedback = [1e3 * i.feedback_time_s for i in traj.step_info]

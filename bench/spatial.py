@@ -4,7 +4,7 @@
   virtual machine against the same map JIT-compiled to C; per evaluation.
 - NMPC: the RTI back ends (condensed and sparse) on the 3-D model (10 states + 3 integrals, 3 wheel torques ≤ 30 N m,
   N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time;
-  the condensed one also as the Python sequence of its compiled phases (``rti_phases``).
+  each also as the Python sequence of its compiled phases (``rti_phases``, ``rti_sparse_phases``).
   Baseline for the NMPC row: the planar RTI at N = 50 in the same run.
 """
 
@@ -65,6 +65,9 @@ def run() -> dict:
     sparse = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"))
     traj_sparse = simulate(model, sparse, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
+    sparse_phases = MpcController(sparse.problem, whole_step=False)
+    traj_sparse_phases = simulate(model, sparse_phases, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    sparse_phase_steps = [1e3 * i.solve_time_s for i in traj_sparse_phases.step_info]
     planar = planar_model()
     Qp, Rp = bryson_weights(planar, SOFT, integral=True)
     base = simulate(planar, build_mpc(planar, Q=Qp, R=Rp), InitialTilt(pitch_deg=10, duration_s=3))
@@ -86,6 +89,10 @@ def run() -> dict:
                                        "min_ms": min(sparse_steps), "max_ms": max(sparse_steps),
                                        "repeats": len(sparse_steps),
                                        "ratio_to_baseline": statistics.median(sparse_steps) / b},
+            "nmpc_3d_rti_sparse_phases_N40": {
+                "median_ms": statistics.median(sparse_phase_steps), "min_ms": min(sparse_phase_steps),
+                "max_ms": max(sparse_phase_steps), "repeats": len(sparse_phase_steps),
+                "ratio_to_baseline": statistics.median(sparse_phase_steps) / b},
             "nmpc_planar_rti_N50": {"median_ms": b, "min_ms": min(base_steps), "max_ms": max(base_steps),
                                     "repeats": len(base_steps), "ratio_to_baseline": 1.0},
         },
@@ -105,5 +112,10 @@ def run() -> dict:
         "nmpc_3d_sparse_feedback_median_ms": statistics.median(
             1e3 * i.feedback_time_s for i in traj_sparse.step_info),
         "nmpc_3d_sparse_failed_steps": float(sum(not i.success for i in traj_sparse.step_info)),
+        "nmpc_3d_sparse_whole_step_over_phases": (statistics.median(sparse_steps)
+                                                  / statistics.median(sparse_phase_steps)),
+        # The heading frame's product rounds differently in C and NumPy (about 1e-14 N m).
+        "nmpc_3d_sparse_whole_step_minus_phases_Nm": float(
+            np.max(np.abs(traj_sparse.u - traj_sparse_phases.u))),
         "nmpc_3d_max_torque_difference_Nm": float(np.max(np.abs(traj.u - traj_sparse.u))),
     }

@@ -1,7 +1,9 @@
-"""The ``rti`` back end's fast path: the whole controller step as one compiled call.
+"""The ``rti`` and ``rti_sparse`` back ends' fast path: the whole controller step as one compiled
+call.
 
-:mod:`workbench.control.mpc.rti_c` writes the step as C; here it is built once per problem
-structure into a shared library (with ``BB_RTI_TIMING``: the phases are timed inside), loaded
+:mod:`workbench.control.mpc.rti_c` writes the step as C (with the condensed QP and DAQP, or with
+the stage-wise QP and HPIPM, :mod:`workbench.control.mpc.sparse_c`); here it is built once per
+problem structure into a shared library (with ``BB_RTI_TIMING``: the phases are timed inside), loaded
 through ``ctypes``, and bound to one controller's arrays: its packed constants, its state (the
 plan, the integral state, the previous input, the phase times) and its flags, all numpy arrays
 the C reads and writes in place. A step is then one foreign call with three addresses.
@@ -19,6 +21,7 @@ from workbench.control.mpc.problem import MpcProblem, Plan
 from workbench.control.mpc.rti_c import (DAQP_SOURCES, FLAG_INDEX, FLAGS, layout_offsets,
                                          pack_constants, rti_c_source)
 from workbench.control.mpc.rti_step import build_rti_step
+from workbench.control.mpc.sparse_c import hpipm_folder, hpipm_libraries, sparse_c_source
 from workbench.numerics.jit import compile_objects, compile_shared_library
 from workbench.numerics.memo import Memo
 
@@ -60,24 +63,34 @@ class _Library:
 
 
 def compiled_library(problem: MpcProblem) -> _Library:
-    """The loaded step library of ``problem``'s structure (built on first use, memoized).
+    """The loaded step library of ``problem``'s structure (built on first use, memoized): the
+    condensed step with DAQP for ``rti``, the sparse one linked to CasADi's HPIPM for
+    ``rti_sparse``.
 
     Raises
     ------
     RuntimeError
-        No C compiler, or the build failed.
+        No C compiler, HPIPM's libraries missing (``rti_sparse``), or the build failed.
     """
     def build() -> _Library:
-        source = rti_c_source(problem.model, problem, build_rti_step(problem))
-        path = compile_shared_library(
-            "rti_step", {"rti_core.h": source.core_h, "rti_core.c": source.core_c,
-                         "rti_generated.h": source.generated_h,
-                         "rti_generated.c": source.generated_c},
-            include_dirs=[DAQP_SOURCES / "include"], objects=_daqp_objects(),
-            defines=["BB_RTI_TIMING"], flags=_WARNINGS + _NATIVE)
+        if problem.config.backend == "rti_sparse":
+            libraries = hpipm_libraries()
+            if not libraries:
+                raise RuntimeError("rti_sparse: CasADi's HPIPM libraries and headers were not found")
+            source = sparse_c_source(problem.model, problem)
+            path = compile_shared_library(
+                "rti_sparse_step", source.files(), include_dirs=[hpipm_folder() / "include"],
+                objects=libraries, defines=["BB_RTI_TIMING"],
+                flags=_WARNINGS + _NATIVE + (f"-Wl,-rpath,{hpipm_folder()}",))
+        else:
+            source = rti_c_source(problem.model, problem, build_rti_step(problem))
+            path = compile_shared_library(
+                "rti_step", source.files(), include_dirs=[DAQP_SOURCES / "include"],
+                objects=_daqp_objects(), defines=["BB_RTI_TIMING"], flags=_WARNINGS + _NATIVE)
         return _Library(path, source.constant_sizes, source.state_sizes)
 
-    key = ("rti_c",) + problem.structure + (len(problem.tilt_indices),)
+    key = ((problem.config.backend, "c") + problem.structure
+           + (problem.tilt_indices, problem.envelope is not None))
     return _LIBRARIES.get(key, build, anchors=(problem.model.f_smooth_p,))
 
 
@@ -91,7 +104,7 @@ class CompiledRti:
     Parameters
     ----------
     problem : MpcProblem
-        An ``rti`` controller's problem.
+        An ``rti`` or ``rti_sparse`` controller's problem.
 
     Attributes
     ----------
@@ -133,7 +146,7 @@ class CompiledRti:
         if cdll.bb_rti_setup(address, self._constants.ctypes.data, self.state.ctypes.data,
                              self.flags.ctypes.data) < 0:
             raise RuntimeError("rti: the QP solver's workspace could not be set up")
-        # DAQP's workspace is the one thing C allocated: freed with this object (the finalizer
+        # The QP solver's workspace (DAQP's or HPIPM's) is the one thing C allocated: freed with this object (the finalizer
         # holds the context, so it outlives the call).
         weakref.finalize(self, _free, cdll.bb_rti_free, self._context)
         self._step = functools.partial(cdll.bb_rti_step, address)

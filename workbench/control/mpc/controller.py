@@ -41,6 +41,8 @@ from workbench.sim.protocol import Controller, StepInfo
 
 __all__ = ["MpcController", "build_mpc", "mpc_problem"]
 
+# The back ends whose whole step is one compiled call.
+COMPILED_BACKENDS = ("rti", "rti_sparse")
 _STATUS = {0: "ok", **STATUS_TEXT, ERROR_CODE: "error: a compiled function reported an error"}
 
 
@@ -60,9 +62,9 @@ class MpcController(Controller):
     Build with :func:`build_mpc`. ``design`` is the discrete LQR at the MPC step that supplies
     the terminal cost, the initial guess and the fallback.
 
-    With the ``rti`` back end and a C compiler (``compile_mode`` ``auto`` or ``jit``), a step is
-    one compiled call (:mod:`workbench.control.mpc.compiled_step`): the same arithmetic as the
-    Python sequence of phases below, in C. ``whole_step=False`` keeps that sequence (the
+    With the ``rti`` or ``rti_sparse`` back end and a C compiler (``compile_mode`` ``auto`` or
+    ``jit``), a step is one compiled call (:mod:`workbench.control.mpc.compiled_step`): the same
+    arithmetic as the Python sequence of phases below, in C. ``whole_step=False`` keeps that sequence (the
     reference the compiled step is tested against).
     """
 
@@ -76,7 +78,8 @@ class MpcController(Controller):
         self.config = problem.config
         self.dt_s = problem.config.dt_s
         self._compiled: CompiledRti | None = None
-        if whole_step and problem.config.backend == "rti" and will_compile(problem.compile_mode):
+        if (whole_step and problem.config.backend in COMPILED_BACKENDS
+                and will_compile(problem.compile_mode)):
             try:
                 self._compiled = CompiledRti(problem)
             except RuntimeError as err:
@@ -84,7 +87,8 @@ class MpcController(Controller):
                     raise
                 # auto: a compiler that cannot build the whole step (another linker, a warning
                 # this one treats as an error) leaves the Python sequence, which needs less.
-                warnings.warn(f"mpc: the rti step could not be compiled whole; using its Python "
+                warnings.warn(f"mpc: the {problem.config.backend} step could not be compiled whole; "
+                              f"using its Python "
                               f"sequence of phases ({str(err).splitlines()[0][:200]})",
                               RuntimeWarning, stacklevel=2)
         if self._compiled is not None:

@@ -81,11 +81,15 @@ class RtiCSource:
         ``rti_core.h`` (sizes, the context type, the calls) and ``rti_core.c``.
     generated_h, generated_c : str
         ``rti_generated.h``/``.c``: CasADi's C of ``bb_rti_frame``, ``bb_rti_prepare``,
-        ``bb_rti_qp_data`` and ``bb_rti_post``.
+        ``bb_rti_qp_data`` and ``bb_rti_post`` (the sparse step's: ``bb_rti_frame``,
+        ``bb_sparse_prepare`` and ``bb_sparse_post``).
     constant_sizes, state_sizes : dict of str to int
         Entries of each block of the packed constants and state (:func:`layout_offsets`).
     n_con : int
         QP constraint rows.
+    tables_h : str
+        ``rti_sparse_tables.h`` of the sparse step (where each stage's HPIPM data sits in the
+        QP's nonzeros); empty for the condensed one.
     """
 
     core_h: str
@@ -95,6 +99,15 @@ class RtiCSource:
     constant_sizes: dict[str, int]
     state_sizes: dict[str, int]
     n_con: int
+    tables_h: str = ""
+
+    def files(self) -> dict[str, str]:
+        """File name -> text of every file of the step's C."""
+        files = {"rti_core.h": self.core_h, "rti_core.c": self.core_c,
+                 "rti_generated.h": self.generated_h, "rti_generated.c": self.generated_c}
+        if self.tables_h:
+            files["rti_sparse_tables.h"] = self.tables_h
+        return files
 
 
 def layout_offsets(sizes: dict[str, int]) -> dict[str, slice]:
@@ -246,25 +259,38 @@ def rti_c_source(model: Model, problem: MpcProblem, step: RtiStep | None = None,
     """
     pb = problem
     if pb.config.backend != "rti":
-        raise ValueError(f"backend: {pb.config.backend!r} has no compiled whole step; only the "
-                         "condensed real-time iteration (backend: rti) has")
+        raise ValueError(f"backend: {pb.config.backend!r} has no compiled whole step here; the "
+                         "condensed real-time iteration (backend: rti) has, and rti_sparse has "
+                         "its own (workbench.control.mpc.sparse_c)")
     if precision not in KKT_TOLERANCES:
         raise ValueError(f"precision: {precision!r} is not one of {', '.join(KKT_TOLERANCES)}")
     real = "float" if precision == "float32" else "double"
     step = build_rti_step(pb, tolerances=KKT_TOLERANCES[precision]) if step is None else step
     functions = [frame_function(model, pb), step.prepare, step.qp_data, step.post]
+    qp_defines = {"BB_RTI_SPARSE": 0, "BB_RTI_NV": pb.N * pb.nu + 1, "BB_RTI_NCON": step.n_con,
+                  "BB_RTI_QP_ITERATIONS": QP_ITERATION_LIMIT}
+    return core_source(model, pb, functions, qp_defines, real, step.n_con)
+
+
+def core_source(model: Model, problem: MpcProblem, functions: list[ca.Function],
+                qp_defines: dict[str, object], real: str, n_con: int,
+                tables_h: str = "") -> RtiCSource:
+    """The C of a whole RTI step around ``functions`` (the frame first, then the QP back end's
+    generated phases) with the QP back end's macros ``qp_defines`` (``BB_RTI_SPARSE`` selects
+    the core's QP part: 0 the condensed QP and DAQP, 1 the stage-wise QP and HPIPM)."""
+    pb = problem
     constant_sizes, state_sizes = _sizes(model, pb)
     heading = -1 if model.heading is None else model.index(model.heading[0])
     defines = {
         "BB_RTI_NX": model.nx, "BB_RTI_NU": model.nu, "BB_RTI_NR": len(model.reference_states),
         "BB_RTI_NZ": pb.n - model.nx, "BB_RTI_NA": pb.n, "BB_RTI_N": pb.N,
-        "BB_RTI_NV": pb.N * pb.nu + 1, "BB_RTI_NCON": step.n_con, "BB_RTI_NP": len(model.p),
+        **qp_defines,
+        "BB_RTI_NP": len(model.p),
         "BB_RTI_HEADING": heading,
         "BB_RTI_SZ_ARG": max(f.sz_arg() for f in functions),
         "BB_RTI_SZ_RES": max(f.sz_res() for f in functions),
         "BB_RTI_SZ_IW": max(max(f.sz_iw() for f in functions), 1),
         "BB_RTI_SZ_W": max(max(f.sz_w() for f in functions), 1),
-        "BB_RTI_QP_ITERATIONS": QP_ITERATION_LIMIT,
         "BB_RTI_N_CONSTANTS": sum(constant_sizes.values()),
         "BB_RTI_N_STATE": sum(state_sizes.values()),
         "BB_RTI_N_FLAGS": len(FLAGS),
@@ -285,26 +311,37 @@ def rti_c_source(model: Model, problem: MpcProblem, step: RtiStep | None = None,
     generated_h, generated_c = _generated(functions, real)
     lines = "\n".join(f"#define {key} {value}" for key, value in defines.items())
     return RtiCSource(_CORE_H.replace("@DEFINES@", lines), _CORE_C, generated_h, generated_c,
-                      constant_sizes, state_sizes, step.n_con)
+                      constant_sizes, state_sizes, n_con, tables_h)
 
 
-_CORE_H = r"""/* The ballbot workbench's condensed RTI step, one call per period (generated sizes). */
+_CORE_H = r"""/* The ballbot workbench's RTI step, one call per period (generated sizes). */
 #ifndef BB_RTI_CORE_H
 #define BB_RTI_CORE_H
 
 #include <stddef.h>
-#include "api.h"
 
 @DEFINES@
 
 /* The arithmetic's type (BB_RTI_REAL above): double, or float for a single-precision build,
    whose DAQP must be compiled with DAQP_SINGLE_PRECISION too (its c_float is this type). */
 typedef BB_RTI_REAL bb_rti_real;
+#if BB_RTI_SPARSE
+/* The stage-wise QP, solved by HPIPM (double precision only). */
+#include "hpipm_d_ocp_qp.h"
+#include "hpipm_d_ocp_qp_dim.h"
+#include "hpipm_d_ocp_qp_ipm.h"
+#include "hpipm_d_ocp_qp_sol.h"
+#if BB_RTI_SINGLE
+#error "the sparse RTI step is double precision only"
+#endif
+#else
+#include "api.h"
 #if BB_RTI_SINGLE && !defined(DAQP_SINGLE_PRECISION)
 #error "a single-precision rti_core needs DAQP built with -DDAQP_SINGLE_PRECISION"
 #endif
 #if !BB_RTI_SINGLE && defined(DAQP_SINGLE_PRECISION)
 #error "a double-precision rti_core needs DAQP built without DAQP_SINGLE_PRECISION"
+#endif
 #endif
 
 /* Work of one controller: everything it owns besides that lives in the caller's arrays. */
@@ -312,22 +349,50 @@ typedef struct {
     const bb_rti_real *constants;  /* packed, BB_RTI_N_CONSTANTS */
     bb_rti_real *state;            /* packed, BB_RTI_N_STATE: plan X, U, integral Z, u_prev, times */
     int *flags;               /* BB_RTI_N_FLAGS */
-    int ready;                /* DAQP's workspace is set up */
+    int ready;                /* the QP solver's workspace is set up */
     const bb_rti_real *arg[BB_RTI_SZ_ARG];
     bb_rti_real *res[BB_RTI_SZ_RES];
     long long int iw[BB_RTI_SZ_IW];
     bb_rti_real w[BB_RTI_SZ_W];
     bb_rti_real xhat[BB_RTI_NA], preview[(BB_RTI_N + 1) * BB_RTI_NR];
     bb_rti_real XR[BB_RTI_NA * (BB_RTI_N + 1)], P[BB_RTI_NA * BB_RTI_NA], K[BB_RTI_NU * BB_RTI_NA];
+    bb_rti_real U_NEW[BB_RTI_NU * BB_RTI_N], X_NEW[BB_RTI_NA * (BB_RTI_N + 1)], STATUS[1];
+    bb_rti_real XT[BB_RTI_NA * (BB_RTI_N + 1)], UT[BB_RTI_NU * BB_RTI_N], start_u[BB_RTI_NU * BB_RTI_N];
+    bb_rti_real start_x[BB_RTI_NA * (BB_RTI_N + 1)];  /* the plan before a cold-start round */
+#if BB_RTI_SPARSE
+    /* The prepared QP in CasADi's conic form (the Hessian and constraint matrix as their
+       nonzeros), the answer and its multipliers in that form. */
+    double QH[BB_SP_NNZ_H], QG[BB_RTI_NV], QA[BB_SP_NNZ_A], QLBA[BB_RTI_NCON], QUBA[BB_RTI_NCON];
+    double QLBX[BB_RTI_NV], QUBX[BB_RTI_NV], QW[BB_RTI_NV], QLAM_A[BB_RTI_NCON], QLAM_X[BB_RTI_NV];
+    double limits[4];
+    /* HPIPM's stage data (dense, column-major), as CasADi's HPIPM interface forms it. */
+    double sA[BB_RTI_N * BB_SP_NS * BB_SP_NS], sB[BB_RTI_N * BB_SP_NS * BB_RTI_NU];
+    double sb[BB_RTI_N * BB_SP_NS], sQ[(BB_RTI_N + 1) * BB_SP_NS * BB_SP_NS];
+    double sS[BB_RTI_N * BB_RTI_NU * BB_SP_NS], sR[BB_RTI_N * BB_RTI_NU * BB_RTI_NU];
+    double sq[(BB_RTI_N + 1) * BB_SP_NS], sr[BB_RTI_N * BB_RTI_NU];
+    double slbx[(BB_RTI_N + 1) * BB_SP_NS], subx[(BB_RTI_N + 1) * BB_SP_NS];
+    double slbu[BB_RTI_N * BB_RTI_NU], subu[BB_RTI_N * BB_RTI_NU];
+    double sC[BB_SP_NG_TOTAL * BB_SP_NS + 1], sD[BB_SP_NG_TOTAL * BB_RTI_NU + 1];
+    double slg[BB_SP_NG_TOTAL + 1], sug[BB_SP_NG_TOTAL + 1];
+    double lam_lb[BB_RTI_NU + BB_SP_NS], lam_ub[BB_RTI_NU + BB_SP_NS];
+    double lam_lg[BB_SP_NG_MAX + 1], lam_ug[BB_SP_NG_MAX + 1], pi[BB_SP_NS];
+    int idxbx[BB_SP_NS], idxbu[BB_RTI_NU];
+    int nx[BB_RTI_N + 1], nu[BB_RTI_N + 1], nbx[BB_RTI_N + 1], nbu[BB_RTI_N + 1];
+    int ng[BB_RTI_N + 1], ns[BB_RTI_N + 1];
+    /* HPIPM's records: one QP, one solution, a fast (speed_abs) and a careful (balance) solver. */
+    struct d_ocp_qp_dim dim;
+    struct d_ocp_qp qp;
+    struct d_ocp_qp_sol sol;
+    struct d_ocp_qp_ipm_arg ipm_arg[2];
+    struct d_ocp_qp_ipm_ws ipm_ws[2];
+    void *memory[7];          /* their memory, allocated once by bb_rti_setup */
+#else
     bb_rti_real H[BB_RTI_NV * BB_RTI_NV], G0[BB_RTI_NV], GD[BB_RTI_NV * BB_RTI_NA];
     bb_rti_real A[BB_RTI_NCON * BB_RTI_NV], LBA0[BB_RTI_NCON], UBA0[BB_RTI_NCON];
     bb_rti_real LD[BB_RTI_NCON * BB_RTI_NA], LBX[BB_RTI_NV], UBX[BB_RTI_NV];
     bb_rti_real XC[BB_RTI_NA * BB_RTI_N], PHI[BB_RTI_NA * BB_RTI_NA * BB_RTI_N];
     bb_rti_real GAMMA[BB_RTI_NA * BB_RTI_N * BB_RTI_NU * BB_RTI_N];
     bb_rti_real G[BB_RTI_NV], LBA[BB_RTI_NCON], UBA[BB_RTI_NCON];
-    bb_rti_real U_NEW[BB_RTI_NU * BB_RTI_N], X_NEW[BB_RTI_NA * (BB_RTI_N + 1)], STATUS[1];
-    bb_rti_real XT[BB_RTI_NA * (BB_RTI_N + 1)], UT[BB_RTI_NU * BB_RTI_N], start_u[BB_RTI_NU * BB_RTI_N];
-    bb_rti_real start_x[BB_RTI_NA * (BB_RTI_N + 1)];  /* the plan before a cold-start round */
     /* DAQP's data in its layout (A row-major, the variables' bounds first). */
     DAQPProblem qp;
     DAQPWorkspace work;
@@ -336,15 +401,16 @@ typedef struct {
     c_float qp_upper[BB_RTI_NV + BB_RTI_NCON], qp_lower[BB_RTI_NV + BB_RTI_NCON];
     c_float qp_x[BB_RTI_NV], qp_lam[BB_RTI_NV + BB_RTI_NCON];
     int qp_sense[BB_RTI_NV + BB_RTI_NCON];
+#endif
 } bb_rti;
 
 /* sizeof(bb_rti), for a caller that allocates the context itself: zeroed, aligned for doubles
    and pointers, and never moved or copied once set up (it points into itself). */
 size_t bb_rti_size(void);
-/* Bind the caller's arrays, set up DAQP's workspace (its only allocation; a context set up
-   before is freed first) and reset. Returns 0, or -1 if the workspace could not be set up. */
+/* Bind the caller's arrays, set up the QP solver's workspace (its only allocation; a context
+   set up before is freed first) and reset. Returns 0, or -1 if the workspace could not be set up. */
 int bb_rti_setup(bb_rti *c, const bb_rti_real *constants, bb_rti_real *state, int *flags);
-/* Free DAQP's workspace. */
+/* Free the QP solver's workspace. */
 void bb_rti_free(bb_rti *c);
 /* Forget the plan and the integral state; the previous input is the trim input. */
 void bb_rti_reset(bb_rti *c);
@@ -356,7 +422,7 @@ int bb_rti_step(bb_rti *c, const bb_rti_real *x, const bb_rti_real *preview, bb_
 #endif
 """
 
-_CORE_C = r"""/* The ballbot workbench's condensed RTI step (see rti_core.h). */
+_CORE_C = r"""/* The ballbot workbench's RTI step, condensed or sparse (see rti_core.h). */
 #ifdef BB_RTI_TIMING
 #define _POSIX_C_SOURCE 199309L
 #include <time.h>
@@ -364,9 +430,14 @@ _CORE_C = r"""/* The ballbot workbench's condensed RTI step (see rti_core.h). */
 #include <math.h>
 #include "rti_core.h"
 #include "rti_generated.h"
+#if BB_RTI_SPARSE
+#include <stdlib.h>
+#include "rti_sparse_tables.h"
+#else
 #include "auxiliary.h"
 #include "daqp.h"
 #include "utils.h"
+#endif
 
 #define NA BB_RTI_NA
 #define NU BB_RTI_NU
@@ -395,6 +466,7 @@ size_t bb_rti_size(void)
     return sizeof(bb_rti);
 }
 
+#if !BB_RTI_SPARSE
 int bb_rti_setup(bb_rti *c, const bb_rti_real *constants, bb_rti_real *state, int *flags)
 {
     int i;
@@ -447,6 +519,8 @@ void bb_rti_free(bb_rti *c)
     }
 }
 
+#endif
+
 void bb_rti_reset(bb_rti *c)
 {
     int i;
@@ -469,6 +543,281 @@ static int call(bb_rti *c, generated f)
     return f(c->arg, c->res, c->iw, c->w, 0);
 }
 
+#if BB_RTI_SPARSE
+/* The sparse step's QP solver: HPIPM on the stage-wise QP, posed as CasADi's HPIPM interface
+   poses it (the rti_sparse back end's in-process path): every state and input bounded, the
+   bounds clipped to +-BB_SP_INF, the Hessian and gradient halved (HPIPM's cost is
+   x'Qx/2 + q'x with CasADi's H = 2Q), the dynamics offsets negated; the multipliers returned
+   doubled, bound multipliers as upper minus lower. */
+/* malloc of at least one byte (HPIPM reports 0 bytes for some records, and malloc(0) may
+   return NULL). */
+static void *allocate(size_t size)
+{
+    return malloc(size ? size : 1);
+}
+
+static void sparse_free(bb_rti *c)
+{
+    int i;
+    for (i = 0; i < 7; ++i) {
+        free(c->memory[i]);
+        c->memory[i] = 0;
+    }
+}
+
+int bb_rti_setup(bb_rti *c, const bb_rti_real *constants, bb_rti_real *state, int *flags)
+{
+    int i, k, mode;
+    int iterations[2] = {BB_SP_FAST_ITERATIONS, BB_SP_CAREFUL_ITERATIONS}, cold = 0;
+    const enum hpipm_mode modes[2] = {SPEED_ABS, BALANCE};
+    bb_rti_free(c);
+    c->constants = constants;
+    c->state = state;
+    c->flags = flags;
+    for (k = 0; k <= HORIZON; ++k) {
+        c->nx[k] = BB_SP_NS;
+        c->nu[k] = k < HORIZON ? NU : 0;
+        c->nbx[k] = BB_SP_NS;
+        c->nbu[k] = c->nu[k];
+        c->ng[k] = bb_sp_ng[k];
+        c->ns[k] = 0;
+    }
+    for (i = 0; i < BB_SP_NS; ++i) {
+        c->idxbx[i] = i;
+    }
+    for (i = 0; i < NU; ++i) {
+        c->idxbu[i] = i;
+    }
+    c->memory[0] = allocate(d_ocp_qp_dim_memsize(HORIZON));
+    if (!c->memory[0]) {
+        return -1;
+    }
+    d_ocp_qp_dim_create(HORIZON, &c->dim, c->memory[0]);
+    d_ocp_qp_dim_set_all(c->nx, c->nu, c->nbx, c->nbu, c->ng, c->ns, &c->dim);
+    c->memory[1] = allocate(d_ocp_qp_memsize(&c->dim));
+    c->memory[2] = allocate(d_ocp_qp_sol_memsize(&c->dim));
+    if (!c->memory[1] || !c->memory[2]) {
+        sparse_free(c);
+        return -1;
+    }
+    d_ocp_qp_create(&c->dim, &c->qp, c->memory[1]);
+    d_ocp_qp_sol_create(&c->dim, &c->sol, c->memory[2]);
+    for (mode = 0; mode < 2; ++mode) {
+        c->memory[3 + mode] = allocate(d_ocp_qp_ipm_arg_memsize(&c->dim));
+        if (!c->memory[3 + mode]) {
+            sparse_free(c);
+            return -1;
+        }
+        d_ocp_qp_ipm_arg_create(&c->dim, &c->ipm_arg[mode], c->memory[3 + mode]);
+        d_ocp_qp_ipm_arg_set_default(modes[mode], &c->ipm_arg[mode]);
+        d_ocp_qp_ipm_arg_set_iter_max(&iterations[mode], &c->ipm_arg[mode]);
+        d_ocp_qp_ipm_arg_set_warm_start(&cold, &c->ipm_arg[mode]);
+        c->memory[5 + mode] = allocate(d_ocp_qp_ipm_ws_memsize(&c->dim, &c->ipm_arg[mode]));
+        if (!c->memory[5 + mode]) {
+            sparse_free(c);
+            return -1;
+        }
+        d_ocp_qp_ipm_ws_create(&c->dim, &c->ipm_arg[mode], &c->ipm_ws[mode], c->memory[5 + mode]);
+    }
+    c->ready = 1;
+    bb_rti_reset(c);
+    return 0;
+}
+
+void bb_rti_free(bb_rti *c)
+{
+    if (c->ready) {
+        sparse_free(c);
+        c->ready = 0;
+    }
+}
+
+/* The entry of a conic nonzero array at a table's position (-1: a structural zero). */
+static double entry(const double *nonzeros, int at, double factor)
+{
+    return at < 0 ? 0.0 : factor * nonzeros[at];
+}
+
+/* Bounds clipped to +-BB_SP_INF, as the interface clips them (an infinite one among them). */
+static double finite_lower(double v)
+{
+    return v < -BB_SP_INF ? -BB_SP_INF : v;
+}
+
+static double finite_upper(double v)
+{
+    return v > BB_SP_INF ? BB_SP_INF : v;
+}
+
+/* HPIPM's stage data from the prepared QP (with the initial state's bounds set). */
+static void fill_qp(bb_rti *c)
+{
+    int i, k;
+    for (k = 0; k <= HORIZON; ++k) {
+        const int xcol = bb_sp_xcol[k], grow = bb_sp_grow[k], ng = bb_sp_ng[k], goff = bb_sp_goff[k];
+        double *Q = c->sQ + k * BB_SP_NS * BB_SP_NS, *q = c->sq + k * BB_SP_NS;
+        double *lbx = c->slbx + k * BB_SP_NS, *ubx = c->subx + k * BB_SP_NS;
+        for (i = 0; i < BB_SP_NS * BB_SP_NS; ++i) {
+            Q[i] = entry(c->QH, bb_sp_Q[k * BB_SP_NS * BB_SP_NS + i], 0.5);
+        }
+        for (i = 0; i < BB_SP_NS; ++i) {
+            q[i] = 0.5 * c->QG[xcol + i];
+            lbx[i] = finite_lower(c->QLBX[xcol + i]);
+            ubx[i] = finite_upper(c->QUBX[xcol + i]);
+        }
+        d_ocp_qp_set_Q(k, Q, &c->qp);
+        d_ocp_qp_set_q(k, q, &c->qp);
+        d_ocp_qp_set_idxbx(k, c->idxbx, &c->qp);
+        d_ocp_qp_set_lbx(k, lbx, &c->qp);
+        d_ocp_qp_set_ubx(k, ubx, &c->qp);
+        if (ng) {
+            double *C = c->sC + goff * BB_SP_NS, *lg = c->slg + goff, *ug = c->sug + goff;
+            for (i = 0; i < ng * BB_SP_NS; ++i) {
+                C[i] = entry(c->QA, bb_sp_C[goff * BB_SP_NS + i], 1.0);
+            }
+            for (i = 0; i < ng; ++i) {
+                lg[i] = finite_lower(c->QLBA[grow + i]);
+                ug[i] = finite_upper(c->QUBA[grow + i]);
+            }
+            d_ocp_qp_set_C(k, C, &c->qp);
+            d_ocp_qp_set_lg(k, lg, &c->qp);
+            d_ocp_qp_set_ug(k, ug, &c->qp);
+            if (k < HORIZON) {
+                double *D = c->sD + goff * NU;
+                for (i = 0; i < ng * NU; ++i) {
+                    D[i] = entry(c->QA, bb_sp_D[goff * NU + i], 1.0);
+                }
+                d_ocp_qp_set_D(k, D, &c->qp);
+            }
+        }
+        if (k < HORIZON) {
+            const int ucol = bb_sp_ucol[k], drow = bb_sp_drow[k];
+            double *A = c->sA + k * BB_SP_NS * BB_SP_NS, *B = c->sB + k * BB_SP_NS * NU;
+            double *b = c->sb + k * BB_SP_NS, *R = c->sR + k * NU * NU, *S = c->sS + k * NU * BB_SP_NS;
+            double *r = c->sr + k * NU, *lbu = c->slbu + k * NU, *ubu = c->subu + k * NU;
+            /* The next state's block of the dynamics rows is -I (checked when the tables are
+               made), so A, B and b need no scaling. */
+            for (i = 0; i < BB_SP_NS * BB_SP_NS; ++i) {
+                A[i] = entry(c->QA, bb_sp_A[k * BB_SP_NS * BB_SP_NS + i], 1.0);
+            }
+            for (i = 0; i < BB_SP_NS * NU; ++i) {
+                B[i] = entry(c->QA, bb_sp_B[k * BB_SP_NS * NU + i], 1.0);
+            }
+            for (i = 0; i < BB_SP_NS; ++i) {
+                b[i] = -c->QLBA[drow + i];
+            }
+            for (i = 0; i < NU * NU; ++i) {
+                R[i] = entry(c->QH, bb_sp_R[k * NU * NU + i], 0.5);
+            }
+            for (i = 0; i < NU * BB_SP_NS; ++i) {
+                S[i] = entry(c->QH, bb_sp_S[k * NU * BB_SP_NS + i], 0.5);
+            }
+            for (i = 0; i < NU; ++i) {
+                r[i] = 0.5 * c->QG[ucol + i];
+                lbu[i] = finite_lower(c->QLBX[ucol + i]);
+                ubu[i] = finite_upper(c->QUBX[ucol + i]);
+            }
+            d_ocp_qp_set_A(k, A, &c->qp);
+            d_ocp_qp_set_B(k, B, &c->qp);
+            d_ocp_qp_set_b(k, b, &c->qp);
+            d_ocp_qp_set_R(k, R, &c->qp);
+            d_ocp_qp_set_S(k, S, &c->qp);
+            d_ocp_qp_set_r(k, r, &c->qp);
+            d_ocp_qp_set_idxbu(k, c->idxbu, &c->qp);
+            d_ocp_qp_set_lbu(k, lbu, &c->qp);
+            d_ocp_qp_set_ubu(k, ubu, &c->qp);
+        }
+    }
+}
+
+/* Solve the filled QP in mode 0 (fast) or 1 (careful); the answer and its multipliers in the
+   conic form, then bb_sparse_post (multipliers completed, KKT check, new plan). */
+static int solve_and_check(bb_rti *c, int mode)
+{
+    int i, k;
+    d_ocp_qp_ipm_solve(&c->qp, &c->sol, &c->ipm_arg[mode], &c->ipm_ws[mode]);
+    for (k = 0; k <= HORIZON; ++k) {
+        const int xcol = bb_sp_xcol[k], nbu = c->nbu[k], ng = bb_sp_ng[k], grow = bb_sp_grow[k];
+        d_ocp_qp_sol_get_x(k, &c->sol, c->QW + xcol);
+        d_ocp_qp_sol_get_lam_lb(k, &c->sol, c->lam_lb);
+        d_ocp_qp_sol_get_lam_ub(k, &c->sol, c->lam_ub);
+        for (i = 0; i < BB_SP_NS; ++i) {
+            c->QLAM_X[xcol + i] = (c->lam_ub[nbu + i] - c->lam_lb[nbu + i]) * 2;
+        }
+        if (k < HORIZON) {
+            d_ocp_qp_sol_get_u(k, &c->sol, c->QW + bb_sp_ucol[k]);
+            for (i = 0; i < nbu; ++i) {
+                c->QLAM_X[bb_sp_ucol[k] + i] = (c->lam_ub[i] - c->lam_lb[i]) * 2;
+            }
+            d_ocp_qp_sol_get_pi(k, &c->sol, c->pi);
+            for (i = 0; i < BB_SP_NS; ++i) {
+                c->QLAM_A[bb_sp_drow[k] + i] = c->pi[i] * 2;
+            }
+        }
+        if (ng) {
+            d_ocp_qp_sol_get_lam_lg(k, &c->sol, c->lam_lg);
+            d_ocp_qp_sol_get_lam_ug(k, &c->sol, c->lam_ug);
+            for (i = 0; i < ng; ++i) {
+                c->QLAM_A[grow + i] = (c->lam_ug[i] - c->lam_lg[i]) * 2;
+            }
+        }
+    }
+    c->arg[0] = c->QH; c->arg[1] = c->QG; c->arg[2] = c->QA; c->arg[3] = c->QLBA;
+    c->arg[4] = c->QUBA; c->arg[5] = c->QLBX; c->arg[6] = c->QUBX; c->arg[7] = c->XT;
+    c->arg[8] = c->UT; c->arg[9] = c->QW; c->arg[10] = c->QLAM_A; c->arg[11] = c->QLAM_X;
+    c->res[0] = c->X_NEW; c->res[1] = c->U_NEW; c->res[2] = c->STATUS; c->res[3] = 0; c->res[4] = 0;
+    return call(c, bb_sparse_post);
+}
+
+/* One SQP iteration on the plan XT, UT: 0 and the new plan in XT, UT, or the failure code. */
+static int iterate(bb_rti *c)
+{
+    int i, code;
+    double start = now(), middle;
+    const bb_rti_real *limits = CONST(c, LIMITS);
+    /* The sparse preparation's limits: torque, tilt, tilt penalty, slack bound (no rate step). */
+    c->limits[0] = limits[0]; c->limits[1] = limits[1];
+    c->limits[2] = limits[3]; c->limits[3] = limits[4];
+    c->arg[0] = c->XT; c->arg[1] = c->UT; c->arg[2] = CONST(c, P); c->arg[3] = c->preview;
+    c->arg[4] = c->XR; c->arg[5] = c->P; c->arg[6] = CONST(c, Q); c->arg[7] = CONST(c, R);
+    c->arg[8] = CONST(c, U_TRIM); c->arg[9] = c->limits; c->arg[10] = CONST(c, SPEED_GAIN);
+    c->arg[11] = CONST(c, BOUND);
+    c->res[0] = c->QH; c->res[1] = c->QG; c->res[2] = c->QA; c->res[3] = c->QLBA;
+    c->res[4] = c->QUBA; c->res[5] = c->QLBX; c->res[6] = c->QUBX;
+    code = call(c, bb_sparse_prepare);
+    middle = now();
+    STATE(c, TIMES)[0] += middle - start;
+    if (code) {
+        return BB_RTI_ERROR;
+    }
+    /* The initial state's bounds: the measured state's offset from the plan's. */
+    for (i = 0; i < NA; ++i) {
+        c->QLBX[i] = c->QUBX[i] = c->xhat[i] - c->XT[i];
+    }
+    fill_qp(c);
+    code = solve_and_check(c, 0);
+    if (!code && c->STATUS[0] >= 1 && c->STATUS[0] <= 4) {
+        /* the fast answer failed its check: once more in HPIPM's careful mode */
+        code = solve_and_check(c, 1);
+    }
+    STATE(c, TIMES)[1] += now() - middle;
+    if (code) {
+        return BB_RTI_ERROR;
+    }
+    code = (int)c->STATUS[0];
+    if (code) {
+        return code;
+    }
+    for (i = 0; i < NU * HORIZON; ++i) {
+        c->UT[i] = c->U_NEW[i];
+    }
+    for (i = 0; i < NA * (HORIZON + 1); ++i) {
+        c->XT[i] = c->X_NEW[i];
+    }
+    return 0;
+}
+
+#else
 /* The QP of the prepared data for the measured state, solved by DAQP (posed as CasADi's daqp
    plugin poses it: the variables' bounds first, equal bounds fixed). */
 static void solve_qp(bb_rti *c)
@@ -553,6 +902,8 @@ static int iterate(bb_rti *c)
     }
     return 0;
 }
+
+#endif
 
 static bb_rti_real clip(bb_rti_real v, bb_rti_real limit)
 {
