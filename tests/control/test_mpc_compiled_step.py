@@ -15,54 +15,27 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from workbench import planar_model
-from workbench.control.bryson import bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.control.mpc.controller import MpcController
 from workbench.control.mpc.rti_c import _FAST_MTIMES, _SLOW_MTIMES, _generated
 from workbench.numerics.jit import have_compiler
-from workbench.params import Motor
-from workbench.sim.closed_loop import simulate
-from workbench.sim.drive import with_motor
 from workbench.sim.scenarios import InitialTilt, VelocityPulse
+from tests.control.whole_step_pairs import (same_runs, same_runs_with_motor_envelope,
+                                            same_steps_at_random_states, whole_and_phases)
 
 pytestmark = pytest.mark.skipif(not have_compiler(), reason="the compiled step needs a C compiler")
 
 
 def _pair(model, weights, **config):
-    Q, R = weights
-    whole = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti", **config))
-    phases = MpcController(whole.problem, whole_step=False)
-    assert whole.whole_step and not phases.whole_step
-    return whole, phases
-
-
-def _same_runs(model, a, b, scenario):
-    ra, rb = simulate(model, a, scenario), simulate(model, b, scenario)
-    assert np.array_equal(ra.u, rb.u) and np.array_equal(ra.x, rb.x)
-    for ia, ib in zip(ra.step_info, rb.step_info, strict=True):
-        assert (ia.success, ia.status, ia.iterations, ia.fallback) == \
-            (ib.success, ib.status, ib.iterations, ib.fallback)
-    return ra
+    return whole_and_phases(model, weights, "rti", **config)
 
 
 def test_random_states_references_and_cold_starts_give_the_same_bits(model, weights):
     """300 steps at random states and references, each on the plan the step before left, a
     reset (and so a cold start, iterated to convergence) every 25th."""
     whole, phases = _pair(model, weights, horizon_s=0.5)
-    rng = np.random.default_rng(3)
-    trim = whole.trim.x
-    for k in range(300):
-        if k % 25 == 0:
-            whole.reset(trim)
-            phases.reset(trim)
-        x = trim + rng.normal(0.0, [0.5, 0.08, 1.0, 0.5])
-        ref = rng.normal(0.0, 0.3, 2)
-        (ua, ia), (ub, ib) = whole.step(0.0, x, ref), phases.step(0.0, x, ref)
-        assert np.array_equal(ua, ub), k
-        assert (ia.status, ia.iterations, ia.fallback) == (ib.status, ib.iterations, ib.fallback)
-        pa, pb = whole.plan, phases.plan
-        assert np.array_equal(pa.X, pb.X) and np.array_equal(pa.U, pb.U)
+    ia, planned = same_steps_at_random_states(whole, phases, 300, seed=3)
+    assert planned == 300  # every step solved: no fallback hides a difference
     assert ia.preparation_time_s > 0 and ia.feedback_time_s > 0  # the phases timed in C
 
 
@@ -71,7 +44,7 @@ def test_failed_qps_fall_back_exactly_as_the_python_sequence(model, weights):
     take over, in the same steps with the same torques."""
     whole, phases = _pair(model, weights, horizon_s=0.5, tilt_constraint="hard",
                           tilt_limit_deg=10)
-    run = _same_runs(model, whole, phases, InitialTilt(pitch_deg=18, duration_s=2.0))
+    run = same_runs(model, whole, phases, InitialTilt(pitch_deg=18, duration_s=2.0))
     fallbacks = {info.fallback for info in run.step_info}
     assert "lqr" in fallbacks and any(not info.success for info in run.step_info)
 
@@ -85,18 +58,12 @@ def test_closed_loops_are_equal_bit_for_bit(model, weights, config):
     whole, phases = _pair(model, weights, **config)
     for scenario in (InitialTilt(pitch_deg=18, duration_s=2.0),
                      VelocityPulse(rate_rad_s=3, hold_s=1.0, after_s=0.5)):
-        run = _same_runs(model, whole, phases, scenario)
+        run = same_runs(model, whole, phases, scenario)
         assert not run.fell
 
 
 def test_the_motor_envelope_rows_are_the_same_in_c():
-    motor = Motor(torque_constant_Nm_A=0.07, resistance_ohm=0.2, current_limit_A=25,
-                  supply_voltage_V=12, gear_ratio=30)
-    driven = with_motor(planar_model(), motor)
-    whole, phases = _pair(driven, bryson_weights(driven, None, integral=True), horizon_s=0.5)
-    assert whole.problem.envelope is not None
-    _same_runs(driven, whole, phases, VelocityPulse(rate_rad_s=1.9, hold_s=1.0, start_s=0.2,
-                                                    after_s=0.5))
+    same_runs_with_motor_envelope("rti")
 
 
 def test_controllers_of_one_structure_share_a_library_but_not_their_state(model, weights):

@@ -543,6 +543,27 @@ static int call(bb_rti *c, generated f)
     return f(c->arg, c->res, c->iw, c->w, 0);
 }
 
+/* The end of an SQP iteration: a generated function's error, the answer's check code, or 0
+   with the new plan taken into XT, UT. */
+static int finish_iteration(bb_rti *c, int code)
+{
+    int i;
+    if (code) {
+        return BB_RTI_ERROR;
+    }
+    code = (int)c->STATUS[0];
+    if (code) {
+        return code;
+    }
+    for (i = 0; i < NU * HORIZON; ++i) {
+        c->UT[i] = c->U_NEW[i];
+    }
+    for (i = 0; i < NA * (HORIZON + 1); ++i) {
+        c->XT[i] = c->X_NEW[i];
+    }
+    return 0;
+}
+
 #if BB_RTI_SPARSE
 /* The sparse step's QP solver: HPIPM on the stage-wise QP, posed as CasADi's HPIPM interface
    poses it (the rti_sparse back end's in-process path): every state and input bounded, the
@@ -801,20 +822,7 @@ static int iterate(bb_rti *c)
         code = solve_and_check(c, 1);
     }
     STATE(c, TIMES)[1] += now() - middle;
-    if (code) {
-        return BB_RTI_ERROR;
-    }
-    code = (int)c->STATUS[0];
-    if (code) {
-        return code;
-    }
-    for (i = 0; i < NU * HORIZON; ++i) {
-        c->UT[i] = c->U_NEW[i];
-    }
-    for (i = 0; i < NA * (HORIZON + 1); ++i) {
-        c->XT[i] = c->X_NEW[i];
-    }
-    return 0;
+    return finish_iteration(c, code);
 }
 
 #else
@@ -857,7 +865,7 @@ static void solve_qp(bb_rti *c)
 /* One SQP iteration on the plan XT, UT: 0 and the new plan in XT, UT, or the failure code. */
 static int iterate(bb_rti *c)
 {
-    int i, code;
+    int code;
     double start = now(), middle;
     c->arg[0] = c->XT; c->arg[1] = c->UT; c->arg[2] = CONST(c, P); c->arg[3] = c->preview;
     c->arg[4] = c->XR; c->arg[5] = c->P; c->arg[6] = STATE(c, U_PREV); c->arg[7] = CONST(c, Q);
@@ -887,20 +895,7 @@ static int iterate(bb_rti *c)
         code = call(c, bb_rti_post);
     }
     STATE(c, TIMES)[1] += now() - middle;
-    if (code) {
-        return BB_RTI_ERROR;
-    }
-    code = (int)c->STATUS[0];
-    if (code) {
-        return code;
-    }
-    for (i = 0; i < NU * HORIZON; ++i) {
-        c->UT[i] = c->U_NEW[i];
-    }
-    for (i = 0; i < NA * (HORIZON + 1); ++i) {
-        c->XT[i] = c->X_NEW[i];
-    }
-    return 0;
+    return finish_iteration(c, code);
 }
 
 #endif
