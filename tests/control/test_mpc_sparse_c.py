@@ -202,3 +202,28 @@ def test_the_tables_place_every_stage_block_of_the_qp():
     broken[broken == -1.0] = -2.0
     with pytest.raises(ValueError, match="-I"):
         _tables(dataclasses.replace(L, a_constant=broken))
+
+
+def test_the_compiled_step_never_loads_casadis_hpipm_plugin():
+    """Building and running the compiled step needs only HPIPM's library, not CasADi's plugin
+    for it: the plugin binds its own BLASFEO first, and a process that never loads it lets
+    HPIPM take one built for the machine (``LD_PRELOAD``, docs/mpc.md)."""
+    code = """if True:
+        import numpy as np
+        from workbench import planar_model
+        from workbench.control.bryson import bryson_weights
+        from workbench.control.mpc import MpcConfig, build_mpc
+        model = planar_model()
+        Q, R = bryson_weights(model, integral=True)
+        mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse", horizon_s=0.5))
+        assert mpc.whole_step
+        u, info = mpc.step(0.0, model.state(psi=0.05), np.zeros(2))
+        assert info.success
+        maps = open("/proc/self/maps").read()
+        assert "libhpipm" in maps and "conic_hpipm" not in maps
+    """
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]

@@ -166,7 +166,7 @@ def sparse_c_source(model: Model, problem: MpcProblem, step: SparseStep | None =
     pb = problem
     if pb.config.backend != "rti_sparse":
         raise ValueError(f"backend: {pb.config.backend!r} is not rti_sparse")
-    step = build_sparse_step(pb) if step is None else step
+    step = build_sparse_step(pb, feedback=False) if step is None else step
     tables, sizes = _tables(step.layout)
     functions = [frame_function(model, pb), step.prepare, step.post]
     qp_defines = {"BB_RTI_SPARSE": 1, "BB_RTI_NV": step.layout.n_var,

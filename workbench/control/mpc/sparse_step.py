@@ -56,10 +56,11 @@ class SparseStep:
         u_trim [N m], ``limits`` = (torque limit [N m], tilt limit [rad], tilt penalty, slack
         upper bound), the motor's ``speed_gain`` and ``bound`` [N m]); outputs the QP
         :data:`QP_DATA` with the initial-state bounds left at 0.
-    feedback : casadi.Function
+    feedback : casadi.Function or None
         Inputs: the preparation's outputs, then the plan ``X``, ``U`` and the measured state
         ``xhat``; outputs ``X_new``, ``U_new`` and ``status`` (0 = ok). Evaluated as built: it
         calls HPIPM (twice when the first answer fails its check) around compiled arithmetic.
+        None when built without it (the compiled whole step calls HPIPM itself).
     post : casadi.Function
         The feedback's arithmetic after a QP solve: (QP data with the initial-state bounds, X,
         U, w, lam_a, lam_x) -> (X_new, U_new, status, lam_a, lam_x), the last two with the
@@ -68,7 +69,7 @@ class SparseStep:
     """
 
     prepare: ca.Function
-    feedback: ca.Function
+    feedback: ca.Function | None
     post: ca.Function
     layout: OcpQpLayout
 
@@ -251,7 +252,8 @@ def _feedback(layout: OcpQpLayout, post: ca.Function, fast: ca.Function,
 
 
 def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
-                      tolerances: KktTolerances = KKT_TOLERANCES["double"]) -> SparseStep:
+                      tolerances: KktTolerances = KKT_TOLERANCES["double"], *,
+                      feedback: bool = True) -> SparseStep:
     """Build the preparation and feedback functions of ``problem``'s sparse RTI step.
 
     Parameters
@@ -262,6 +264,11 @@ def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
         HPIPM, is evaluated as built around the compiled pieces.
     tolerances : KktTolerances
         When a QP answer is accepted (double's by default).
+    feedback : bool
+        Build the feedback graph too. Without it CasADi's HPIPM plugin is not loaded: the
+        compiled whole step needs only the preparation and the post, and a process that never
+        loads the plugin lets HPIPM bind the BLASFEO it is given first (e.g. one built for the
+        machine, by ``LD_PRELOAD``).
     """
     layout = ocp_qp_layout(problem.N, problem.n, problem.nu, list(problem.tilt_indices),
                            problem.envelope is not None)
@@ -270,9 +277,11 @@ def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
     # speed_abs is fast and every answer is KKT-checked; where the check fails (a QP whose soft
     # tilt bound is violated from the first stage, e.g. a start beyond the bound), the QP is
     # solved again in HPIPM's balance mode, which checks its residuals.
-    feedback = _feedback(layout, post, hpipm_solver(layout, "speed_abs", FAST_ITERATIONS),
-                         hpipm_solver(layout, "balance", CAREFUL_ITERATIONS))
-    return SparseStep(prepare, feedback, post, layout)
+    if not feedback:
+        return SparseStep(prepare, None, post, layout)
+    graph = _feedback(layout, post, hpipm_solver(layout, "speed_abs", FAST_ITERATIONS),
+                      hpipm_solver(layout, "balance", CAREFUL_ITERATIONS))
+    return SparseStep(prepare, graph, post, layout)
 
 
 def sparse_step_constants(problem: MpcProblem) -> dict[str, np.ndarray]:
