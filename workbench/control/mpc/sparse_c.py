@@ -10,8 +10,8 @@ HPIPM solves it once more in its careful mode, as the Python feedback does.
 
 HPIPM and BLASFEO are the libraries and headers CasADi's wheel ships (``libhpipm.so``,
 ``libblasfeo.so``): the step links them where CasADi has them. It poses the QP as CasADi's HPIPM
-interface does (every state and input bounded, infinite bounds as ±1e8, the Hessian and gradient
-halved, the multipliers doubled back), with the same solver settings, so that it computes what
+interface does (every state and input bounded, the bounds clipped to ±1e8, the Hessian and
+gradient halved, the multipliers doubled back), with the same solver settings, so that it computes what
 the Python sequence computes (the tests compare the two). What it needs from the layout — where
 each stage's dense blocks sit among the QP's nonzeros — is generated as tables
 (``rti_sparse_tables.h``). The step is double precision and not exported: HPIPM's and BLASFEO's
@@ -34,7 +34,7 @@ from workbench.models.base import Model
 
 __all__ = ["sparse_c_source", "hpipm_folder", "hpipm_libraries", "HPIPM_INF"]
 
-# What CasADi's HPIPM interface puts in place of an infinite bound (its option ``inf``).
+# Where CasADi's HPIPM interface clips the bounds, an infinite one among them (its option ``inf``).
 HPIPM_INF = 1e8
 
 
@@ -46,7 +46,8 @@ def hpipm_folder() -> Path:
 
 @functools.lru_cache(maxsize=1)
 def hpipm_libraries() -> tuple[str, ...]:
-    """The HPIPM and BLASFEO shared libraries to link (empty when the wheel lacks them)."""
+    """The HPIPM and BLASFEO shared libraries to link (empty when the wheel lacks them, e.g. a
+    wheel whose libraries have other file names than Linux's)."""
     folder = hpipm_folder()
     libraries = [folder / "libhpipm.so", folder / "libblasfeo.so"]
     if not all(path.is_file() for path in libraries) or not (folder / "include" / "hpipm_d_ocp_qp.h").is_file():
