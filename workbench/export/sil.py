@@ -51,8 +51,10 @@ def _nominal_controller(config: StudyConfig, controller_name: str, *, problem_on
                          f"controllers ({', '.join(config.controllers)})")
     spec = config.controllers[controller_name]
     if spec.kind == "nmpc" and spec.backend != "rti":
-        raise ValueError(f"--controller: {controller_name!r} uses the {spec.backend} back end; only "
-                         "the condensed real-time iteration (backend: rti) can be exported")
+        why = (" (its compiled step links the HPIPM and BLASFEO libraries of CasADi's wheel, "
+               "whose sources are not shipped)" if spec.backend == "rti_sparse" else "")
+        raise ValueError(f"--controller: {controller_name!r} uses the {spec.backend} back end{why}; "
+                         "only the condensed real-time iteration (backend: rti) can be exported")
     model = build_model(config.model)
     if spec.kind == "nmpc" and problem_only:
         Q, R = weights(spec, model)
