@@ -86,10 +86,11 @@ class MpcController(Controller):
                 if problem.compile_mode == "jit":
                     raise
                 # auto: a compiler that cannot build the whole step (another linker, a warning
-                # this one treats as an error) leaves the Python sequence, which needs less.
-                warnings.warn(f"mpc: the {problem.config.backend} step could not be compiled whole; "
-                              f"using its Python "
-                              f"sequence of phases ({str(err).splitlines()[0][:200]})",
+                # this one treats as an error, no HPIPM libraries for rti_sparse) leaves the
+                # Python sequence, which needs less.
+                warnings.warn(f"mpc: the {problem.config.backend} step could not be compiled "
+                              f"whole; using its Python sequence of phases "
+                              f"({str(err).splitlines()[0][:200]})",
                               RuntimeWarning, stacklevel=2)
         if self._compiled is not None:
             self._backend = None

@@ -122,12 +122,10 @@ def _tables(layout: OcpQpLayout) -> tuple[str, dict[str, int]]:
         rows_g = range(row, row + ng_k)
         grow.append(row)
         goff.append(offset)
-        # C and D of the stage, one block each at the stage's offset (D of the last stage is
-        # empty: it has no input).
-        C_k = _block(a_index, rows_g, xs, a_used)
-        D_k = _block(a_index, rows_g, us, a_used) if nu_k else []
-        C += C_k
-        D += D_k if nu_k else [-1] * (ng_k * nu)
+        # C and D of the stage at the stage's offset; the last stage has no input, so its D
+        # entries are padding the C never reads.
+        C += _block(a_index, rows_g, xs, a_used)
+        D += _block(a_index, rows_g, us, a_used) if nu_k else [-1] * (ng_k * nu)
         row += ng_k
         offset += ng_k
         col += ns + nu_k
