@@ -113,7 +113,7 @@ def _bound_value(bound) -> float:
 
 
 # Fields that must be strictly positive (a zero makes the mass matrix singular or the geometry void).
-_POSITIVE = (
+_POSITIVE = frozenset((
     "body_mass",
     "ball_mass",
     "ball_radius",
@@ -125,7 +125,7 @@ _POSITIVE = (
     "wheel_radius",
     "body_yaw_inertia",
     "wheel_zenith_deg",
-)
+))
 
 
 @dataclass(frozen=True)
@@ -211,16 +211,18 @@ class BallbotParams:
     wheel_azimuth_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = real_number("BallbotParams", field.name, getattr(self, field.name))
-            if field.name in _POSITIVE and value <= 0.0:
-                raise ValueError(f"BallbotParams.{field.name}: must be > 0, got {value!r}")
-            if field.name == "wheel_zenith_deg" and not value < 90.0:
-                raise ValueError(f"BallbotParams.{field.name}: must be in (0, 90), got {value!r}")
-            if value < 0.0 and field.name != "wheel_azimuth_deg":
-                raise ValueError(f"BallbotParams.{field.name}: must be >= 0, got {value!r}")
-            # Store floats so that the parameter vector and any hash of it are type-stable.
-            object.__setattr__(self, field.name, float(value))
+        for name in param_names():
+            value = getattr(self, name)
+            if type(value) is not float or not math.isfinite(value):
+                value = real_number("BallbotParams", name, value)  # raises unless a real
+                # Store floats so that the parameter vector and any hash of it are type-stable.
+                object.__setattr__(self, name, value)
+            if name in _POSITIVE and value <= 0.0:
+                raise ValueError(f"BallbotParams.{name}: must be > 0, got {value!r}")
+            if name == "wheel_zenith_deg" and not value < 90.0:
+                raise ValueError(f"BallbotParams.{name}: must be in (0, 90), got {value!r}")
+            if value < 0.0 and name != "wheel_azimuth_deg":
+                raise ValueError(f"BallbotParams.{name}: must be >= 0, got {value!r}")
 
     def replace(self, **changes: float) -> "BallbotParams":
         """Return a copy with some fields changed.
@@ -411,6 +413,8 @@ class Drive:
         object.__setattr__(self, "torque_limit_Nm", float(self.torque_limit_Nm))
 
 
+@functools.lru_cache(maxsize=None)
 def param_names() -> tuple[str, ...]:
-    """Names of the ``BallbotParams`` fields, in declaration order."""
+    """Names of the ``BallbotParams`` fields, in declaration order (made once: a sweep checks
+    every point's parameters)."""
     return tuple(f.name for f in dataclasses.fields(BallbotParams))

@@ -44,6 +44,25 @@ def test_cases_carry_typed_specs():
         assert case.sim is config.execution.sim
 
 
+def test_cases_made_of_validated_specs_equal_validated_cases():
+    # point_cases makes each case of the study's validated records without validating the case
+    # again: what a validation would make must be the same case, on every shipped study.
+    import itertools
+
+    from workbench.study.cases import iter_cases
+
+    studies = [p for p in sorted(STUDIES.glob("**/*.yaml")) if p.name != "printed.yaml"]
+    checked = 0
+    for path in studies:
+        for case in itertools.islice(iter_cases(load_study(path)), 0, 60, 7):
+            validated = Case.model_validate(case.model_dump())
+            assert validated == case, path.name
+            assert validated.model_dump(mode="json") == case.model_dump(mode="json")
+            assert all(type(v) is float for v in case.point.values()), path.name
+            checked += 1
+    assert checked > 50
+
+
 def test_wire_round_trip_is_exact_and_validates():
     cases = expand(load_study(STUDIES / "design_trade.yaml"))
     for case in cases[::37]:

@@ -173,3 +173,22 @@ def test_chunk_text_does_not_depend_on_its_other_rows(tmp_path):
     assert [alone[c] for c in MEASURED_COLUMNS] == ["0.41", "2.0"]
     assert MEASURED_DIGITS == 2
     assert texts[1][1]["failed_steps"] == "" and texts[1][1]["error"] == "design failed"
+
+
+def test_a_rows_numbers_are_rounded_as_stable_values_rounds_them():
+    # _stable_row rounds most float cells inline: each cell must be what stable_values makes
+    # of it, measured columns (2 digits) and special values included.
+    from workbench.study.results import MEASURED_COLUMNS, _csv_cell, _stable_row, stable_values
+
+    rng = np.random.default_rng(3)
+    values = [*(rng.standard_normal(200) * 10.0 ** rng.integers(-300, 300, 200)).tolist(),
+              0.0, -0.0, math.nan, math.inf, -math.inf, 5e-324, 1.7976931348623157e308,
+              np.float64(1.234567890123456), np.float32(0.1), 3, np.int64(4), True, None, "x",
+              [1.23456789012345, 2.0]]
+    measured = MEASURED_COLUMNS[0]
+    for value in values:
+        row = {"a": value, measured: value}
+        got = _stable_row(row)
+        want = {"a": stable_values(value), measured: stable_values(value, 2)}
+        assert repr(got) == repr(want), value
+        assert [_csv_cell(v) for v in got.values()] == [_csv_cell(v) for v in want.values()]

@@ -95,6 +95,10 @@ def test_apply_overrides_leaves_the_study_as_it_was():
     moved = apply_overrides(study, {"model.params.body_mass": 40.0, "model.slope_deg": 3.0})
     assert moved.model.params["body_mass"] == 40.0 and moved.model.slope_deg == 3.0
     assert study.model_dump(mode="json") == before
+    # The sections no path reaches are the study's own records (the case ids' texts and the
+    # chunk keys are kept by their identity).
+    assert moved.controllers is study.controllers and moved.scenarios is study.scenarios
+    assert moved.execution is study.execution
 
 
 def _whole_revalidation(config, values):
@@ -146,3 +150,20 @@ def test_apply_overrides_creates_an_absent_section_and_rejects_what_the_whole_st
         with pytest.raises(ValueError) as whole:
             _whole_revalidation(study, bad)
         assert str(fast.value) == str(whole.value)
+
+
+def test_a_sweep_point_whose_values_only_together_are_invalid_is_named():
+    # Each value alone is valid; the second point (a 0.04-s horizon in 0.02-s steps) is not.
+    from workbench.study.loader import StudyError, validate_study_dict
+
+    with pytest.raises(StudyError) as err:
+        validate_study_dict({
+            "name": "t", "scenarios": [{"kind": "push"}],
+            "controllers": {"mpc": {"kind": "nmpc", "horizon_s": 0.4, "dt_s": 0.02}},
+            "sweep": {"zip": {"controllers.mpc.horizon_s": [0.4, 0.04],
+                              "controllers.mpc.dt_s": [0.02, 0.04]}},
+        })
+    text = str(err.value)
+    assert "sweep: point 1 (controllers.mpc.horizon_s=0.04, controllers.mpc.dt_s=0.04) makes " \
+           "the study invalid: controllers.mpc" in text, text
+    assert "must cover at least two steps of dt_s" in text, text

@@ -310,6 +310,7 @@ def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, flo
     sensing_text = dumps.sensing_text(at_point.sensors, at_point.estimator)
     out: list[Case] = []
     index = start_index
+    values = {str(path): float(value) for path, value in point.items()}
     for name, spec in at_point.controllers.items():
         nominal = isinstance(spec, LqrSpec) and spec.design_at == "nominal"
         design_model = config.model if nominal else designed_at  # None: at this point's model
@@ -321,8 +322,11 @@ def point_cases(config: StudyConfig, at_point: StudyConfig, point: dict[str, flo
             text = _payload_text(model_text, controller_text,
                                  "null" if s is None else scenario_texts[s], sim_text,
                                  design_text, recovery, timing_text, sensing_text)
-            out.append(Case(
-                case_id=_id_of(text), index=index, point=dict(point),
+            # Every spec is a validated record of the study at this point: the case is made
+            # of them as they are (validating the case again would re-run every section's
+            # checks, a third of the expansion's cost).
+            out.append(Case.model_construct(
+                case_id=_id_of(text), index=index, point=dict(values),
                 controller_name=name, scenario_index=s, model=at_point.model,
                 controller=spec, scenario=scenario, sim=at_point.execution.sim,
                 design_model=design_model, physical_recovery=recovery,

@@ -9,6 +9,7 @@ built), and, where sweep values combine, every point: a study that loads always 
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import types
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any, Union
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from workbench.control.bryson import BrysonMaxima
 from workbench.study.paths import PathError, assign_path, did_you_mean, get_path, set_path
@@ -279,29 +280,51 @@ def validate_study_dict(data: Any, source: str = "<study>", root: yaml.Node | No
 def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfig:
     """The study with dotted-path values applied and re-validated (raises ValueError).
 
-    Only the top-level sections the paths reach are dumped and validated again; the others are
-    handed to the validation as the validated records they are (pydantic keeps an instance of
-    the right type as it is), and the study's own cross-section checks run on the whole. The
-    result equals a re-validation of the whole dump (a test checks it on every shipped study's
-    sweep points) at a fraction of the cost: a sweep applies this once per point.
+    Only the top-level sections the paths reach are dumped and validated again, each on its
+    own; the study is copied with them in place and the study's own cross-section checks run
+    on the whole. The sections the paths do not reach are the validated records they were
+    (their checks passed when the study was loaded, and a section's checks see only the
+    section). The result equals a re-validation of the whole dump (a test checks it on every
+    shipped study's sweep points) at a fraction of the cost: a sweep applies this once per
+    point. A path outside the study's keys, a section with a check of the study's own (its
+    name, its controllers), or values the sections reject take the whole re-validation, so
+    that what is raised names the study's keys exactly as a re-validation of the file does.
     """
     fields = type(config).model_fields
     sections = {path.split(".", 1)[0] for path in values}
-    if sections <= fields.keys():
-        data = {name: getattr(config, name) for name in fields}
+    if sections <= fields.keys() and not sections & _STUDY_FIELD_CHECKED:
+        data: dict[str, Any] = {}
         for name in sections:
             # A fresh dict of its own (set in place below); an absent optional section is left
             # out, as the whole dump leaves it out, so that the path creates it.
-            dumped = config.model_dump(mode="json", include={name})
-            if name in dumped:
-                data[name] = dumped[name]
-            else:
-                del data[name]
-    else:  # a path outside the study's keys: the whole dump, whose validation names it
-        data = config.model_dump(mode="json")
+            data.update(config.model_dump(mode="json", include={name}))
+        try:
+            for path, value in values.items():
+                assign_path(data, path, value)
+            updated = {name: _section_adapter(name).validate_python(data[name])
+                       for name in sections}
+            # The study's own checks ("after" validators) run on the copy, which pydantic
+            # validates as the instance it is, without re-validating its sections.
+            return StudyConfig.model_validate(config.model_copy(update=updated))
+        except (ValueError, KeyError, TypeError):
+            pass  # the whole re-validation below raises it, naming the study's keys
+    data = config.model_dump(mode="json")
     for path, value in values.items():
         assign_path(data, path, value)
     return StudyConfig.model_validate(data)
+
+
+# Top-level sections that the study validates with checks of its own (field validators),
+# which a section's validation alone would not run.
+_STUDY_FIELD_CHECKED = frozenset(
+    name for decorator in StudyConfig.__pydantic_decorators__.field_validators.values()
+    for name in decorator.info.fields)
+
+
+@functools.lru_cache(maxsize=None)
+def _section_adapter(name: str) -> TypeAdapter:
+    """The validator of one top-level section of the study (made once per section)."""
+    return TypeAdapter(StudyConfig.model_fields[name].annotation)
 
 
 def design_value(config: StudyConfig, path: str) -> float | None:
@@ -368,14 +391,14 @@ def _check_points(config: StudyConfig, points: Iterable[dict], source: str, root
     sweep = config.sweep
     if sweep is None or (len(_swept_paths(sweep)) < 2 and sweep.random is None and sweep.lhs is None):
         return  # one listed path: each of its values was checked on its own
-    data = config.model_dump(mode="json")
     for i, point in enumerate(points):
-        at_point = data
-        for path, value in point.items():
-            at_point = set_path(at_point, path, value)
         try:
-            StudyConfig.model_validate(at_point)
+            # (What a sweep's run does at each point; the error is the whole study's.)
+            apply_overrides(config, point)
         except ValidationError as err:
+            at_point = config.model_dump(mode="json")
+            for path, value in point.items():
+                at_point = set_path(at_point, path, value)
             first = err.errors()[0]
             where = _where(_data_path(at_point, first["loc"]))
             values = ", ".join(f"{p}={v!r}" for p, v in point.items())

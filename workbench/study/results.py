@@ -164,15 +164,28 @@ def split_wall_clock(obj, keys: tuple[str, ...] = WALL_CLOCK_KEYS, where: str = 
 def _stable_row(row: dict) -> dict:
     """A ``cases.csv`` row as written: results to :data:`SIGNIFICANT_DIGITS`, measured times
     to :data:`MEASURED_DIGITS` significant digits."""
-    return {key: stable_values(value, MEASURED_DIGITS if key in MEASURED_COLUMNS
-                               else SIGNIFICANT_DIGITS)
-            for key, value in row.items()}
+    out = {}
+    for key, value in row.items():
+        # A finite nonzero float is most cells of a row: rounded here as stable_number does.
+        if type(value) is float and value != 0.0 and math.isfinite(value) \
+                and key not in _MEASURED:
+            out[key] = float(format(value, _ROUND_FORMAT))
+        else:
+            out[key] = stable_values(value, MEASURED_DIGITS if key in _MEASURED
+                                     else SIGNIFICANT_DIGITS)
+    return out
+
+
+_MEASURED = frozenset(MEASURED_COLUMNS)
+_ROUND_FORMAT = f".{SIGNIFICANT_DIGITS}g"
 
 
 def _csv_cell(value) -> str:
     """One cell as pandas writes it (None and NaN empty, floats by ``repr``), but decided per
     value: an int column stays ``0`` in a chunk where another row's metrics are missing, where
     pandas would turn the whole column to ``0.0`` — the text does not depend on the chunking."""
+    if type(value) is float:  # most cells
+        return "" if value != value else repr(value)
     if value is None:
         return ""
     if isinstance(value, bool):

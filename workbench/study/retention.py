@@ -123,6 +123,7 @@ class CaseSurvey:
         self._nmpc_steps = 0.0
         self._all_runs_bytes = 0.0
         self._candidate_steps: dict[str, float] = {}
+        self._durations: dict[int, tuple[object, float]] = {}
 
     def add(self, case: Case) -> None:
         """Take one case (in expansion order)."""
@@ -139,7 +140,7 @@ class CaseSurvey:
                                 _trajectory_bytes(case, self._execution.trajectory_rate_Hz))
         size = self._bytes[key]
         self._all_runs_bytes += size
-        duration = float(case.scenario.build().duration_s)
+        duration = self._duration(case.scenario)
         if duration > self._longest[0]:
             self._longest = (duration, size)
         steps = (duration / _control_period_s(case)) if isinstance(case.controller, NmpcSpec) else 0.0
@@ -157,6 +158,17 @@ class CaseSurvey:
                 candidate = (sign * value, case.index, case.case_id, size, steps)
                 if slot not in self._best or candidate[:2] < self._best[slot][:2]:
                     self._best[slot] = candidate
+
+    def _duration(self, scenario) -> float:
+        """The scenario's duration [s]; built once per record (a sweep's cases share their
+        scenarios' records unless a path reaches them), the record held with it so that no
+        other object takes its id."""
+        kept = self._durations.get(id(scenario))
+        if kept is None or kept[0] is not scenario:
+            if len(self._durations) >= 64:
+                self._durations.clear()
+            kept = self._durations[id(scenario)] = (scenario, float(scenario.build().duration_s))
+        return kept[1]
 
     def add_all(self, cases: Iterable[Case]) -> "CaseSurvey":
         """Take every case; returns the survey."""

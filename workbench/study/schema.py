@@ -303,11 +303,14 @@ def _params_key(params: dict[str, float]) -> tuple:
     return tuple(sorted((name, type(value), value) for name, value in params.items()))
 
 
-@functools.lru_cache(maxsize=4096)
+@functools.lru_cache(maxsize=16_384)
 def _ballbot_params(key: tuple) -> BallbotParams:
     """BallbotParams of a spec's overrides, made once for the validator and the spec's
-    ``resolved_params`` (a sweep validates every point's model in the main process and again
-    where its case runs; a frozen record, so shared). An invalid one raises (never cached)."""
+    ``resolved_params`` (a sweep validates every point's model in the main process when the
+    study is loaded, again when its cases are made, and where its case runs; a frozen record,
+    so shared). An invalid one raises (never cached). The cache holds the points of a sweep
+    of the size the run keeps in memory (10 000 cases), so that making the cases finds the
+    records the loading made; the kept cases hold them anyway."""
     return BallbotParams(**{name: value for name, _, value in key})
 
 
