@@ -303,10 +303,14 @@ def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfi
                 assign_path(data, path, value)
             updated = {name: _section_adapter(name).validate_python(data[name])
                        for name in sections}
-            # The study's own checks ("after" validators) run on the copy, which pydantic
-            # validates as the instance it is, without re-validating its sections.
-            return StudyConfig.model_validate(config.model_copy(update=updated))
-        except (ValueError, KeyError, TypeError):
+            # The study's own checks ("after" validators) run on the new record, which
+            # pydantic validates as the instance it is, without re-validating its sections.
+            # (Made of the fields alone: a copy would carry what the old record cached.)
+            moved = StudyConfig.model_construct(
+                _fields_set=config.model_fields_set | sections,
+                **{name: updated.get(name, getattr(config, name)) for name in fields})
+            return StudyConfig.model_validate(moved)
+        except ValueError:  # (pydantic's ValidationError and PathError are ValueErrors)
             pass  # the whole re-validation below raises it, naming the study's keys
     data = config.model_dump(mode="json")
     for path, value in values.items():
