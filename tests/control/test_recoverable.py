@@ -127,3 +127,86 @@ def test_the_criterion_in_a_study(tmp_path):
     columns = row.table_row()
     assert columns["physical_recovery_scale"] == pytest.approx(25.29 / 15, abs=1e-3)
     assert columns["physically_recoverable"] is True
+
+
+# 400 W class motor at 30:1 (the MPC envelope tests' motor): on 12 V its back-EMF, not the
+# current limit, bounds the torque once the wheel turns.
+def _motor(volts: float):
+    from workbench.params import Motor
+
+    return Motor(torque_constant_Nm_A=0.07, resistance_ohm=0.2, current_limit_A=25,
+                 supply_voltage_V=volts, gear_ratio=30)
+
+
+def _replay_through_the_drive(model, x0, torques, dt_s=0.02, substeps=20):
+    """The plant under a held torque sequence, each torque clipped at every 1-ms step to what
+    the drive can give at that state (the simulation's drive without inductance)."""
+    from workbench.numerics.rk4 import rk4
+    from workbench.sim.drive import input_torque_bounds
+
+    x, h, clipped = np.asarray(x0, float), dt_s / substeps, 0.0
+    for u in torques:
+        for _ in range(substeps):
+            lo, hi = input_torque_bounds(model, x)
+            applied = np.clip(u, lo, hi)
+            clipped = max(clipped, float(np.max(np.abs(applied - u))))
+            x = np.array(rk4(lambda s, t: np.array(model.f_smooth_p(s, applied, model.p)).ravel(),
+                             x, h)).ravel()
+    return x, clipped
+
+
+def test_with_a_motor_the_back_emf_bounds_the_recovery(model):
+    from workbench.sim.drive import input_torque_bounds, with_motor
+
+    driven = with_motor(model, _motor(12.0))
+    flat = driven.with_values(drive=Drive(driven.drive.torque_limit_Nm))  # same robot, no EMF
+    x0 = driven.state(psi=math.radians(10.0))
+    aware, optimistic = recovery_margin(driven, x0), recovery_margin(flat, x0)
+    # The flat limit recovers from the fall bound itself; 12 V does not recover from 10°.
+    assert optimistic.recoverable and optimistic.scale == pytest.approx(4.5, abs=1e-6)
+    assert aware.status == "Solve_Succeeded" and not aware.recoverable
+    assert 0.3 < aware.scale < 0.9
+    # Its sequence fits the drive at both ends of every interval (IPOPT's tolerance)...
+    for k, u in enumerate(aware.torques):
+        for x in aware.states[k:k + 2]:
+            lo, hi = input_torque_bounds(driven, x)
+            assert np.all(u >= lo - 1e-4) and np.all(u <= hi + 1e-4)
+    # ...so the motor gives it: replayed through the drive from the recoverable offset it
+    # returns to balance, where the flat answer's sequence is clipped and does not.
+    start = driven.trim().x + aware.scale * (x0 - driven.trim().x)
+    end, clipped = _replay_through_the_drive(driven, start, aware.torques)
+    assert clipped < 0.05 and abs(end[driven.index("psi")]) < 2e-3
+    start = driven.trim().x + optimistic.scale * (x0 - driven.trim().x)
+    end, clipped = _replay_through_the_drive(driven, start, optimistic.torques)
+    assert clipped > 10.0 and abs(end[driven.index("psi")]) > 0.1
+
+
+def test_a_motor_with_voltage_to_spare_recovers_as_its_flat_limit(model):
+    from workbench.sim.drive import with_motor
+
+    driven = with_motor(model, _motor(400.0))
+    flat = driven.with_values(drive=Drive(driven.drive.torque_limit_Nm))
+    x0 = driven.state(psi=math.radians(20.0))
+    assert recovery_margin(driven, x0).scale == pytest.approx(recovery_margin(flat, x0).scale,
+                                                              rel=1e-6)
+
+
+def test_a_studys_recoverable_column_sees_the_motor():
+    from workbench.study.cases import expand
+    from workbench.study.evaluate import KEEP_NONE, run_chunk
+    from workbench.study.loader import validate_study_dict
+
+    def scale(volts):
+        config = validate_study_dict({
+            "name": "emf", "controllers": {"lqr": {"kind": "lqr"}},
+            "model": {"drive": {"torque_constant_Nm_A": 0.07, "resistance_ohm": 0.2,
+                                "current_limit_A": 25, "supply_voltage_V": volts,
+                                "gear_ratio": 30}},
+            "scenarios": [{"kind": "initial_tilt", "pitch_deg": 10, "duration_s": 2}],
+            "analysis": {"recoverable": True},
+        })
+        (row,) = run_chunk(expand(config), trajectories=KEEP_NONE).rows
+        return row.table_row()["physical_recovery_scale"]
+
+    low, high = scale(12.0), scale(48.0)
+    assert low < 1.0 < high < 4.5

@@ -15,6 +15,12 @@ method); for an initial tilt ψ0 at rest, s*·ψ0 is the recoverable tilt itself
 always feasible (s = 0 is the trim) and converges in ~30 iterations, where a feasibility test
 crawls for hundreds of iterations on the unrecoverable side before IPOPT declares it infeasible.
 
+With a motor drive the torques also keep to its torque–speed envelope: the back-EMF leaves
+|u + κ ω(x)| ≤ the stall torque (:func:`~workbench.control.mpc.problem.drive_envelope`, the
+rows the MPC plans with and the bound the plant's drive applies), held at both ends of every
+control interval, as well as the flat current limit. An inductance's current loop is not
+modelled here: its lag only makes the true limit lower.
+
 The horizon must be long enough that a longer one gives the same answer:
 :func:`recovery_margin` with ``check_horizon`` solves again with twice the horizon and reports
 the difference. On the Table 3.2 robot with 30 N·m the limit converges by 3 s (25.2916° at 3 s,
@@ -30,6 +36,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from workbench.control.mpc.problem import drive_envelope
 from workbench.models.base import Model
 from workbench.numerics.interrupts import held_interrupts
 from workbench.numerics.memo import Memo
@@ -89,8 +96,9 @@ def tilt_rate_names(model: Model) -> tuple[str, ...]:
     return tuple(f"{name}_dot" for name in model.tilt_states)
 
 
-def _problem(model: Model, steps: int, dt_s: float, substeps: int):
-    """The OCP for this model structure and discretization; values enter as NLP parameters."""
+def _problem(model: Model, steps: int, dt_s: float, substeps: int, motor: bool):
+    """The OCP for this model structure and discretization; values enter as NLP parameters.
+    With ``motor``, the voltage rows of the drive's envelope hold at both ends of each interval."""
     nx, nu = model.nx, model.nu
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
@@ -106,16 +114,27 @@ def _problem(model: Model, steps: int, dt_s: float, substeps: int):
     offset = ca.MX.sym("offset", nx)
     pm = ca.MX.sym("p", len(model.p))
     limit = ca.MX.sym("limit")
+    speed_gain = ca.MX.sym("speed_gain", nu)  # the envelope's rows (see DriveEnvelope)
+    stall = ca.MX.sym("stall", nu)
     tilts = [model.index(name) for name in model.tilt_states]
     rates = [model.index(name) for name in tilt_rate_names(model)]
     defects = F.map(steps)(X[:, :steps], U, ca.repmat(pm, 1, steps)) - X[:, 1:]
     g = [X[:, 0] - x_trim - s * offset, ca.vec(defects), ca.vec(U) / limit]
     g += [X[i, :].T for i in tilts]  # inside the fall bound all the way
     g += [X[i, steps] - x_trim[i] for i in tilts] + [X[i, steps] for i in rates]  # balanced
+    n_envelope = 0
+    if motor:
+        # The back-EMF leaves |u + κ ω(x)| ≤ stall torque; a held torque must fit the drive
+        # rate at the interval's start and at its end (the rate moves between them).
+        omega = model.drive_rate_p.map(steps + 1)(X, ca.repmat(pm, 1, steps + 1))
+        for ends in (omega[:, :steps], omega[:, 1:]):
+            rows = (U + ca.repmat(speed_gain, 1, steps) * ends) / ca.repmat(stall, 1, steps)
+            g += [ca.vec(rows)]
+            n_envelope += nu * steps
     # The tiny effort term picks one of the many recovering sequences; it cannot move s*.
     objective = -s + 1e-9 * ca.sumsqr(U / limit)
     nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U), s), "f": objective, "g": ca.vertcat(*g),
-           "p": ca.vertcat(x_trim, offset, pm, limit)}
+           "p": ca.vertcat(x_trim, offset, pm, limit, speed_gain, stall)}
     solver = ca.nlpsol("recovery", "ipopt", nlp, {
         "ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-9,
         # Not expanded to SX: the mapped stage keeps the derivatives small (0.1 s to build, ~0.6 s
@@ -125,8 +144,10 @@ def _problem(model: Model, steps: int, dt_s: float, substeps: int):
     n_eq = nx * (steps + 1)
     n_tilt = len(tilts) * (steps + 1)
     terminal = len(tilts) + len(rates)
-    lbg = np.concatenate([np.zeros(n_eq), -np.ones(nu * steps), -np.ones(n_tilt), np.zeros(terminal)])
-    ubg = np.concatenate([np.zeros(n_eq), np.ones(nu * steps), np.ones(n_tilt), np.zeros(terminal)])
+    lbg = np.concatenate([np.zeros(n_eq), -np.ones(nu * steps), -np.ones(n_tilt),
+                          np.zeros(terminal), -np.ones(n_envelope)])
+    ubg = np.concatenate([np.zeros(n_eq), np.ones(nu * steps), np.ones(n_tilt),
+                          np.zeros(terminal), np.ones(n_envelope)])
     return solver, lbg, ubg, n_eq, n_tilt
 
 
@@ -156,7 +177,7 @@ def recovery_margin(
     fall_pitch_deg : float
         Bound on every tilt on the way [deg] (the closed loop's fall bound).
     torque_limit_Nm : float, optional
-        Default: the model's drive.
+        The flat limit [N m]; default: the model's drive. A motor's envelope holds either way.
     check_horizon : bool
         Also solve with twice the horizon (``scale_double_horizon``).
 
@@ -183,9 +204,14 @@ def recovery_margin(
     empty = (np.zeros((0, model.nu)), np.zeros((0, model.nx)))
     if np.max(np.abs(offset)) == 0.0:
         return RecoveryMargin(math.inf, True, "at balance", 0, horizon_s, dt_s, limit, *empty)
+    envelope = drive_envelope(model)
+    motor = envelope is not None
     solver, lbg, ubg, n_eq, n_tilt = _OCPS.get(
-        (steps, dt_s, substeps), lambda: _problem(model, steps, dt_s, substeps),
+        (steps, dt_s, substeps, motor), lambda: _problem(model, steps, dt_s, substeps, motor),
         anchors=(model.f_smooth_p,))
+    # (Without a motor the rows are absent; their parameters are set to anything finite.)
+    gains = (envelope.speed_gain, envelope.bound_Nm) if motor else (np.zeros(model.nu),
+                                                                    np.ones(model.nu))
     fall = math.radians(fall_pitch_deg)
     lbg, ubg = lbg.copy(), ubg.copy()
     tilt_rows = slice(n_eq + model.nu * steps, n_eq + model.nu * steps + n_tilt)
@@ -193,7 +219,7 @@ def recovery_margin(
     n_w = model.nx * (steps + 1) + model.nu * steps
     guess = np.concatenate([np.tile(trim.x, steps + 1), np.tile(trim.u, steps), [0.0]])
     with held_interrupts():  # IPOPT would end on a Ctrl-C as a failed solve
-        sol = solver(x0=guess, p=np.concatenate([trim.x, offset, model.p, [limit]]),
+        sol = solver(x0=guess, p=np.concatenate([trim.x, offset, model.p, [limit], *gains]),
                      lbg=lbg, ubg=ubg, lbx=np.concatenate([np.full(n_w, -np.inf), [0.0]]),
                      ubx=np.concatenate([np.full(n_w, np.inf), [SCALE_MAX]]))
     stats = solver.stats()
