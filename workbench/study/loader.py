@@ -318,11 +318,18 @@ def apply_overrides(config: StudyConfig, values: dict[str, float]) -> StudyConfi
     return StudyConfig.model_validate(data)
 
 
-# Top-level sections that the study validates with checks of its own (field validators),
-# which a section's validation alone would not run.
-_STUDY_FIELD_CHECKED = frozenset(
-    name for decorator in StudyConfig.__pydantic_decorators__.field_validators.values()
-    for name in decorator.info.fields)
+def _study_field_checked() -> frozenset[str]:
+    """Top-level sections that the study validates with checks of its own (field validators),
+    which a section's validation alone would not run; every section if pydantic no longer
+    tells (its decorator record is not public API), so that all take the whole re-validation."""
+    decorators = getattr(StudyConfig, "__pydantic_decorators__", None)
+    if decorators is None:
+        return frozenset(StudyConfig.model_fields)
+    return frozenset(name for decorator in decorators.field_validators.values()
+                     for name in decorator.info.fields)
+
+
+_STUDY_FIELD_CHECKED = _study_field_checked()
 
 
 @functools.lru_cache(maxsize=None)
