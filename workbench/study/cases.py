@@ -21,7 +21,7 @@ from workbench.study.schema import (ControllerSpec, EstimatorSpec, LqrSpec, Mode
                                     TimingSpec, build_sensing)
 from workbench.study.sweep import count_sweep_points, iter_sweep_points
 
-__all__ = ["Case", "SurveyedCases", "KEPT_CASES", "cases_per_point", "expand", "iter_cases", "point_cases", "plan_tasks", "ChunkPlanner", "count_cases", "case_id", "group_key"]
+__all__ = ["Case", "KeptByIdentity", "SurveyedCases", "KEPT_CASES", "cases_per_point", "expand", "iter_cases", "point_cases", "plan_tasks", "ChunkPlanner", "count_cases", "case_id", "group_key"]
 
 
 def case_id(payload: dict) -> str:
@@ -159,29 +159,43 @@ def _payload_text(model: str, controller: str, scenario: str, sim: str, design_m
     return "{" + ",".join(f"{json.dumps(key)}:{parts[key]}" for key in sorted(parts)) + "}"
 
 
+class KeptByIdentity:
+    """Values made of records, kept by the records' identity.
+
+    A sweep point re-validates only the sections its paths reach; the records of the others
+    are the same objects at every point, so what is made of them (texts, keys, durations) is
+    made once. The records are held with their values, so that no other object can take
+    their ids; at most ``limit`` values are kept (all are dropped when the limit is reached).
+    """
+
+    def __init__(self, limit: int):
+        self._limit = limit
+        self._kept: dict[tuple, tuple[tuple, object]] = {}
+
+    def get(self, key: tuple, records: tuple, make):
+        """The value for ``key`` and these records, made by ``make()`` the first time."""
+        ident = key + tuple(map(id, records))
+        kept = self._kept.get(ident)
+        if kept is not None and all(a is b for a, b in zip(kept[0], records)):
+            return kept[1]
+        if len(self._kept) >= self._limit:
+            self._kept.clear()
+        value = make()
+        self._kept[ident] = (records, value)
+        return value
+
+
 class SpecDumps:
-    """Canonical JSON texts of spec records, kept by the records' identity.
+    """Canonical JSON texts of spec records, kept by the records' identity
+    (:class:`KeptByIdentity`).
 
     A sweep point re-validates only the sections its paths reach; the controllers, scenarios
     and simulation settings it does not reach are the same records at every point, and their
-    texts are made once. The records are held with their texts (so that no other object can
-    take their ids); at most ``limit`` are kept.
+    texts are made once. At most ``limit`` are kept.
     """
 
     def __init__(self, limit: int = 256):
-        self._limit = limit
-        self._texts: dict[tuple, tuple[tuple, str]] = {}
-
-    def _kept(self, key: tuple, records: tuple, make) -> str:
-        ident = key + tuple(map(id, records))
-        kept = self._texts.get(ident)
-        if kept is not None and all(a is b for a, b in zip(kept[0], records)):
-            return kept[1]
-        if len(self._texts) >= self._limit:
-            self._texts.clear()
-        text = make()
-        self._texts[ident] = (records, text)
-        return text
+        self._kept = KeptByIdentity(limit).get
 
     def text(self, record) -> str:
         """The canonical text of ``record.model_dump(mode="json")``."""
@@ -380,21 +394,12 @@ class _GroupKeys:
     """
 
     def __init__(self, limit: int = 64):
-        self._limit = limit
-        self._keys: dict[tuple, tuple[tuple, str]] = {}
+        self._keys = KeptByIdentity(limit)
 
     def __call__(self, case: Case) -> str:
         parts = (case.controller, case.scenario, case.sim, case.timing, case.sensors,
                  case.estimator)
-        ident = (*_model_key(case.model), *map(id, parts))
-        kept = self._keys.get(ident)
-        if kept is not None and all(a is b for a, b in zip(kept[0], parts)):
-            return kept[1]
-        if len(self._keys) >= self._limit:
-            self._keys.clear()
-        key = group_key(case)
-        self._keys[ident] = (parts, key)
-        return key
+        return self._keys.get(_model_key(case.model), parts, lambda: group_key(case))
 
 
 def plan_tasks(cases: Iterable[Case], chunk_size: int) -> Iterator[list[Case]]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from workbench.control.requirements import Requirements
 from workbench.models import model_layout
-from workbench.study.cases import Case
+from workbench.study.cases import Case, KeptByIdentity
 from workbench.study.evaluate import KEEP_ALL, KEEP_NONE, TrajectoryKeep
 from workbench.study.schema import ExecutionSpec, NmpcSpec, StudyConfig
 
@@ -123,7 +123,7 @@ class CaseSurvey:
         self._nmpc_steps = 0.0
         self._all_runs_bytes = 0.0
         self._candidate_steps: dict[str, float] = {}
-        self._durations: dict[int, tuple[object, float]] = {}
+        self._durations = KeptByIdentity(64)
 
     def add(self, case: Case) -> None:
         """Take one case (in expansion order)."""
@@ -160,15 +160,9 @@ class CaseSurvey:
                     self._best[slot] = candidate
 
     def _duration(self, scenario) -> float:
-        """The scenario's duration [s]; built once per record (a sweep's cases share their
-        scenarios' records unless a path reaches them), the record held with it so that no
-        other object takes its id."""
-        kept = self._durations.get(id(scenario))
-        if kept is None or kept[0] is not scenario:
-            if len(self._durations) >= 64:
-                self._durations.clear()
-            kept = self._durations[id(scenario)] = (scenario, float(scenario.build().duration_s))
-        return kept[1]
+        """The scenario's duration [s], built once per record (a sweep's cases share their
+        scenarios' records unless a path reaches them)."""
+        return self._durations.get((), (scenario,), lambda: float(scenario.build().duration_s))
 
     def add_all(self, cases: Iterable[Case]) -> "CaseSurvey":
         """Take every case; returns the survey."""
