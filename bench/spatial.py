@@ -4,7 +4,9 @@
   virtual machine against the same map JIT-compiled to C; per evaluation.
 - NMPC: the RTI back ends (condensed and sparse) on the 3-D model (10 states + 3 integrals, 3 wheel torques ≤ 30 N m,
   N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time;
-  each also as the Python sequence of its compiled phases (``rti_phases``, ``rti_sparse_phases``).
+  each also as the Python sequence of its compiled phases (``rti_phases``, ``rti_sparse_phases``);
+  the sparse step also with its stages linearized on two threads (``rti_sparse_2threads``), and
+  the share of its QPs that the Riccati shortcut answered (no bound active).
   Baseline for the NMPC row: the planar RTI at N = 50 in the same run.
 """
 
@@ -65,6 +67,13 @@ def run() -> dict:
     sparse = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"))
     traj_sparse = simulate(model, sparse, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
+    counting = _Counting(sparse)
+    simulate(model, counting, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    # The same step with the stages linearized on both cores (OpenMP).
+    threaded = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"),
+                         threads=2)
+    traj_threaded = simulate(model, threaded, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    threaded_steps = [1e3 * i.solve_time_s for i in traj_threaded.step_info]
     sparse_phases = MpcController(sparse.problem, whole_step=False)
     traj_sparse_phases = simulate(model, sparse_phases, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     sparse_phase_steps = [1e3 * i.solve_time_s for i in traj_sparse_phases.step_info]
@@ -89,6 +98,10 @@ def run() -> dict:
                                        "min_ms": min(sparse_steps), "max_ms": max(sparse_steps),
                                        "repeats": len(sparse_steps),
                                        "ratio_to_baseline": statistics.median(sparse_steps) / b},
+            "nmpc_3d_rti_sparse_2threads_N40": {
+                "median_ms": statistics.median(threaded_steps), "min_ms": min(threaded_steps),
+                "max_ms": max(threaded_steps), "repeats": len(threaded_steps),
+                "ratio_to_baseline": statistics.median(threaded_steps) / b},
             "nmpc_3d_rti_sparse_phases_N40": {
                 "median_ms": statistics.median(sparse_phase_steps), "min_ms": min(sparse_phase_steps),
                 "max_ms": max(sparse_phase_steps), "repeats": len(sparse_phase_steps),
@@ -118,4 +131,32 @@ def run() -> dict:
         "nmpc_3d_sparse_whole_step_minus_phases_Nm": float(
             np.max(np.abs(traj_sparse.u - traj_sparse_phases.u))),
         "nmpc_3d_max_torque_difference_Nm": float(np.max(np.abs(traj.u - traj_sparse.u))),
+        # QPs the Riccati shortcut answered, of all the sparse run's QPs (one per SQP iteration).
+        "nmpc_3d_sparse_shortcut_share": sum(counting.answers) / sum(
+            i.iterations for i in traj_sparse.step_info),
+        "nmpc_3d_sparse_2threads_preparation_median_ms": statistics.median(
+            1e3 * i.preparation_time_s for i in traj_threaded.step_info),
+        "nmpc_3d_sparse_2threads_feedback_median_ms": statistics.median(
+            1e3 * i.feedback_time_s for i in traj_threaded.step_info),
+        "nmpc_3d_sparse_2threads_equals_one": float(np.array_equal(traj_sparse.u, traj_threaded.u)),
+        "nmpc_3d_sparse_2threads_over_rti": statistics.median(threaded_steps) / statistics.median(steps),
+        "nmpc_3d_sparse_over_rti": statistics.median(sparse_steps) / statistics.median(steps),
     }
+
+
+class _Counting:
+    """A controller that records how many of each step's QPs the Riccati shortcut answered."""
+
+    def __init__(self, inner):
+        self.inner, self.answers = inner, []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def reset(self, x0):
+        self.inner.reset(x0)
+
+    def step(self, t, x, ref):
+        out = self.inner.step(t, x, ref)
+        self.answers.append(self.inner.riccati_answers)
+        return out

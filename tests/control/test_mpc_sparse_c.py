@@ -19,7 +19,8 @@ from workbench import planar_model, spatial_model
 from workbench.control.bryson import BrysonMaxima, bryson_weights
 from workbench.control.mpc import MpcConfig, build_mpc
 from workbench.control.mpc.problem import StepData
-from workbench.control.mpc.sparse_c import _tables, hpipm_libraries
+from workbench.control.mpc.sparse_c import hpipm_libraries
+from workbench.control.mpc.sparse_tables import stage_tables
 from workbench.control.mpc.sparse import SparseRti
 from workbench.control.mpc.sparse_step import (FAST_ITERATIONS, QP_DATA, SPARSE_PREPARE_INPUTS,
                                                build_sparse_step, hpipm_solver,
@@ -155,7 +156,7 @@ def test_the_tables_place_every_stage_block_of_the_qp():
                    compile_mode="none").problem
     L = build_sparse_step(pb, "none").layout
     assert L.env_rows.size and L.tilt_rows.size
-    text, sizes = _tables(L)
+    text, sizes = stage_tables(L)
     tables = {}
     for line in text.splitlines():
         if line.startswith("static const int"):
@@ -201,7 +202,7 @@ def test_the_tables_place_every_stage_block_of_the_qp():
     broken = L.a_constant.copy()
     broken[broken == -1.0] = -2.0
     with pytest.raises(ValueError, match="-I"):
-        _tables(dataclasses.replace(L, a_constant=broken))
+        stage_tables(dataclasses.replace(L, a_constant=broken))
 
 
 def test_the_compiled_step_never_loads_casadis_hpipm_plugin():
@@ -227,3 +228,61 @@ def test_the_compiled_step_never_loads_casadis_hpipm_plugin():
 
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+class _Counting:
+    """A controller that records the Riccati shortcut's answers of each of its steps."""
+
+    def __init__(self, inner):
+        self.inner, self.answers = inner, []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def reset(self, x0):
+        self.inner.reset(x0)
+
+    def step(self, t, x, ref):
+        out = self.inner.step(t, x, ref)
+        self.answers.append(self.inner.riccati_answers)
+        return out
+
+
+def test_two_threads_give_the_same_bits_and_no_bound_leaves_every_qp_to_the_shortcut():
+    """The 3-D turn at speed keeps far from every bound: every QP of every step (one per SQP
+    iteration; the first step's cold start takes several) is the Riccati shortcut's.
+    Linearizing the stages on two threads (OpenMP) changes no bit."""
+    model = spatial_model()
+    Q, R = bryson_weights(model, SOFT, integral=True)
+    config = MpcConfig(backend="rti_sparse", horizon_s=0.4, dt_s=0.02)
+    one = _Counting(build_mpc(model, Q=Q, R=R, config=config))
+    two = _Counting(build_mpc(model, Q=Q, R=R, config=config, threads=2))
+    assert one.whole_step and two.whole_step
+    scenario = TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45, straight_s=1.0, turn_s=1.0, after_s=0.5)
+    ra, rb = simulate(model, one, scenario), simulate(model, two, scenario)
+    assert np.array_equal(ra.u, rb.u) and np.array_equal(ra.x, rb.x)
+    assert not ra.fell and all(i.success for i in ra.step_info)
+    assert one.answers == two.answers == [i.iterations for i in ra.step_info]
+    assert ra.step_info[0].iterations > 1 and ra.step_info[1].iterations == 1
+
+
+def test_saturated_steps_go_to_hpipm_and_the_rest_to_the_shortcut(planar):
+    """From a large tilt the torque bound is active for a while: those steps' QPs fail the
+    shortcut's check and HPIPM answers them; once the robot is back, the shortcut answers."""
+    model, weights = planar
+    whole, phases = _pair(model, weights, horizon_s=0.5)
+    counting = _Counting(whole)
+    run = same_runs(model, counting, phases, InitialTilt(pitch_deg=20, duration_s=2.0))
+    assert not run.fell
+    assert np.max(np.abs(run.u)) == pytest.approx(whole.problem.torque_limit_Nm)
+    assert counting.answers[0] == 0 and counting.answers[-1] == 1
+    assert set(counting.answers) == {0, 1}
+
+
+def test_threads_need_the_sparse_back_end():
+    model = planar_model()
+    Q, R = bryson_weights(model, SOFT, integral=True)
+    with pytest.raises(ValueError, match="threads: 2 threads need the rti_sparse back end"):
+        build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti"), threads=2)
+    with pytest.raises(ValueError, match="threads: must be an integer >= 1"):
+        build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse"), threads=0)

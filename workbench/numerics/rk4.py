@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["rk4", "rk4_sensitivity", "rk4_step"]
+__all__ = ["rk4", "rk4_combine", "rk4_combine_function", "rk4_sensitivity", "rk4_step"]
 
 
 def rk4(ode, x, h: float):
@@ -34,7 +34,7 @@ def rk4(ode, x, h: float):
     return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def rk4_sensitivity(ode_jac, x, h: float):
+def rk4_sensitivity(ode_jac, x, h: float, combine=None):
     """The RK4 step of :func:`rk4` and its exact Jacobians, by the chain rule through the stages.
 
     ``ode_jac(x, τ)`` returns ``(ẋ, ∂ẋ/∂x, ∂ẋ/∂u)`` for ``ẋ = g(x, u, τ)`` with u held over the
@@ -42,17 +42,34 @@ def rk4_sensitivity(ode_jac, x, h: float):
     matrix products; handing the whole step to algorithmic differentiation instead builds the
     derivative of each stage through every later stage (2.5× the expression on the 3-D model).
 
+    Parameters
+    ----------
+    combine : callable, optional
+        ``combine(x, stages)`` in place of :func:`rk4_combine` (e.g. the same formulas as one
+        compiled SX function, :func:`rk4_combine_function`), with ``stages`` the four
+        ``(k_i, A_i, B_i)``.
+
     Returns
     -------
     x_next, A, B
         ``x(h)`` and ``∂x(h)/∂x(0)``, ``∂x(h)/∂u``; exact for the discrete RK4 map.
     """
-    n = x.shape[0]
-    eye = ca.DM.eye(n)
     k1, A1, B1 = ode_jac(x, 0.0)
     k2, A2, B2 = ode_jac(x + 0.5 * h * k1, 0.5 * h)
     k3, A3, B3 = ode_jac(x + 0.5 * h * k2, 0.5 * h)
     k4, A4, B4 = ode_jac(x + h * k3, h)
+    stages = [(k1, A1, B1), (k2, A2, B2), (k3, A3, B3), (k4, A4, B4)]
+    if combine is None:
+        return rk4_combine(x, stages, h)
+    return combine(x, stages)
+
+
+def rk4_combine(x, stages, h: float):
+    """x(h), ∂x(h)/∂x(0) and ∂x(h)/∂u of one RK4 step from its four stages' (k_i, A_i, B_i),
+    each A_i, B_i the continuous Jacobians at stage i's state (see :func:`rk4_sensitivity`)."""
+    n = x.shape[0]
+    eye = ca.DM.eye(n)
+    (k1, A1, B1), (k2, A2, B2), (k3, A3, B3), (k4, A4, B4) = stages
     S2x = A2 @ (eye + 0.5 * h * A1)
     S2u = A2 @ (0.5 * h * B1) + B2
     S3x = A3 @ (eye + 0.5 * h * S2x)
@@ -63,6 +80,26 @@ def rk4_sensitivity(ode_jac, x, h: float):
     A = eye + h / 6.0 * (A1 + 2 * S2x + 2 * S3x + S4x)
     B = h / 6.0 * (B1 + 2 * S2u + 2 * S3u + S4u)
     return x_next, A, B
+
+
+def rk4_combine_function(n: int, k_sparsity: ca.Sparsity, A_sparsity: ca.Sparsity,
+                         B_sparsity: ca.Sparsity, h: float) -> ca.Function:
+    """:func:`rk4_combine` as one SX Function ``(x, k1, A1, B1, ..., k4, A4, B4) -> (x_next, A,
+    B)`` for stage outputs of the given sparsity patterns.
+
+    In an MX graph a matrix product is a general sparse product (with index work, and a transpose
+    of its first factor); as SX the products keep only the structural nonzeros' operations,
+    unrolled: on the 3-D model this is a third of the cost of an MX stage linearization.
+    """
+    x = ca.SX.sym("x", n)
+    ins, stages = [x], []
+    for i in range(1, 5):
+        k = ca.SX.sym(f"k{i}", k_sparsity)
+        A = ca.SX.sym(f"A{i}", A_sparsity)
+        B = ca.SX.sym(f"B{i}", B_sparsity)
+        ins += [k, A, B]
+        stages.append((k, A, B))
+    return ca.Function("rk4_combine", ins, list(rk4_combine(x, stages, h)))
 
 
 def rk4_step(f_p: ca.Function, dt_s: float) -> ca.Function:

@@ -77,11 +77,12 @@ def compiled_library(problem: MpcProblem) -> _Library:
             libraries = hpipm_libraries()
             if not libraries:
                 raise RuntimeError("rti_sparse: CasADi's HPIPM libraries and headers were not found")
-            source = sparse_c_source(problem.model, problem)
+            source = sparse_c_source(problem.model, problem, threads=problem.threads)
+            threads = ("-fopenmp",) if problem.threads > 1 else ()
             path = compile_shared_library(
                 "rti_sparse_step", source.files(), include_dirs=[hpipm_folder() / "include"],
                 objects=libraries, defines=["BB_RTI_TIMING"],
-                flags=_WARNINGS + _NATIVE + (f"-Wl,-rpath,{hpipm_folder()}",))
+                flags=_WARNINGS + _NATIVE + threads + (f"-Wl,-rpath,{hpipm_folder()}",))
         else:
             source = rti_c_source(problem.model, problem, build_rti_step(problem))
             path = compile_shared_library(
@@ -90,7 +91,7 @@ def compiled_library(problem: MpcProblem) -> _Library:
         return _Library(path, source.constant_sizes, source.state_sizes)
 
     key = ((problem.config.backend, "c") + problem.structure
-           + (problem.tilt_indices, problem.envelope is not None))
+           + (problem.tilt_indices, problem.envelope is not None, problem.threads))
     return _LIBRARIES.get(key, build, anchors=(problem.model.f_smooth_p,))
 
 

@@ -129,6 +129,15 @@ class MpcController(Controller):
         """Whether a step is one compiled call."""
         return self._compiled is not None
 
+    @property
+    def riccati_answers(self) -> int:
+        """How many of the last step's QPs the ``rti_sparse`` compiled step's Riccati shortcut
+        answered (no bound active; :mod:`workbench.control.mpc.riccati_c`); the others went to
+        HPIPM. 0 without a compiled step."""
+        if self._compiled is None:
+            return 0
+        return int(self._compiled.flags[FLAG_INDEX["riccati_answers"]])
+
     # -- protocol -------------------------------------------------------------------------------
     def reset(self, x0: np.ndarray) -> None:
         """Forget the plan, the integral state and any preview."""
@@ -424,18 +433,24 @@ def mpc_problem(
     config: MpcConfig | None = None,
     trim: TrimPoint | None = None,
     compile_mode: str = "auto",
+    threads: int = 1,
 ) -> MpcProblem:
     """The MPC's problem (its discrete LQR design included), without building a back end.
 
     Parameters are those of :func:`build_mpc`. Exporting the controller as C needs this only.
     """
     cfg = MpcConfig() if config is None else config
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads: must be an integer >= 1, got {threads!r}")
+    if threads > 1 and cfg.backend != "rti_sparse":
+        raise ValueError(f"threads: {threads} threads need the rti_sparse back end (its compiled "
+                         f"step linearizes the stages on them); mpc.backend is {cfg.backend!r}")
     design = design_lqr(model, Q=Q, R=R, integral=integral, discrete_hz=1.0 / cfg.dt_s, trim=trim)
     return MpcProblem(
         model=model, design=design, config=cfg,
         torque_limit_Nm=cfg.torque_limit(model.drive.torque_limit_Nm),
         tilt_indices=tuple(model.index(name) for name in model.tilt_states),
-        envelope=drive_envelope(model), compile_mode=compile_mode,
+        envelope=drive_envelope(model), compile_mode=compile_mode, threads=threads,
     )
 
 
@@ -449,6 +464,7 @@ def build_mpc(
     trim: TrimPoint | None = None,
     compile_mode: str = "auto",
     whole_step: bool = True,
+    threads: int = 1,
 ) -> MpcController:
     """Build an MPC controller ready to use (compiled pieces are memoized per structure).
 
@@ -470,6 +486,11 @@ def build_mpc(
         With ``rti`` and compilation: each step one compiled call (default), or (False) the
         Python sequence of compiled phases — the same arithmetic, the reference it is tested
         against.
+    threads : int
+        With ``rti_sparse`` and its compiled step: threads the horizon's stages are linearized
+        on (OpenMP). The same answers, bit for bit; faster where cores are free (2 threads:
+        about 0.2 ms less per 3-D step on a 2-core machine, ``docs/mpc.md``), slower where
+        they are not — keep 1 in a sweep whose workers use every core.
 
     Raises
     ------
@@ -478,4 +499,5 @@ def build_mpc(
     """
     warm_up()
     return MpcController(mpc_problem(model, Q=Q, R=R, integral=integral, config=config, trim=trim,
-                                     compile_mode=compile_mode), whole_step=whole_step)
+                                     compile_mode=compile_mode, threads=threads),
+                         whole_step=whole_step)

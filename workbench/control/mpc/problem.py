@@ -31,7 +31,7 @@ import numpy as np
 from workbench.control.lqr import LqrDesign
 from workbench.control.mpc.config import MpcConfig
 from workbench.models.base import Model
-from workbench.numerics.rk4 import rk4, rk4_sensitivity
+from workbench.numerics.rk4 import rk4, rk4_combine_function, rk4_sensitivity
 
 __all__ = ["MpcProblem", "DriveEnvelope", "Plan", "SolveResult", "StepData", "stage_function",
            "stage_linearization", "drive_envelope", "drive_rate_linearization"]
@@ -92,6 +92,10 @@ class MpcProblem:
         The motor's voltage rows (None: the flat bound only).
     compile_mode : {"auto", "jit", "none"}
         Whether the ``rti`` back end compiles its arithmetic to C.
+    threads : int
+        Threads the compiled ``rti_sparse`` step linearizes the horizon's stages on (1: the
+        calling thread only). An execution setting, like ``compile_mode``: the answers are the
+        same bits on any number.
     """
 
     model: Model
@@ -101,6 +105,7 @@ class MpcProblem:
     tilt_indices: tuple[int, ...]
     envelope: DriveEnvelope | None = None
     compile_mode: str = "auto"
+    threads: int = 1
 
     # Read several times in every step: computed once (the record is frozen).
     @functools.cached_property
@@ -240,6 +245,20 @@ def stage_function(model: Model, dt: float, integral: bool, C_int: np.ndarray) -
                        ["x", "u", "p", "r"], ["x_next"])
 
 
+def _augmented_jacobian(jac: ca.Function, x: ca.SX, u: ca.SX, p: ca.SX, r: ca.SX, tau: ca.SX,
+                        C: ca.DM, integral: bool, half: int) -> ca.Function:
+    """(x, u, p, r, τ) -> (ẋ, ∂ẋ/∂x, ∂ẋ/∂u) of the plant and, with integral action, the integral
+    states ż = C x − (r_pos + r_vel τ), as one SX function."""
+    nx = jac.size1_in(0)
+    f, fx, fu = jac(x[:nx], u, p)
+    if integral:
+        n_int, nu = C.shape[0], u.shape[0]
+        f = ca.vertcat(f, C @ x[:nx] - (r[:half] + r[half:] * tau))
+        fx = ca.blockcat([[fx, ca.SX(nx, n_int)], [ca.SX(C), ca.SX(n_int, n_int)]])
+        fu = ca.vertcat(fu, ca.SX(n_int, nu))
+    return ca.Function("ode_jac_aug", [x, u, p, r, tau], [f, fx, fu])
+
+
 def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarray,
                         inline: bool = False) -> ca.Function:
     """(x, u, p, r) -> (x_next, A, B): the step of :func:`stage_function` and its exact Jacobians.
@@ -274,5 +293,18 @@ def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarr
                 ca.blockcat([[fx, ca.DM.zeros(nx, n_int)], [C, ca.DM.zeros(n_int, n_int)]]),
                 ca.vertcat(fu, ca.DM.zeros(n_int, nu)))
 
-    x_next, A, B = rk4_sensitivity(ode_jac, x, dt)
+    if inline:
+        x_next, A, B = rk4_sensitivity(ode_jac, x, dt)
+    else:
+        # Each stage one call of one SX function, the integral rows included (assembled in MX,
+        # the sparse blocks would be transposed twice per stage); the products that chain the
+        # stages one SX function on their sparsity (see rk4_combine_function).
+        xa, ra, tau = ca.SX.sym("x", nx + n_int), ca.SX.sym("r", n_ref), ca.SX.sym("tau")
+        f_aug = _augmented_jacobian(jac, xa, ca.SX.sym("u", nu), ca.SX.sym("p", len(model.p)),
+                                    ra, tau, C, integral, half)
+        combine = rk4_combine_function(nx + n_int, f_aug.sparsity_out(0), f_aug.sparsity_out(1),
+                                       f_aug.sparsity_out(2), dt)
+        x_next, A, B = rk4_sensitivity(
+            lambda state, tau: f_aug(state, u, p, r, tau), x, dt,
+            combine=lambda x0, stages: combine(x0, *(v for st in stages for v in st)))
     return ca.Function("F_lin", [x, u, p, r], [x_next, A, B], ["x", "u", "p", "r"], ["x_next", "A", "B"])

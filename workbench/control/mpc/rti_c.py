@@ -20,7 +20,8 @@ fresh workspace per solve does, but without allocating):
 
 Everything a controller owns is the caller's: the constants (parameters, weights, gains, limits)
 in one packed array, the state (plan, integral, previous input, phase times) in another, the
-flags (plan held, plan left, QP status, iterations, fallback) in an int array. The context
+flags (plan held, plan left, QP status, iterations, fallback, QPs the sparse step's Riccati
+shortcut answered) in an int array. The context
 (:data:`CONTEXT_TYPE`) holds only work arrays and DAQP's workspace. So one compiled library
 serves every controller of one problem structure in process — each with its own context and
 arrays, which numpy sees without copies — and an exported library is the same file with static
@@ -55,7 +56,7 @@ DAQP_SOURCES = Path(__file__).parent / "vendor" / "daqp"
 # Status bits of bb_rti_step's return value.
 RTI_STATUS_BITS = {"qp_failed": 1, "fallback_shifted_plan": 2, "fallback_lqr": 4, "saturated": 8}
 # The flags array, in order, and each flag's index in it.
-FLAGS = ("have_plan", "plan_left", "qp_status", "iterations", "fallback")
+FLAGS = ("have_plan", "plan_left", "qp_status", "iterations", "fallback", "riccati_answers")
 FLAG_INDEX = {name: i for i, name in enumerate(FLAGS)}
 # Flag ``fallback``: index -> the controller's fallback name.
 FALLBACKS = ("", "shifted_plan", "lqr")
@@ -82,7 +83,7 @@ class RtiCSource:
     generated_h, generated_c : str
         ``rti_generated.h``/``.c``: CasADi's C of ``bb_rti_frame``, ``bb_rti_prepare``,
         ``bb_rti_qp_data`` and ``bb_rti_post`` (the sparse step's: ``bb_rti_frame``,
-        ``bb_sparse_prepare`` and ``bb_sparse_post``).
+        ``bb_sparse_stage``, ``bb_sparse_fill`` and ``bb_sparse_post``).
     constant_sizes, state_sizes : dict of str to int
         Entries of each block of the packed constants and state (:func:`layout_offsets`).
     n_con : int
@@ -90,6 +91,9 @@ class RtiCSource:
     tables_h : str
         ``rti_sparse_tables.h`` of the sparse step (where each stage's HPIPM data sits in the
         QP's nonzeros); empty for the condensed one.
+    extra_files : tuple of (str, str)
+        More (file name, text) pairs: the sparse step's Riccati shortcut
+        (:mod:`workbench.control.mpc.riccati_c`).
     """
 
     core_h: str
@@ -100,6 +104,7 @@ class RtiCSource:
     state_sizes: dict[str, int]
     n_con: int
     tables_h: str = ""
+    extra_files: tuple[tuple[str, str], ...] = ()
 
     def files(self) -> dict[str, str]:
         """File name -> text of every file of the step's C."""
@@ -107,6 +112,7 @@ class RtiCSource:
                  "rti_generated.h": self.generated_h, "rti_generated.c": self.generated_c}
         if self.tables_h:
             files["rti_sparse_tables.h"] = self.tables_h
+        files.update(self.extra_files)
         return files
 
 
@@ -274,10 +280,13 @@ def rti_c_source(model: Model, problem: MpcProblem, step: RtiStep | None = None,
 
 def core_source(model: Model, problem: MpcProblem, functions: list[ca.Function],
                 qp_defines: dict[str, object], real: str, n_con: int,
-                tables_h: str = "") -> RtiCSource:
+                tables_h: str = "", extra_files: tuple[tuple[str, str], ...] = (),
+                extra_work: tuple[int, int, int, int] = (0, 0, 0, 0)) -> RtiCSource:
     """The C of a whole RTI step around ``functions`` (the frame first, then the QP back end's
     generated phases) with the QP back end's macros ``qp_defines`` (``BB_RTI_SPARSE`` selects
-    the core's QP part: 0 the condensed QP and DAQP, 1 the stage-wise QP and HPIPM)."""
+    the core's QP part: 0 the condensed QP and DAQP, 1 the stage-wise QP and HPIPM), more
+    source files ``extra_files`` and the work sizes (arg, res, iw, w) of functions they hold
+    that the core calls as it calls the generated ones."""
     pb = problem
     constant_sizes, state_sizes = _sizes(model, pb)
     heading = -1 if model.heading is None else model.index(model.heading[0])
@@ -287,10 +296,10 @@ def core_source(model: Model, problem: MpcProblem, functions: list[ca.Function],
         **qp_defines,
         "BB_RTI_NP": len(model.p),
         "BB_RTI_HEADING": heading,
-        "BB_RTI_SZ_ARG": max(f.sz_arg() for f in functions),
-        "BB_RTI_SZ_RES": max(f.sz_res() for f in functions),
-        "BB_RTI_SZ_IW": max(max(f.sz_iw() for f in functions), 1),
-        "BB_RTI_SZ_W": max(max(f.sz_w() for f in functions), 1),
+        "BB_RTI_SZ_ARG": max(max(f.sz_arg() for f in functions), extra_work[0]),
+        "BB_RTI_SZ_RES": max(max(f.sz_res() for f in functions), extra_work[1]),
+        "BB_RTI_SZ_IW": max(max(f.sz_iw() for f in functions), extra_work[2], 1),
+        "BB_RTI_SZ_W": max(max(f.sz_w() for f in functions), extra_work[3], 1),
         "BB_RTI_N_CONSTANTS": sum(constant_sizes.values()),
         "BB_RTI_N_STATE": sum(state_sizes.values()),
         "BB_RTI_N_FLAGS": len(FLAGS),
@@ -311,7 +320,7 @@ def core_source(model: Model, problem: MpcProblem, functions: list[ca.Function],
     generated_h, generated_c = _generated(functions, real)
     lines = "\n".join(f"#define {key} {value}" for key, value in defines.items())
     return RtiCSource(_CORE_H.replace("@DEFINES@", lines), _CORE_C, generated_h, generated_c,
-                      constant_sizes, state_sizes, n_con, tables_h)
+                      constant_sizes, state_sizes, n_con, tables_h, tuple(extra_files))
 
 
 _CORE_H = r"""/* The ballbot workbench's RTI step, one call per period (generated sizes). */
@@ -365,6 +374,12 @@ typedef struct {
     double QH[BB_SP_NNZ_H], QG[BB_RTI_NV], QA[BB_SP_NNZ_A], QLBA[BB_RTI_NCON], QUBA[BB_RTI_NCON];
     double QLBX[BB_RTI_NV], QUBX[BB_RTI_NV], QW[BB_RTI_NV], QLAM_A[BB_RTI_NCON], QLAM_X[BB_RTI_NV];
     double limits[4];
+    /* The stages' linearizations (x_next, A, B: the nonzeros of stage k's blocks after stage
+       k - 1's) and each thread's work for bb_sparse_stage. */
+    double LXN[BB_SP_LIN_NNZ_X * BB_RTI_N], LA[BB_SP_LIN_NNZ_A * BB_RTI_N];
+    double LB[BB_SP_LIN_NNZ_B * BB_RTI_N];
+    long long int lin_iw[BB_SP_THREADS][BB_SP_LIN_SZ_IW];
+    double lin_w[BB_SP_THREADS][BB_SP_LIN_SZ_W];
     /* HPIPM's stage data (dense, column-major), as CasADi's HPIPM interface forms it. */
     double sA[BB_RTI_N * BB_SP_NS * BB_SP_NS], sB[BB_RTI_N * BB_SP_NS * BB_RTI_NU];
     double sb[BB_RTI_N * BB_SP_NS], sQ[(BB_RTI_N + 1) * BB_SP_NS * BB_SP_NS];
@@ -433,6 +448,13 @@ _CORE_C = r"""/* The ballbot workbench's RTI step, condensed or sparse (see rti_
 #if BB_RTI_SPARSE
 #include <stdlib.h>
 #include "rti_sparse_tables.h"
+#include "rti_riccati.h"
+#if defined(_OPENMP) && BB_SP_THREADS > 1
+#include <omp.h>
+#define BB_SP_PARALLEL 1
+#else
+#define BB_SP_PARALLEL 0
+#endif
 #else
 #include "auxiliary.h"
 #include "daqp.h"
@@ -751,8 +773,31 @@ static void fill_qp(bb_rti *c)
     }
 }
 
+/* bb_sparse_post on the answer in QW, QLAM_A, QLAM_X (multipliers completed, KKT check, new
+   plan). */
+static int check(bb_rti *c)
+{
+    c->arg[0] = c->QH; c->arg[1] = c->QG; c->arg[2] = c->QA; c->arg[3] = c->QLBA;
+    c->arg[4] = c->QUBA; c->arg[5] = c->QLBX; c->arg[6] = c->QUBX; c->arg[7] = c->XT;
+    c->arg[8] = c->UT; c->arg[9] = c->QW; c->arg[10] = c->QLAM_A; c->arg[11] = c->QLAM_X;
+    c->res[0] = c->X_NEW; c->res[1] = c->U_NEW; c->res[2] = c->STATUS; c->res[3] = 0; c->res[4] = 0;
+    return call(c, bb_sparse_post);
+}
+
+/* The Riccati shortcut (rti_riccati.c): the QP without its inequalities, then the check. */
+static int shortcut_and_check(bb_rti *c)
+{
+    c->arg[0] = c->QH; c->arg[1] = c->QG; c->arg[2] = c->QA; c->arg[3] = c->QLBA;
+    c->arg[4] = c->QLBX;
+    c->res[0] = c->QW; c->res[1] = c->QLAM_A; c->res[2] = c->QLAM_X;
+    if (call(c, bb_sparse_riccati)) {
+        return BB_RTI_ERROR;
+    }
+    return check(c);
+}
+
 /* Solve the filled QP in mode 0 (fast) or 1 (careful); the answer and its multipliers in the
-   conic form, then bb_sparse_post (multipliers completed, KKT check, new plan). */
+   conic form, then the check. */
 static int solve_and_check(bb_rti *c, int mode)
 {
     int i, k;
@@ -783,11 +828,33 @@ static int solve_and_check(bb_rti *c, int mode)
             }
         }
     }
-    c->arg[0] = c->QH; c->arg[1] = c->QG; c->arg[2] = c->QA; c->arg[3] = c->QLBA;
-    c->arg[4] = c->QUBA; c->arg[5] = c->QLBX; c->arg[6] = c->QUBX; c->arg[7] = c->XT;
-    c->arg[8] = c->UT; c->arg[9] = c->QW; c->arg[10] = c->QLAM_A; c->arg[11] = c->QLAM_X;
-    c->res[0] = c->X_NEW; c->res[1] = c->U_NEW; c->res[2] = c->STATUS; c->res[3] = 0; c->res[4] = 0;
-    return call(c, bb_sparse_post);
+    return check(c);
+}
+
+/* Every stage's linearization along the plan XT, UT into LXN, LA, LB (on BB_SP_THREADS threads
+   when built with OpenMP: the stages are independent, and each thread has its own work); 0, or 1
+   if a stage's function reported an error. */
+static int linearize(bb_rti *c)
+{
+    int k, failed = 0;
+#if BB_SP_PARALLEL
+#pragma omp parallel for num_threads(BB_SP_THREADS) schedule(static) reduction(|:failed)
+#endif
+    for (k = 0; k < HORIZON; ++k) {
+#if BB_SP_PARALLEL
+        const int t = omp_get_thread_num();
+#else
+        const int t = 0;
+#endif
+        const double *arg[BB_SP_LIN_SZ_ARG];
+        double *res[BB_SP_LIN_SZ_RES];
+        arg[0] = c->XT + k * NA; arg[1] = c->UT + k * NU; arg[2] = CONST(c, P);
+        arg[3] = c->preview + k * BB_RTI_NR;
+        res[0] = c->LXN + k * BB_SP_LIN_NNZ_X; res[1] = c->LA + k * BB_SP_LIN_NNZ_A;
+        res[2] = c->LB + k * BB_SP_LIN_NNZ_B;
+        failed |= bb_sparse_stage(arg, res, c->lin_iw[t], c->lin_w[t], 0) != 0;
+    }
+    return failed;
 }
 
 /* One SQP iteration on the plan XT, UT: 0 and the new plan in XT, UT, or the failure code. */
@@ -799,13 +866,17 @@ static int iterate(bb_rti *c)
     /* The sparse preparation's limits: torque, tilt, tilt penalty, slack bound (no rate step). */
     c->limits[0] = limits[0]; c->limits[1] = limits[1];
     c->limits[2] = limits[3]; c->limits[3] = limits[4];
-    c->arg[0] = c->XT; c->arg[1] = c->UT; c->arg[2] = CONST(c, P); c->arg[3] = c->preview;
-    c->arg[4] = c->XR; c->arg[5] = c->P; c->arg[6] = CONST(c, Q); c->arg[7] = CONST(c, R);
-    c->arg[8] = CONST(c, U_TRIM); c->arg[9] = c->limits; c->arg[10] = CONST(c, SPEED_GAIN);
-    c->arg[11] = CONST(c, BOUND);
+    code = linearize(c);
+    c->arg[0] = c->LXN; c->arg[1] = c->LA; c->arg[2] = c->LB;
+    c->arg[3] = c->XT; c->arg[4] = c->UT; c->arg[5] = CONST(c, P); c->arg[6] = c->preview;
+    c->arg[7] = c->XR; c->arg[8] = c->P; c->arg[9] = CONST(c, Q); c->arg[10] = CONST(c, R);
+    c->arg[11] = CONST(c, U_TRIM); c->arg[12] = c->limits; c->arg[13] = CONST(c, SPEED_GAIN);
+    c->arg[14] = CONST(c, BOUND);
     c->res[0] = c->QH; c->res[1] = c->QG; c->res[2] = c->QA; c->res[3] = c->QLBA;
     c->res[4] = c->QUBA; c->res[5] = c->QLBX; c->res[6] = c->QUBX;
-    code = call(c, bb_sparse_prepare);
+    if (!code) {
+        code = call(c, bb_sparse_fill);
+    }
     middle = now();
     STATE(c, TIMES)[0] += middle - start;
     if (code) {
@@ -815,11 +886,17 @@ static int iterate(bb_rti *c)
     for (i = 0; i < NA; ++i) {
         c->QLBX[i] = c->QUBX[i] = c->xhat[i] - c->XT[i];
     }
-    fill_qp(c);
-    code = solve_and_check(c, 0);
-    if (!code && c->STATUS[0] >= 1 && c->STATUS[0] <= 4) {
-        /* the fast answer failed its check: once more in HPIPM's careful mode */
-        code = solve_and_check(c, 1);
+    /* No inequality active: the Riccati answer passes the check, and HPIPM is not needed. */
+    code = shortcut_and_check(c);
+    if (!code && c->STATUS[0] == 0) {
+        c->flags[BB_RTI_F_RICCATI_ANSWERS] += 1;
+    } else {
+        fill_qp(c);
+        code = solve_and_check(c, 0);
+        if (!code && c->STATUS[0] >= 1 && c->STATUS[0] <= 4) {
+            /* the fast answer failed its check: once more in HPIPM's careful mode */
+            code = solve_and_check(c, 1);
+        }
     }
     STATE(c, TIMES)[1] += now() - middle;
     return finish_iteration(c, code);
@@ -940,6 +1017,7 @@ int bb_rti_step(bb_rti *c, const bb_rti_real *x, const bb_rti_real *preview, bb_
     bb_rti_real previous = INFINITY;  /* the last round's change of the planned inputs */
 #endif
     STATE(c, TIMES)[0] = STATE(c, TIMES)[1] = 0.0;
+    flags[BB_RTI_F_RICCATI_ANSWERS] = 0;
     if (!c->ready) {
         /* no QP workspace: the LQR fallback, as for a failed QP */
         code = BB_RTI_ERROR;

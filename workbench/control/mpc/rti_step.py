@@ -325,7 +325,10 @@ def _prepare(problem: MpcProblem) -> tuple[ca.Function, int]:
 
 
 def _any_positive(x: ca.MX) -> ca.MX:
-    return ca.mmax(x) > 0
+    # A count of comparisons, not a maximum: C's fmax (what mmax generates) is a library call per
+    # entry, a fifth of the sparse check's time. Both ignore a NaN entry (fmax returns the other
+    # argument; a comparison with NaN is false).
+    return ca.sum1(x > 0) > 0
 
 
 def _qp_data(prepare: ca.Function, n: int) -> ca.Function:
@@ -345,7 +348,7 @@ def _qp_data(prepare: ca.Function, n: int) -> ca.Function:
 
 
 def kkt_status(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol: KktTolerances,
-               otherwise: ca.MX) -> ca.MX:
+               otherwise: ca.MX, Hw: ca.MX | None = None, At_lam: ca.MX | None = None) -> ca.MX:
     """Why (w, λ) is not a KKT point of the QP, as a status code, in the graph: 1 non-finite, 2
     infeasible, 3 not stationary, 4 complementarity violated (checked in that order, to ``tol``);
     ``otherwise`` when it is. CasADi's sign convention: H w + g + Aᵀλ_a + λ_x = 0, λ > 0 on
@@ -356,13 +359,18 @@ def kkt_status(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol: KktTolerances,
     so an iterate that stopped early shows up as primal infeasibility here. Complementarity is
     checked on the variable bounds only: on the pair of soft-tilt rows of one stage DAQP may
     return degenerate multipliers that cancel (+ρ on one, −ρ on the other) at an optimal primal.
+
+    ``Hw`` and ``At_lam`` are H w and Aᵀλ_a when the caller has them already (a graph that
+    needs them anyway computes each once).
     """
     finite = (ca.sum1(ca.fabs(w)) + ca.sum1(ca.fabs(lam_a)) + ca.sum1(ca.fabs(lam_x))) < ca.inf
     Aw = A @ w
     infeasible = _any_positive(ca.vertcat(lbx - tol.bound - w, w - ubx - tol.bound,
                                           lba - tol.row - Aw, Aw - uba - tol.row))
     scale = 1.0 + ca.mmax(ca.fabs(g))
-    not_stationary = ca.mmax(ca.fabs(H @ w + g + A.T @ lam_a + lam_x)) > tol.stationarity * scale
+    Hw = H @ w if Hw is None else Hw
+    At_lam = A.T @ lam_a if At_lam is None else At_lam
+    not_stationary = _any_positive(ca.fabs(Hw + g + At_lam + lam_x) - tol.stationarity * scale)
     slack = tol.complementarity * scale
     violated = _any_positive(ca.vertcat(
         ca.logic_and(lam_x > slack, w < ubx - tol.complementarity),

@@ -4,9 +4,11 @@ The same step as :mod:`workbench.control.mpc.rti_c` writes for the condensed bac
 the cold start, the real-time iteration, the shift, the fallbacks, the integral state: one C core,
 ``BB_RTI_SPARSE`` selecting its QP part), with the ``rti_sparse`` back end's QP: each iteration
 calls the generated preparation (:mod:`workbench.control.mpc.sparse_step`: linearize and fill the
-stage-wise QP), sets the initial state's bounds, hands the QP to HPIPM through its own C API,
-and calls the generated post (multipliers completed, KKT check, new plan); when the check fails,
-HPIPM solves it once more in its careful mode, as the Python feedback does.
+stage-wise QP), sets the initial state's bounds, solves the QP without its inequalities by one
+Riccati recursion (:mod:`workbench.control.mpc.riccati_c`) and calls the generated post
+(multipliers completed, KKT check, new plan) on that answer. When a bound is active the check
+fails, and the QP goes to HPIPM through its own C API, then to the post again; when that check
+fails too, HPIPM solves it once more in its careful mode. The Python feedback does the same.
 
 HPIPM and BLASFEO are the libraries and headers CasADi's wheel ships (``libhpipm.so``,
 ``libblasfeo.so``): the step links them where CasADi has them. It poses the QP as CasADi's HPIPM
@@ -25,11 +27,12 @@ from pathlib import Path
 
 import casadi as ca
 
-from workbench.control.mpc.ocp_qp import OcpQpLayout
 from workbench.control.mpc.problem import MpcProblem
+from workbench.control.mpc.riccati_c import riccati_c_files, riccati_work
 from workbench.control.mpc.rti_c import RtiCSource, core_source, frame_function
 from workbench.control.mpc.sparse_step import (CAREFUL_ITERATIONS, FAST_ITERATIONS, SparseStep,
                                                build_sparse_step)
+from workbench.control.mpc.sparse_tables import stage_tables
 from workbench.models.base import Model
 
 __all__ = ["sparse_c_source", "hpipm_folder", "hpipm_libraries", "HPIPM_INF"]
@@ -55,97 +58,8 @@ def hpipm_libraries() -> tuple[str, ...]:
     return tuple(str(path) for path in libraries)
 
 
-def _nonzero_index(sparsity: ca.Sparsity) -> dict[tuple[int, int], int]:
-    rows, cols = sparsity.get_triplet()
-    return {(r, c): i for i, (r, c) in enumerate(zip(rows, cols))}
-
-
-def _block(index: dict, rows: range, cols: range, used: set) -> list[int]:
-    """Nonzero positions of the dense block rows × cols, column-major (-1: structural zero);
-    the positions found are added to ``used``."""
-    out = []
-    for c in cols:
-        for r in rows:
-            at = index.get((r, c), -1)
-            if at >= 0:
-                used.add(at)
-            out.append(at)
-    return out
-
-
-def _c_array(name: str, values, kind: str = "int") -> str:
-    values = list(values) or [0]  # C has no empty arrays
-    body = ",".join(str(int(v)) for v in values)
-    return f"static const {kind} {name}[{len(values)}] = {{{body}}};\n"
-
-
-def _tables(layout: OcpQpLayout) -> tuple[str, dict[str, int]]:
-    """``rti_sparse_tables.h`` and its size macros.
-
-    The stage blocks are those of CasADi's HPIPM interface for the layout's ``nx``, ``nu_stage``
-    and ``ng``: per stage k the columns x_k then u_k, the rows of the dynamics into k + 1 (its
-    A_k, B_k and the −I on x_{k+1}) then the stage's other rows (C_k, D_k). Every nonzero of the
-    QP must fall in one of them, and the −I blocks must be constant: checked here.
-    """
-    L = layout
-    N, nu = L.N, L.nu
-    ns = L.nx[0]
-    if any(v != ns for v in L.nx) or L.nu_stage != [nu] * N + [0]:
-        raise ValueError("sparse step: every stage must have the same states, and inputs but the last")
-    h_index, a_index = _nonzero_index(L.h_sparsity), _nonzero_index(L.a_sparsity)
-    h_used: set[int] = set()
-    a_used: set[int] = set()
-    xcol, ucol, drow, grow, goff = [], [], [], [], []
-    A, B, C, D, Q, S, R = ([] for _ in range(7))
-    col = row = offset = 0
-    for k in range(N + 1):
-        nu_k, ng_k = L.nu_stage[k], L.ng[k]
-        xs, us = range(col, col + ns), range(col + ns, col + ns + nu_k)
-        xcol.append(col)
-        Q += _block(h_index, xs, xs, h_used)
-        if k < N:
-            ucol.append(col + ns)
-            R += _block(h_index, us, us, h_used)
-            S += _block(h_index, us, xs, h_used)
-            _block(h_index, xs, us, h_used)  # Sᵀ, which the interface ignores (H is symmetric)
-            dyn = range(row, row + ns)
-            drow.append(row)
-            A += _block(a_index, dyn, xs, a_used)
-            B += _block(a_index, dyn, us, a_used)
-            eye = _block(a_index, dyn, range(col + ns + nu_k, col + 2 * ns + nu_k), a_used)
-            for i, at in enumerate(eye):
-                on_diagonal = i % (ns + 1) == 0
-                if on_diagonal != (at >= 0) or (on_diagonal and L.a_constant[at] != -1.0):
-                    raise ValueError("sparse step: the next state's block of the dynamics rows "
-                                     "must be a constant -I")
-            row += ns
-        rows_g = range(row, row + ng_k)
-        grow.append(row)
-        goff.append(offset)
-        # C and D of the stage at the stage's offset; the last stage has no input, so its D
-        # entries are padding the C never reads.
-        C += _block(a_index, rows_g, xs, a_used)
-        D += _block(a_index, rows_g, us, a_used) if nu_k else [-1] * (ng_k * nu)
-        row += ng_k
-        offset += ng_k
-        col += ns + nu_k
-    if len(h_used) != L.h_sparsity.nnz() or len(a_used) != L.a_sparsity.nnz():
-        raise ValueError("sparse step: the QP has entries outside HPIPM's stage blocks")
-    ng_total = offset
-    text = ["/* Where each stage's HPIPM data sits in the sparse RTI step's QP (generated). */\n",
-            "#ifndef BB_RTI_SPARSE_TABLES_H\n#define BB_RTI_SPARSE_TABLES_H\n",
-            _c_array("bb_sp_ng", L.ng), _c_array("bb_sp_goff", goff),
-            _c_array("bb_sp_xcol", xcol), _c_array("bb_sp_ucol", ucol),
-            _c_array("bb_sp_drow", drow), _c_array("bb_sp_grow", grow),
-            _c_array("bb_sp_A", A), _c_array("bb_sp_B", B), _c_array("bb_sp_C", C),
-            _c_array("bb_sp_D", D), _c_array("bb_sp_Q", Q), _c_array("bb_sp_S", S),
-            _c_array("bb_sp_R", R), "#endif\n"]
-    sizes = {"BB_SP_NS": ns, "BB_SP_NNZ_H": L.h_sparsity.nnz(), "BB_SP_NNZ_A": L.a_sparsity.nnz(),
-             "BB_SP_NG_TOTAL": ng_total, "BB_SP_NG_MAX": max(L.ng)}
-    return "".join(text), sizes
-
-
-def sparse_c_source(model: Model, problem: MpcProblem, step: SparseStep | None = None) -> RtiCSource:
+def sparse_c_source(model: Model, problem: MpcProblem, step: SparseStep | None = None,
+                    threads: int = 1) -> RtiCSource:
     """The C of ``problem``'s whole sparse RTI step (see the module docstring).
 
     Parameters
@@ -156,6 +70,9 @@ def sparse_c_source(model: Model, problem: MpcProblem, step: SparseStep | None =
         An ``rti_sparse`` controller's problem.
     step : SparseStep, optional
         Its built phases (uncompiled), when the caller has them.
+    threads : int
+        Threads the stages are linearized on (``BB_SP_THREADS``; they run in parallel only in a
+        build with OpenMP, ``-fopenmp``).
 
     Raises
     ------
@@ -166,11 +83,21 @@ def sparse_c_source(model: Model, problem: MpcProblem, step: SparseStep | None =
     if pb.config.backend != "rti_sparse":
         raise ValueError(f"backend: {pb.config.backend!r} is not rti_sparse")
     step = build_sparse_step(pb, feedback=False) if step is None else step
-    tables, sizes = _tables(step.layout)
-    functions = [frame_function(model, pb), step.prepare, step.post]
+    tables, sizes = stage_tables(step.layout)
+    if not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads: must be an integer >= 1, got {threads!r}")
+    functions = [frame_function(model, pb), step.stage, step.fill, step.post]
+    stage = step.stage
     qp_defines = {"BB_RTI_SPARSE": 1, "BB_RTI_NV": step.layout.n_var,
+                  "BB_SP_THREADS": threads, "BB_SP_LIN_SZ_ARG": stage.sz_arg(),
+                  "BB_SP_LIN_SZ_RES": stage.sz_res(), "BB_SP_LIN_SZ_IW": max(stage.sz_iw(), 1),
+                  "BB_SP_LIN_SZ_W": max(stage.sz_w(), 1),
+                  **{f"BB_SP_LIN_NNZ_{name.upper()[0]}": stage.sparsity_out(i).nnz()
+                     for i, name in enumerate(("x_next", "A", "B"))},
                   "BB_RTI_NCON": step.layout.n_con, **sizes,
                   "BB_SP_FAST_ITERATIONS": FAST_ITERATIONS,
                   "BB_SP_CAREFUL_ITERATIONS": CAREFUL_ITERATIONS,
                   "BB_SP_INF": f"{HPIPM_INF:.1f}"}
-    return core_source(model, pb, functions, qp_defines, "double", step.layout.n_con, tables)
+    riccati = tuple(riccati_c_files(step.layout).items())
+    return core_source(model, pb, functions, qp_defines, "double", step.layout.n_con, tables,
+                       riccati, (5, 3, 0, riccati_work(step.layout)))

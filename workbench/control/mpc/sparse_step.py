@@ -4,11 +4,15 @@ The same split as the condensed step (:mod:`workbench.control.mpc.rti_step`), fo
 stage-wise QP of :mod:`workbench.control.mpc.ocp_qp`. **Preparation** linearizes the
 multiple-shooting problem along the plan and fills the whole QP (Hessian, gradient, constraint
 matrix, the bounds) but for the initial-state bounds δx₀ = x̂ − X̄₀, which is all the measured
-state changes. **Feedback** sets them, solves the QP with HPIPM, recovers the multipliers HPIPM
-does not return (one backward recursion, below), checks the answer's KKT conditions
-(:func:`~workbench.control.mpc.rti_step.kkt_status`), solves again in HPIPM's careful mode when the
-check fails, and updates the plan. Each phase is one call; the arithmetic of both (everything
-but the two HPIPM solves) is compiled C.
+state changes. **Feedback** sets them and first solves the QP without its inequalities by one
+Riccati recursion (:mod:`workbench.control.mpc.riccati_c`; with a compiler): when no bound is
+active that answer is the QP's, and its check accepts it. Otherwise it solves the QP with HPIPM,
+recovers the multipliers HPIPM does not return (one backward recursion, below), checks the
+answer's KKT conditions (:func:`~workbench.control.mpc.rti_step.kkt_status`), solves again in
+HPIPM's careful mode when the check fails, and updates the plan. Each phase is one call; the
+arithmetic of both (everything but the HPIPM solves) is compiled C. The compiled whole step
+(:mod:`workbench.control.mpc.sparse_c`) runs the preparation as its two parts, the stage
+linearization (on threads) and the fill.
 
 The feedback's status code is 0 (ok) or one of :data:`~workbench.control.mpc.rti_step.STATUS_TEXT`.
 """
@@ -23,11 +27,12 @@ import numpy as np
 from workbench.control.mpc.ocp_qp import OcpQpLayout, ocp_qp_layout
 from workbench.control.mpc.problem import MpcProblem, drive_rate_linearization
 from workbench.control.mpc.qp import SLACK_CURVATURE
+from workbench.control.mpc.riccati_c import riccati_function
 from workbench.control.mpc.rti_step import (KKT_TOLERANCES, KktTolerances, kkt_status,
                                             prepare_symbols, problem_linearization)
-from workbench.numerics.jit import compile_function
+from workbench.numerics.jit import compile_function, will_compile
 
-__all__ = ["SparseStep", "SPARSE_PREPARE_INPUTS", "QP_DATA", "FAST_ITERATIONS", "CAREFUL_ITERATIONS",
+__all__ = ["SparseStep", "SPARSE_PREPARE_INPUTS", "QP_DATA", "LINEARIZATION", "FAST_ITERATIONS", "CAREFUL_ITERATIONS",
            "build_sparse_step", "sparse_step_constants", "hpipm_solver"]
 
 SPARSE_PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "q", "R", "u_trim", "limits",
@@ -42,6 +47,9 @@ CAREFUL_ITERATIONS = 50
 
 # The QP data the preparation hands the feedback (CasADi's conic names), in this order.
 QP_DATA = ("h", "g", "a", "lba", "uba", "lbx", "ubx")
+# The stages' linearizations the fill takes (x_next n×N, A n×nN, B n×nu N: stage k's blocks side
+# by side, each of the stage linearization's sparsity), before the preparation's inputs.
+LINEARIZATION = ("x_next", "A", "B")
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,12 +74,20 @@ class SparseStep:
         U, w, lam_a, lam_x) -> (X_new, U_new, status, lam_a, lam_x), the last two with the
         recovered multipliers.
     layout : OcpQpLayout
+    stage, fill : casadi.Function
+        The preparation in two parts, for the compiled step (which runs the stages on threads):
+        ``stage`` (x, u, p, r) -> (x_next, A, B) linearizes one stage, ``fill`` takes all the
+        stages' (:data:`LINEARIZATION`, stage k's blocks side by side) and the preparation's
+        inputs to the QP data. ``prepare`` is ``fill`` after the stages mapped over the
+        horizon, so both routes compute the same bits. Not compiled.
     """
 
     prepare: ca.Function
     feedback: ca.Function | None
     post: ca.Function
     layout: OcpQpLayout
+    stage: ca.Function
+    fill: ca.Function
 
 
 def _scatter(base: np.ndarray, *assignments) -> ca.MX:
@@ -83,15 +99,37 @@ def _scatter(base: np.ndarray, *assignments) -> ca.MX:
     return out
 
 
-def _prepare(problem: MpcProblem, layout: OcpQpLayout) -> ca.Function:
-    model, N, n, nu = problem.model, problem.N, problem.n, problem.nu
-    L = layout
+def _prepare(problem: MpcProblem, layout: OcpQpLayout) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """(prepare, stage, fill): the preparation, and its two parts for the compiled step (the
+    stage linearization, and the QP filled from all the stages' linearizations)."""
+    N, n, nu = problem.N, problem.n, problem.nu
     lin = problem_linearization(problem)
     sym = prepare_symbols(problem, lin.size1_in(3), SPARSE_PREPARE_INPUTS, n_limits=4)
+    X, U, p, REF = sym["X"], sym["U"], sym["p"], sym["REF"]
+    # Each stage's blocks as the stage linearization's sparsity has them (its structural zeros
+    # not stored), the stages side by side: stage k's nonzeros follow stage k − 1's.
+    lins = [ca.MX.sym(name, ca.repmat(lin.sparsity_out(i), 1, N))
+            for i, name in enumerate(LINEARIZATION)]
+    fill = ca.Function("bb_sparse_fill", lins + list(sym.values()),
+                       _fill(problem, layout, *lins, sym),
+                       list(LINEARIZATION) + list(SPARSE_PREPARE_INPUTS), list(QP_DATA))
+    mapped = lin.map(N)(X[:, :N], U, ca.repmat(p, 1, N), REF[:, :N])
+    prepare = ca.Function("bb_sparse_prepare", list(sym.values()), fill(*mapped, *sym.values()),
+                          list(SPARSE_PREPARE_INPUTS), list(QP_DATA))
+    x, u, ps, r = (ca.MX.sym(name, lin.sparsity_in(i)) for i, name in enumerate(lin.name_in()))
+    stage = ca.Function("bb_sparse_stage", [x, u, ps, r], lin(x, u, ps, r),
+                        lin.name_in(), lin.name_out())
+    return prepare, stage, fill
+
+
+def _fill(problem: MpcProblem, layout: OcpQpLayout, x_next: ca.MX, A_all: ca.MX, B_all: ca.MX,
+          sym: dict[str, ca.MX]) -> list[ca.MX]:
+    """The QP data :data:`QP_DATA` from the stages' linearizations and the preparation's
+    inputs."""
+    model, N, n, nu = problem.model, problem.N, problem.n, problem.nu
+    L = layout
     X, U, p, REF, XR, P, q, R, u_trim, limits, speed_gain, bound = sym.values()
     lim, tilt_lim, penalty, slack_ub = (limits[i] for i in range(4))
-
-    x_next, A_all, B_all = lin.map(N)(X[:, :N], U, ca.repmat(p, 1, N), REF[:, :N])
     # Hessian: the weights' blocks (entries in each block's row-major order, as the layout's
     # position arrays are flattened).
     h_base = np.zeros(L.h_sparsity.nnz())
@@ -133,8 +171,7 @@ def _prepare(problem: MpcProblem, layout: OcpQpLayout) -> ca.Function:
     a = _scatter(L.a_constant, *a_parts)
     lba = _scatter(lba_base, *lba_rows)
     uba = _scatter(uba_base, *uba_rows)
-    outputs = [ca.MX(L.h_sparsity, h), g, ca.MX(L.a_sparsity, a), lba, uba, lbx, ubx]
-    return ca.Function("bb_sparse_prepare", list(sym.values()), outputs, list(SPARSE_PREPARE_INPUTS), list(QP_DATA))
+    return [ca.MX(L.h_sparsity, h), g, ca.MX(L.a_sparsity, a), lba, uba, lbx, ubx]
 
 
 def _qp_symbols(layout: OcpQpLayout) -> list[ca.MX]:
@@ -161,10 +198,16 @@ def _post(layout: OcpQpLayout, tol: KktTolerances) -> ca.Function:
     # this does not use: stationarity in u and σ_0, feasibility, complementarity.
     rows = np.concatenate([L.dyn_rows, L.dyn_rows[:, -1:] + 1], axis=1)
     cols = np.concatenate([L.x_cols, L.slack_cols[:, None]], axis=1)
+    # Aᵀλ as (λᵀA)ᵀ: a row times the sparse matrix, which needs no transpose of A (each
+    # transpose of a sparse MX matrix is a pass over its nonzeros with index work).
+    def At(lam):
+        return ca.mtimes(lam.T, A).T
+
     lam_a = ca.MX(lam_a_in)
     lam_a[rows.ravel().tolist()] = ca.DM.zeros(rows.size)
-    base = ca.mtimes(H, w) + g
-    r = base + ca.mtimes(A.T, lam_a) + lam_x_in
+    Hw = ca.mtimes(H, w)
+    base = Hw + g
+    r = base + At(lam_a) + lam_x_in
     rx = [r[cols[k].tolist()] for k in range(N + 1)]
     pi = [None] * N
     pi[N - 1] = rx[N]
@@ -173,15 +216,16 @@ def _post(layout: OcpQpLayout, tol: KktTolerances) -> ca.Function:
         pi[k] = ca.vertcat(rx[k + 1][:n] + ca.mtimes(A_next.T, pi[k + 1][:n]),
                            rx[k + 1][n] + pi[k + 1][n])
     lam_a[rows.ravel().tolist()] = ca.vertcat(*pi)
+    At_lam = At(lam_a)
     lam_x = ca.MX(lam_x_in)
     first = L.x_cols[0].tolist()
-    lam_x[first] = -(base[first] + ca.mtimes(A.T, lam_a)[first])
+    lam_x[first] = -(base[first] + At_lam[first])
 
     U_new = U + ca.reshape(w[L.u_cols.ravel().tolist()], nu, N)
     X_new = X + ca.reshape(w[L.x_cols.ravel().tolist()], n, N + 1)
     pred_finite = ca.sum1(ca.fabs(ca.vec(X_new))) < ca.inf
     status = kkt_status(H, g, A, lba, uba, lbx, ubx, w, lam_a, lam_x, tol,
-                        otherwise=ca.if_else(pred_finite, 0, 5))
+                        otherwise=ca.if_else(pred_finite, 0, 5), Hw=Hw, At_lam=At_lam)
     return ca.Function("bb_sparse_post", data + [X, U, w, lam_a_in, lam_x_in],
                        [X_new, U_new, status, lam_a, lam_x],
                        list(QP_DATA) + ["X", "U", "w", "lam_a", "lam_x"],
@@ -218,8 +262,9 @@ def hpipm_solver(layout: OcpQpLayout, mode: str, iter_max: int) -> ca.Function:
 
 
 def _feedback(layout: OcpQpLayout, post: ca.Function, fast: ca.Function,
-              careful: ca.Function) -> ca.Function:
-    """x₀ bounds → HPIPM → post, and once more in the careful mode if the answer fails."""
+              careful: ca.Function, shortcut: ca.Function | None) -> ca.Function:
+    """x₀ bounds → the Riccati shortcut → post; if that answer fails, HPIPM → post, and once
+    more in the careful mode if that answer fails too (without ``shortcut``: HPIPM first)."""
     L = layout
     N, n, nu = L.N, L.n, L.nu
     data = _qp_symbols(L)
@@ -236,17 +281,34 @@ def _feedback(layout: OcpQpLayout, post: ca.Function, fast: ca.Function,
         sol = solver.call(dict(zip(QP_DATA, qp_data)))
         return post(*qp_data, X, U, sol["x"], sol["lam_a"], sol["lam_x"])[:3]
 
-    X1, U1, s1 = solved(fast, bounded, X, U)
-    # The careful solve only when the first answer failed its KKT check (codes 1-4): a
-    # conditional call, so the usual step pays for one solve.
-    branch_in = _qp_symbols(L) + [ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N),
-                                  ca.MX.sym("X1", n, N + 1), ca.MX.sym("U1", nu, N),
-                                  ca.MX.sym("s1")]
-    keep = ca.Function("keep_answer", branch_in, branch_in[9:])
-    again = ca.Function("careful_answer", branch_in,
-                        solved(careful, branch_in[:7], branch_in[7], branch_in[8]))
-    choose = ca.Function.conditional("sparse_retry", [keep, again, again, again, again], keep)
-    X_new, U_new, status = choose(s1, *bounded, X, U, X1, U1, s1)
+    def interior_point(qp_data, X, U):
+        X1, U1, s1 = solved(fast, qp_data, X, U)
+        # The careful solve only when the first answer failed its KKT check (codes 1-4): a
+        # conditional call, so the usual step pays for one solve.
+        branch_in = _qp_symbols(L) + [ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N),
+                                      ca.MX.sym("X1", n, N + 1), ca.MX.sym("U1", nu, N),
+                                      ca.MX.sym("s1")]
+        keep = ca.Function("keep_answer", branch_in, branch_in[9:])
+        again = ca.Function("careful_answer", branch_in,
+                            solved(careful, branch_in[:7], branch_in[7], branch_in[8]))
+        choose = ca.Function.conditional("sparse_retry", [keep, again, again, again, again], keep)
+        return choose(s1, *qp_data, X, U, X1, U1, s1)
+
+    if shortcut is None:
+        X_new, U_new, status = interior_point(bounded, X, U)
+    else:
+        # HPIPM only when the shortcut's answer fails its check (a bound active): a conditional
+        # call again, so a step with no active bound pays for no interior-point solve.
+        w0, lam_a0, lam_x0 = shortcut(h, g, a, lba, lbx0)
+        X0, U0, s0 = post(*bounded, X, U, w0, lam_a0, lam_x0)[:3]
+        branch_in = _qp_symbols(L) + [ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N),
+                                      ca.MX.sym("X0", n, N + 1), ca.MX.sym("U0", nu, N),
+                                      ca.MX.sym("s0")]
+        keep = ca.Function("keep_shortcut", branch_in, branch_in[9:])
+        hpipm = ca.Function("hpipm_answer", branch_in,
+                            interior_point(branch_in[:7], branch_in[7], branch_in[8]))
+        choose = ca.Function.conditional("sparse_shortcut", [keep], hpipm)
+        X_new, U_new, status = choose(s0, *bounded, X, U, X0, U0, s0)
     return ca.Function("bb_sparse_feedback", data + [X, U, xhat], [X_new, U_new, status],
                        list(QP_DATA) + ["X", "U", "xhat"], ["X_new", "U_new", "status"])
 
@@ -272,16 +334,20 @@ def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
     """
     layout = ocp_qp_layout(problem.N, problem.n, problem.nu, list(problem.tilt_indices),
                            problem.envelope is not None)
-    prepare = compile_function(_prepare(problem, layout), compile_mode)
+    prepare, stage, fill = _prepare(problem, layout)
+    prepare = compile_function(prepare, compile_mode)
     post = compile_function(_post(layout, tolerances), compile_mode)
     # speed_abs is fast and every answer is KKT-checked; where the check fails (a QP whose soft
     # tilt bound is violated from the first stage, e.g. a start beyond the bound), the QP is
     # solved again in HPIPM's balance mode, which checks its residuals.
     if not feedback:
-        return SparseStep(prepare, None, post, layout)
+        return SparseStep(prepare, None, post, layout, stage, fill)
+    # The Riccati shortcut is C (the compiled whole step's own): without a compiler every QP goes
+    # to HPIPM, whose answers agree with the shortcut's to its tolerance, not bit for bit.
+    shortcut = riccati_function(layout) if will_compile(compile_mode) else None
     graph = _feedback(layout, post, hpipm_solver(layout, "speed_abs", FAST_ITERATIONS),
-                      hpipm_solver(layout, "balance", CAREFUL_ITERATIONS))
-    return SparseStep(prepare, graph, post, layout)
+                      hpipm_solver(layout, "balance", CAREFUL_ITERATIONS), shortcut)
+    return SparseStep(prepare, graph, post, layout, stage, fill)
 
 
 def sparse_step_constants(problem: MpcProblem) -> dict[str, np.ndarray]:
