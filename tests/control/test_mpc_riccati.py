@@ -23,7 +23,8 @@ from workbench.control.mpc.sparse_step import (FAST_ITERATIONS, QP_DATA, SPARSE_
                                                sparse_step_constants)
 from workbench.numerics.jit import have_compiler
 
-pytestmark = pytest.mark.skipif(not have_compiler(), reason="the shortcut is C: it needs a compiler")
+pytestmark = pytest.mark.skipif(not have_compiler(),
+                                reason="the shortcut is C: it needs a compiler")
 
 SOFT = BrysonMaxima(theta_rad=10, pitch_deg=30, theta_dot_rad_s=50, pitch_rate_deg_s=60,
                     theta_int_rad_times_s=30)
@@ -167,3 +168,17 @@ def test_a_riccati_matrix_that_is_not_positive_definite_gives_nan_and_a_failed_c
     w, lam_a, lam_x = _shortcut(step, qp)
     assert np.all(np.isnan(w))
     assert int(step.post(*[qp[k] for k in QP_DATA], X, U, w, lam_a, lam_x)[2]) != 0
+
+
+def test_a_nan_among_the_bounds_it_does_not_read_fails_the_check():
+    """The shortcut reads no inequality's data: a NaN torque bound or tilt-row bound leaves its
+    answer finite, and the check must reject it (a NaN counts as a violation)."""
+    problem, step = _setup(planar_model(), 0.5)
+    L = step.layout
+    for key, at in (("ubx", L.u_cols[3, 0]), ("uba", L.tilt_rows[2, 0, 0])):
+        qp, X, U, xhat = _qp(problem, step, 0)
+        qp[key] = _vec(qp[key]).copy()
+        qp[key][at] = np.nan
+        w, lam_a, lam_x = _shortcut(step, qp)
+        assert np.all(np.isfinite(w))
+        assert int(step.post(*[qp[k] for k in QP_DATA], X, U, w, lam_a, lam_x)[2]) == 2, key

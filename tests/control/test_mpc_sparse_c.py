@@ -286,3 +286,25 @@ def test_threads_need_the_sparse_back_end():
         build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti"), threads=2)
     with pytest.raises(ValueError, match="threads: must be an integer >= 1"):
         build_mpc(model, Q=Q, R=R, config=MpcConfig(backend="rti_sparse"), threads=0)
+
+
+def test_a_compiler_without_openmp_builds_the_step_on_one_thread(planar, monkeypatch):
+    """-fopenmp refused: a warning, and the same step on one thread (the same bits)."""
+    from workbench.control.mpc import compiled_step
+
+    build = compiled_step.compile_shared_library
+
+    def without_openmp(name, sources, **kwargs):
+        if "-fopenmp" in kwargs.get("flags", ()):
+            raise RuntimeError("cc: error: unsupported option '-fopenmp'")
+        return build(name, sources, **kwargs)
+
+    monkeypatch.setattr(compiled_step, "compile_shared_library", without_openmp)
+    model, (Q, R) = planar
+    config = MpcConfig(backend="rti_sparse", horizon_s=0.5)
+    with pytest.warns(RuntimeWarning, match="could not be built with OpenMP"):
+        threaded = build_mpc(model, Q=Q, R=R, config=config, threads=3)
+    one = build_mpc(model, Q=Q, R=R, config=config)
+    assert threaded.whole_step
+    scenario = InitialTilt(pitch_deg=10, duration_s=1.0)
+    assert np.array_equal(simulate(model, threaded, scenario).u, simulate(model, one, scenario).u)

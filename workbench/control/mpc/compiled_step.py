@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import warnings
 import weakref
 
 import numpy as np
@@ -77,12 +78,26 @@ def compiled_library(problem: MpcProblem) -> _Library:
             libraries = hpipm_libraries()
             if not libraries:
                 raise RuntimeError("rti_sparse: CasADi's HPIPM libraries and headers were not found")
-            source = sparse_c_source(problem.model, problem, threads=problem.threads)
-            threads = ("-fopenmp",) if problem.threads > 1 else ()
-            path = compile_shared_library(
-                "rti_sparse_step", source.files(), include_dirs=[hpipm_folder() / "include"],
-                objects=libraries, defines=["BB_RTI_TIMING"],
-                flags=_WARNINGS + _NATIVE + threads + (f"-Wl,-rpath,{hpipm_folder()}",))
+            def sparse(threads: int):
+                source = sparse_c_source(problem.model, problem, threads=threads)
+                path = compile_shared_library(
+                    "rti_sparse_step", source.files(), include_dirs=[hpipm_folder() / "include"],
+                    objects=libraries, defines=["BB_RTI_TIMING"],
+                    flags=(_WARNINGS + _NATIVE + (("-fopenmp",) if threads > 1 else ())
+                           + (f"-Wl,-rpath,{hpipm_folder()}",)))
+                return source, path
+
+            try:
+                source, path = sparse(problem.threads)
+            except RuntimeError as err:
+                if problem.threads == 1:
+                    raise
+                # A compiler without OpenMP (e.g. clang without libomp): the same step on one
+                # thread, the same answers.
+                warnings.warn(f"mpc: the rti_sparse step could not be built with OpenMP; its "
+                              f"stages run on one thread ({str(err).splitlines()[0][:200]})",
+                              RuntimeWarning, stacklevel=2)
+                source, path = sparse(1)
         else:
             source = rti_c_source(problem.model, problem, build_rti_step(problem))
             path = compile_shared_library(

@@ -13,8 +13,9 @@ the QP as before.
 Its multipliers: every inequality's is 0 but that of σ₀'s lower bound, which is −(∂J/∂σ₀) = −ρ
 (CasADi's sign: negative on an active lower bound). The dynamics rows' and the fixed initial
 state's are left to ``bb_sparse_post``, which recovers them by its backward recursion, as it
-does for HPIPM's answer. A Riccati matrix R + BᵀPB that is not positive definite (or a non-finite
-number in the data) gives a NaN answer, which the check rejects.
+does for HPIPM's answer. A Riccati matrix R + BᵀPB that is not positive definite (or a NaN in the
+data the recursion reads) gives a NaN answer, which the check rejects; the inequalities' data
+it does not read, and a NaN there fails the check too.
 
 The function is C in CasADi's external-function convention, so the same source serves the
 compiled whole step (which calls it directly) and the Python sequence (through
@@ -239,6 +240,16 @@ int @NAME@(const double **arg, double **res, casadi_int *iw, double *w, int mem)
     (void)iw;
     (void)mem;
     if (!x_out) {
+        /* no answer wanted: the multipliers are all 0 but sigma_0's, which needs none */
+        for (i = 0; lam_x && i < BB_RIC_NV; ++i) {
+            lam_x[i] = 0.0;
+        }
+        for (i = 0; lam_a && i < BB_RIC_NCON; ++i) {
+            lam_a[i] = 0.0;
+        }
+        if (lam_x && g) {
+            lam_x[bb_sp_xcol[0] + RX] = -g[bb_sp_xcol[0] + RX];
+        }
         return 0;
     }
     /* The inputs CasADi passes as null are all zeros: none of them may be here (the Hessian,

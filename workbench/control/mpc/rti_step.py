@@ -325,10 +325,10 @@ def _prepare(problem: MpcProblem) -> tuple[ca.Function, int]:
 
 
 def _any_positive(x: ca.MX) -> ca.MX:
-    # A count of comparisons, not a maximum: C's fmax (what mmax generates) is a library call per
-    # entry, a fifth of the sparse check's time. Both ignore a NaN entry (fmax returns the other
-    # argument; a comparison with NaN is false).
-    return ca.sum1(x > 0) > 0
+    """Whether any entry is positive or NaN. A count of comparisons, not a maximum: C's fmax
+    (what mmax generates) is a library call per entry, a fifth of the sparse check's time; and a
+    NaN entry (a NaN bound, say) counts, where fmax skipped it."""
+    return ca.sum1(ca.logic_not(x <= 0)) > 0
 
 
 def _qp_data(prepare: ca.Function, n: int) -> ca.Function:

@@ -32,8 +32,8 @@ from workbench.control.mpc.rti_step import (KKT_TOLERANCES, KktTolerances, kkt_s
                                             prepare_symbols, problem_linearization)
 from workbench.numerics.jit import compile_function, will_compile
 
-__all__ = ["SparseStep", "SPARSE_PREPARE_INPUTS", "QP_DATA", "LINEARIZATION", "FAST_ITERATIONS", "CAREFUL_ITERATIONS",
-           "build_sparse_step", "sparse_step_constants", "hpipm_solver"]
+__all__ = ["SparseStep", "SPARSE_PREPARE_INPUTS", "QP_DATA", "LINEARIZATION", "FAST_ITERATIONS",
+           "CAREFUL_ITERATIONS", "build_sparse_step", "sparse_step_constants", "hpipm_solver"]
 
 SPARSE_PREPARE_INPUTS = ("X", "U", "p", "REF", "XR", "P", "q", "R", "u_trim", "limits",
                          "speed_gain", "bound")
@@ -99,7 +99,8 @@ def _scatter(base: np.ndarray, *assignments) -> ca.MX:
     return out
 
 
-def _prepare(problem: MpcProblem, layout: OcpQpLayout) -> tuple[ca.Function, ca.Function, ca.Function]:
+def _prepare(problem: MpcProblem,
+             layout: OcpQpLayout) -> tuple[ca.Function, ca.Function, ca.Function]:
     """(prepare, stage, fill): the preparation, and its two parts for the compiled step (the
     stage linearization, and the QP filled from all the stages' linearizations)."""
     N, n, nu = problem.N, problem.n, problem.nu
