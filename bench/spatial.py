@@ -67,8 +67,6 @@ def run() -> dict:
     sparse = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"))
     traj_sparse = simulate(model, sparse, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
-    counting = _Counting(sparse)
-    simulate(model, counting, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
     # The same step with the stages linearized on both cores (OpenMP).
     threaded = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"),
                          threads=2)
@@ -132,7 +130,7 @@ def run() -> dict:
             np.max(np.abs(traj_sparse.u - traj_sparse_phases.u))),
         "nmpc_3d_max_torque_difference_Nm": float(np.max(np.abs(traj.u - traj_sparse.u))),
         # QPs the Riccati shortcut answered, of all the sparse run's QPs (one per SQP iteration).
-        "nmpc_3d_sparse_shortcut_share": sum(counting.answers) / sum(
+        "nmpc_3d_sparse_shortcut_share": sum(i.qp_shortcuts for i in traj_sparse.step_info) / sum(
             i.iterations for i in traj_sparse.step_info),
         "nmpc_3d_sparse_2threads_preparation_median_ms": statistics.median(
             1e3 * i.preparation_time_s for i in traj_threaded.step_info),
@@ -143,20 +141,3 @@ def run() -> dict:
         "nmpc_3d_sparse_over_rti": statistics.median(sparse_steps) / statistics.median(steps),
     }
 
-
-class _Counting:
-    """A controller that records how many of each step's QPs the Riccati shortcut answered."""
-
-    def __init__(self, inner):
-        self.inner, self.answers = inner, []
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def reset(self, x0):
-        self.inner.reset(x0)
-
-    def step(self, t, x, ref):
-        out = self.inner.step(t, x, ref)
-        self.answers.append(self.inner.riccati_answers)
-        return out

@@ -230,24 +230,6 @@ def test_the_compiled_step_never_loads_casadis_hpipm_plugin():
     assert done.returncode == 0, done.stderr[-2000:]
 
 
-class _Counting:
-    """A controller that records the Riccati shortcut's answers of each of its steps."""
-
-    def __init__(self, inner):
-        self.inner, self.answers = inner, []
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def reset(self, x0):
-        self.inner.reset(x0)
-
-    def step(self, t, x, ref):
-        out = self.inner.step(t, x, ref)
-        self.answers.append(self.inner.riccati_answers)
-        return out
-
-
 def test_two_threads_give_the_same_bits_and_no_bound_leaves_every_qp_to_the_shortcut():
     """The 3-D turn at speed keeps far from every bound: every QP of every step (one per SQP
     iteration; the first step's cold start takes several) is the Riccati shortcut's.
@@ -255,14 +237,15 @@ def test_two_threads_give_the_same_bits_and_no_bound_leaves_every_qp_to_the_shor
     model = spatial_model()
     Q, R = bryson_weights(model, SOFT, integral=True)
     config = MpcConfig(backend="rti_sparse", horizon_s=0.4, dt_s=0.02)
-    one = _Counting(build_mpc(model, Q=Q, R=R, config=config))
-    two = _Counting(build_mpc(model, Q=Q, R=R, config=config, threads=2))
+    one = build_mpc(model, Q=Q, R=R, config=config)
+    two = build_mpc(model, Q=Q, R=R, config=config, threads=2)
     assert one.whole_step and two.whole_step
     scenario = TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45, straight_s=1.0, turn_s=1.0, after_s=0.5)
     ra, rb = simulate(model, one, scenario), simulate(model, two, scenario)
     assert np.array_equal(ra.u, rb.u) and np.array_equal(ra.x, rb.x)
     assert not ra.fell and all(i.success for i in ra.step_info)
-    assert one.answers == two.answers == [i.iterations for i in ra.step_info]
+    shortcuts = [i.qp_shortcuts for i in ra.step_info]
+    assert shortcuts == [i.qp_shortcuts for i in rb.step_info] == [i.iterations for i in ra.step_info]
     assert ra.step_info[0].iterations > 1 and ra.step_info[1].iterations == 1
 
 
@@ -271,12 +254,12 @@ def test_saturated_steps_go_to_hpipm_and_the_rest_to_the_shortcut(planar):
     shortcut's check and HPIPM answers them; once the robot is back, the shortcut answers."""
     model, weights = planar
     whole, phases = _pair(model, weights, horizon_s=0.5)
-    counting = _Counting(whole)
-    run = same_runs(model, counting, phases, InitialTilt(pitch_deg=20, duration_s=2.0))
+    run = same_runs(model, whole, phases, InitialTilt(pitch_deg=20, duration_s=2.0))
     assert not run.fell
     assert np.max(np.abs(run.u)) == pytest.approx(whole.problem.torque_limit_Nm)
-    assert counting.answers[0] == 0 and counting.answers[-1] == 1
-    assert set(counting.answers) == {0, 1}
+    shortcuts = [i.qp_shortcuts for i in run.step_info]
+    assert shortcuts[0] == 0 and shortcuts[-1] == 1
+    assert set(shortcuts) == {0, 1}
 
 
 def test_threads_need_the_sparse_back_end():

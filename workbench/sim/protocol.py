@@ -44,6 +44,10 @@ class StepInfo:
         Work done for this step before the loop started [s]: the compiled RTI controller's
         first step, a cold start prepared when the run started for its initial state (the step
         itself, ``solve_time_s``, only applies it); 0 otherwise.
+    qp_shortcuts : int
+        Of the step's QPs (one per SQP iteration), how many an answer without the QP solver
+        settled: the compiled ``rti_sparse`` step's Riccati shortcut, taken when no bound is
+        active; 0 for every other controller.
     """
 
     success: bool = True
@@ -54,6 +58,7 @@ class StepInfo:
     preparation_time_s: float = 0.0
     feedback_time_s: float = 0.0
     initialization_time_s: float = 0.0
+    qp_shortcuts: int = 0
 
 
 @dataclass(frozen=True)

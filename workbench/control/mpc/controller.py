@@ -53,7 +53,7 @@ def _compiled_info(flags: np.ndarray, step_s: float, preparation_s: float = 0.0,
     code = flags[FLAG_INDEX["qp_status"]]
     return StepInfo(code == 0, _STATUS[code], step_s, flags[FLAG_INDEX["iterations"]],
                     FALLBACKS[flags[FLAG_INDEX["fallback"]]], preparation_s, feedback_s,
-                    initialization_s)
+                    initialization_s, flags[FLAG_INDEX["riccati_answers"]])
 
 
 class MpcController(Controller):
@@ -128,15 +128,6 @@ class MpcController(Controller):
     def whole_step(self) -> bool:
         """Whether a step is one compiled call."""
         return self._compiled is not None
-
-    @property
-    def riccati_answers(self) -> int:
-        """How many of the last step's QPs the ``rti_sparse`` compiled step's Riccati shortcut
-        answered (no bound active; :mod:`workbench.control.mpc.riccati_c`); the others went to
-        HPIPM. 0 without a compiled step."""
-        if self._compiled is None:
-            return 0
-        return int(self._compiled.flags[FLAG_INDEX["riccati_answers"]])
 
     # -- protocol -------------------------------------------------------------------------------
     def reset(self, x0: np.ndarray) -> None:
