@@ -6,7 +6,9 @@
   N = 40, dt = 20 ms) through a turn at speed; per step, and the one-off build (compilation) time;
   each also as the Python sequence of its compiled phases (``rti_phases``, ``rti_sparse_phases``);
   the sparse step also with its stages linearized on two threads (``rti_sparse_2threads``), and
-  the share of its QPs that the Riccati shortcut answered (no bound active).
+  the share of its QPs that the Riccati shortcut answered (no bound active). The three compiled
+  steps run in three alternating rounds; each row is the fastest round's, and every round's
+  medians and in-round ratios are listed.
   Baseline for the NMPC row: the planar RTI at N = 50 in the same run.
 """
 
@@ -57,23 +59,40 @@ def run() -> dict:
     start = time.perf_counter()
     mpc = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02))
     build_s = time.perf_counter() - start
-    traj = simulate(model, mpc, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
-    steps = [1e3 * i.solve_time_s for i in traj.step_info]
+    turn = TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45)
     # The same controller as the Python sequence of its compiled phases (what rti was before its
     # step became one compiled call): the reference the whole step's speed-up is measured on.
     phases = MpcController(mpc.problem, whole_step=False)
-    traj_phases = simulate(model, phases, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    traj_phases = simulate(model, phases, turn)
     phase_steps = [1e3 * i.solve_time_s for i in traj_phases.step_info]
     sparse = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"))
-    traj_sparse = simulate(model, sparse, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
-    sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
     # The same step with the stages linearized on both cores (OpenMP).
     threaded = build_mpc(model, Q=Q, R=R, config=MpcConfig(horizon_s=0.8, dt_s=0.02, backend="rti_sparse"),
                          threads=2)
-    traj_threaded = simulate(model, threaded, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    # Three rounds of the three compiled steps side by side: the shared machine is noisy for
+    # seconds at a time, and the second core, which the threads need, is not always free. Each
+    # row is the fastest round's run by median; every round's medians are reported too.
+    rounds = []
+    for _ in range(3):
+        rounds.append({name: simulate(model, controller, turn)
+                       for name, controller in (("rti", mpc), ("sparse", sparse), ("threaded", threaded))})
+
+    def fastest(name):
+        return min((r[name] for r in rounds),
+                   key=lambda traj: statistics.median(i.solve_time_s for i in traj.step_info))
+
+    def medians(name):
+        return [1e3 * statistics.median(i.solve_time_s for i in r[name].step_info) for r in rounds]
+
+    def rounded(values):
+        return [float(f"{v:.3g}") for v in values]
+
+    traj, traj_sparse, traj_threaded = fastest("rti"), fastest("sparse"), fastest("threaded")
+    steps = [1e3 * i.solve_time_s for i in traj.step_info]
+    sparse_steps = [1e3 * i.solve_time_s for i in traj_sparse.step_info]
     threaded_steps = [1e3 * i.solve_time_s for i in traj_threaded.step_info]
     sparse_phases = MpcController(sparse.problem, whole_step=False)
-    traj_sparse_phases = simulate(model, sparse_phases, TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45))
+    traj_sparse_phases = simulate(model, sparse_phases, turn)
     sparse_phase_steps = [1e3 * i.solve_time_s for i in traj_sparse_phases.step_info]
     planar = planar_model()
     Qp, Rp = bryson_weights(planar, SOFT, integral=True)
@@ -139,5 +158,13 @@ def run() -> dict:
         "nmpc_3d_sparse_2threads_equals_one": float(np.array_equal(traj_sparse.u, traj_threaded.u)),
         "nmpc_3d_sparse_2threads_over_rti": statistics.median(threaded_steps) / statistics.median(steps),
         "nmpc_3d_sparse_over_rti": statistics.median(sparse_steps) / statistics.median(steps),
+        "nmpc_3d_rti_round_medians_ms": rounded(medians("rti")),
+        "nmpc_3d_sparse_round_medians_ms": rounded(medians("sparse")),
+        "nmpc_3d_sparse_2threads_round_medians_ms": rounded(medians("threaded")),
+        # each round's ratios, within the round
+        "nmpc_3d_sparse_2threads_over_rti_rounds": rounded(
+            t / r for t, r in zip(medians("threaded"), medians("rti"))),
+        "nmpc_3d_sparse_over_rti_rounds": rounded(
+            t / r for t, r in zip(medians("sparse"), medians("rti"))),
     }
 

@@ -480,7 +480,7 @@ def build_mpc(
     threads : int
         With ``rti_sparse`` and its compiled step: threads the horizon's stages are linearized
         on (OpenMP). The same answers, bit for bit; faster where cores are free (2 threads:
-        about 0.2 ms less per 3-D step on a 2-core machine, ``docs/mpc.md``), slower where
+        about 0.16 ms less per 3-D step on a 2-core machine, ``docs/mpc.md``), slower where
         they are not — keep 1 in a sweep whose workers use every core.
 
     Raises
