@@ -134,14 +134,25 @@ def test_the_motor_envelope_rows_are_the_same_in_c():
     same_runs_with_motor_envelope("rti_sparse")
 
 
-def test_the_3d_step_in_c_agrees_with_the_python_sequence():
+def test_the_3d_step_in_c_agrees_with_the_python_sequence_on_any_number_of_threads():
+    """The 3-D turn at speed: the compiled step agrees with the Python sequence; linearizing the
+    stages on two threads (OpenMP) changes no bit; and the turn keeps far from every bound, so
+    every QP of every step (one per SQP iteration; the first step's cold start takes several)
+    is the Riccati shortcut's."""
     model = spatial_model()
-    whole, phases = _pair(model, bryson_weights(model, SOFT, integral=True), horizon_s=0.8,
-                          dt_s=0.02)
+    weights = bryson_weights(model, SOFT, integral=True)
+    whole, phases = _pair(model, weights, horizon_s=0.8, dt_s=0.02)
+    two = build_mpc(model, Q=weights[0], R=weights[1], config=whole.config, threads=2)
+    assert two.whole_step
     scenario = TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45)
     ra, rb = simulate(model, whole, scenario), simulate(model, phases, scenario)
     assert np.max(np.abs(np.asarray(ra.u) - np.asarray(rb.u))) <= 1e-9
     assert all(i.success for i in ra.step_info) and not ra.fell
+    r2 = simulate(model, two, scenario)
+    assert np.array_equal(ra.u, r2.u) and np.array_equal(ra.x, r2.x)
+    shortcuts = [i.qp_shortcuts for i in ra.step_info]
+    assert shortcuts == [i.qp_shortcuts for i in r2.step_info] == [i.iterations for i in ra.step_info]
+    assert ra.step_info[0].iterations > 1 and ra.step_info[1].iterations == 1
 
 
 def test_the_tables_place_every_stage_block_of_the_qp():
@@ -228,25 +239,6 @@ def test_the_compiled_step_never_loads_casadis_hpipm_plugin():
 
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
-
-
-def test_two_threads_give_the_same_bits_and_no_bound_leaves_every_qp_to_the_shortcut():
-    """The 3-D turn at speed keeps far from every bound: every QP of every step (one per SQP
-    iteration; the first step's cold start takes several) is the Riccati shortcut's.
-    Linearizing the stages on two threads (OpenMP) changes no bit."""
-    model = spatial_model()
-    Q, R = bryson_weights(model, SOFT, integral=True)
-    config = MpcConfig(backend="rti_sparse", horizon_s=0.4, dt_s=0.02)
-    one = build_mpc(model, Q=Q, R=R, config=config)
-    two = build_mpc(model, Q=Q, R=R, config=config, threads=2)
-    assert one.whole_step and two.whole_step
-    scenario = TurnAtSpeed(rate_rad_s=3, yaw_rate_deg_s=45, straight_s=1.0, turn_s=1.0, after_s=0.5)
-    ra, rb = simulate(model, one, scenario), simulate(model, two, scenario)
-    assert np.array_equal(ra.u, rb.u) and np.array_equal(ra.x, rb.x)
-    assert not ra.fell and all(i.success for i in ra.step_info)
-    shortcuts = [i.qp_shortcuts for i in ra.step_info]
-    assert shortcuts == [i.qp_shortcuts for i in rb.step_info] == [i.iterations for i in ra.step_info]
-    assert ra.step_info[0].iterations > 1 and ra.step_info[1].iterations == 1
 
 
 def test_saturated_steps_go_to_hpipm_and_the_rest_to_the_shortcut(planar):

@@ -324,7 +324,8 @@ def build_sparse_step(problem: MpcProblem, compile_mode: str = "none",
     problem : MpcProblem
     compile_mode : {"auto", "jit", "none"}
         Compile the arithmetic (preparation, answer check) to C; the feedback, which calls
-        HPIPM, is evaluated as built around the compiled pieces.
+        HPIPM, is evaluated as built around the compiled pieces. Compiling also brings the
+        feedback's Riccati shortcut (C too); without it every QP goes to HPIPM.
     tolerances : KktTolerances
         When a QP answer is accepted (double's by default).
     feedback : bool
