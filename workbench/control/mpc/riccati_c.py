@@ -14,8 +14,8 @@ Its multipliers: every inequality's is 0 but that of σ₀'s lower bound, which 
 (CasADi's sign: negative on an active lower bound). The dynamics rows' and the fixed initial
 state's are left to ``bb_sparse_post``, which recovers them by its backward recursion, as it
 does for HPIPM's answer. A Riccati matrix R + BᵀPB that is not positive definite (or a NaN in the
-data the recursion reads) gives a NaN answer, which the check rejects; the inequalities' data
-it does not read, and a NaN there fails the check too.
+data the recursion reads) gives a NaN answer, which the check rejects. The inequalities' data it
+does not read at all; a NaN there fails the check, which counts a NaN as a violation.
 
 The function is C in CasADi's external-function convention, so the same source serves the
 compiled whole step (which calls it directly) and the Python sequence (through
