@@ -277,34 +277,28 @@ def stage_linearization(model: Model, dt: float, integral: bool, C_int: np.ndarr
     ps = ca.SX.sym("p", len(model.p))
     fs = model.f_smooth_p(xs, us, ps)
     jac = ca.Function("ode_jac", [xs, us, ps], [fs, ca.jacobian(fs, xs), ca.jacobian(fs, us)])
+    # The plant's and (with integral action) the integral states' derivatives and Jacobians, one
+    # SX function: called at each RK4 stage, or expanded into one SX expression (inline).
+    f_aug = _augmented_jacobian(jac, ca.SX.sym("x", nx + n_int), ca.SX.sym("u", nu),
+                                ca.SX.sym("p", len(model.p)), ca.SX.sym("r", n_ref),
+                                ca.SX.sym("tau"), ca.DM(C_int), integral, half)
     sym = ca.SX.sym if inline else ca.MX.sym
     x = sym("x", nx + n_int)
     u = sym("u", nu)
     p = sym("p", len(model.p))
     r = sym("r", n_ref)
-    C = ca.DM(C_int)
 
     def ode_jac(state, tau):
-        f, fx, fu = jac(state[:nx], u, p)
-        if not integral:
-            return f, fx, fu
-        z_dot = C @ state[:nx] - (r[:half] + r[half:] * tau)
-        return (ca.vertcat(f, z_dot),
-                ca.blockcat([[fx, ca.DM.zeros(nx, n_int)], [C, ca.DM.zeros(n_int, n_int)]]),
-                ca.vertcat(fu, ca.DM.zeros(n_int, nu)))
+        return f_aug(state, u, p, r, tau)
 
     if inline:
         x_next, A, B = rk4_sensitivity(ode_jac, x, dt)
     else:
-        # Each stage one call of one SX function, the integral rows included (assembled in MX,
-        # the sparse blocks would be transposed twice per stage); the products that chain the
-        # stages one SX function on their sparsity (see rk4_combine_function).
-        xa, ra, tau = ca.SX.sym("x", nx + n_int), ca.SX.sym("r", n_ref), ca.SX.sym("tau")
-        f_aug = _augmented_jacobian(jac, xa, ca.SX.sym("u", nu), ca.SX.sym("p", len(model.p)),
-                                    ra, tau, C, integral, half)
+        # Each stage one call of the SX function (the integral rows assembled in MX would cost
+        # two transposes of the sparse blocks per stage); the products that chain the stages one
+        # SX function on their sparsity (see rk4_combine_function).
         combine = rk4_combine_function(nx + n_int, f_aug.sparsity_out(0), f_aug.sparsity_out(1),
                                        f_aug.sparsity_out(2), dt)
         x_next, A, B = rk4_sensitivity(
-            lambda state, tau: f_aug(state, u, p, r, tau), x, dt,
-            combine=lambda x0, stages: combine(x0, *(v for st in stages for v in st)))
+            ode_jac, x, dt, combine=lambda x0, stages: combine(x0, *(v for st in stages for v in st)))
     return ca.Function("F_lin", [x, u, p, r], [x_next, A, B], ["x", "u", "p", "r"], ["x_next", "A", "B"])

@@ -57,8 +57,7 @@ def riccati_c_files(layout: OcpQpLayout) -> dict[str, str]:
     ``rti_sparse_tables.h``, which :func:`~workbench.control.mpc.sparse_tables.stage_tables`
     writes)."""
     L = layout
-    _, sizes = stage_tables(L)
-    defines = {"BB_RIC_NX": L.n, "BB_RIC_NU": L.nu, "BB_RIC_N": L.N, "BB_RIC_NS": sizes["BB_SP_NS"],
+    defines = {"BB_RIC_NX": L.n, "BB_RIC_NU": L.nu, "BB_RIC_N": L.N, "BB_RIC_NS": L.nx[0],
                "BB_RIC_NV": L.n_var, "BB_RIC_NCON": L.n_con, "BB_RIC_SZ_W": riccati_work(L)}
     header = (_HEADER.replace("@NAME@", RICCATI_NAME)
               .replace("@DEFINES@", "\n".join(f"#define {k} {v}" for k, v in defines.items())))

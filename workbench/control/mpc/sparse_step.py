@@ -282,13 +282,17 @@ def _feedback(layout: OcpQpLayout, post: ca.Function, fast: ca.Function,
         sol = solver.call(dict(zip(QP_DATA, qp_data)))
         return post(*qp_data, X, U, sol["x"], sol["lam_a"], sol["lam_x"])[:3]
 
+    def branch_inputs():
+        """A branch's inputs: the QP data, the plan, an answer's new plan and its status."""
+        return _qp_symbols(L) + [ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N),
+                                 ca.MX.sym("X_answer", n, N + 1), ca.MX.sym("U_answer", nu, N),
+                                 ca.MX.sym("status")]
+
     def interior_point(qp_data, X, U):
         X1, U1, s1 = solved(fast, qp_data, X, U)
         # The careful solve only when the first answer failed its KKT check (codes 1-4): a
         # conditional call, so the usual step pays for one solve.
-        branch_in = _qp_symbols(L) + [ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N),
-                                      ca.MX.sym("X1", n, N + 1), ca.MX.sym("U1", nu, N),
-                                      ca.MX.sym("s1")]
+        branch_in = branch_inputs()
         keep = ca.Function("keep_answer", branch_in, branch_in[9:])
         again = ca.Function("careful_answer", branch_in,
                             solved(careful, branch_in[:7], branch_in[7], branch_in[8]))
@@ -302,9 +306,7 @@ def _feedback(layout: OcpQpLayout, post: ca.Function, fast: ca.Function,
         # call again, so a step with no active bound pays for no interior-point solve.
         w0, lam_a0, lam_x0 = shortcut(h, g, a, lba, lbx0)
         X0, U0, s0 = post(*bounded, X, U, w0, lam_a0, lam_x0)[:3]
-        branch_in = _qp_symbols(L) + [ca.MX.sym("X", n, N + 1), ca.MX.sym("U", nu, N),
-                                      ca.MX.sym("X0", n, N + 1), ca.MX.sym("U0", nu, N),
-                                      ca.MX.sym("s0")]
+        branch_in = branch_inputs()
         keep = ca.Function("keep_shortcut", branch_in, branch_in[9:])
         hpipm = ca.Function("hpipm_answer", branch_in,
                             interior_point(branch_in[:7], branch_in[7], branch_in[8]))
