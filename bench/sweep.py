@@ -14,20 +14,26 @@ first, as every run after a study's first finds it), and runs again with the cac
 ``run_dask``: the same sweep through the study executor ``dask`` on a LocalCluster of 1 and of 2
 worker processes (one thread each), LocalCluster start-up included — the cost a user pays for
 ``execution: {executor: dask}`` without a scheduler address. Baseline: the 1-worker cluster.
-Each run also reports the CPU of the main process and of the workers: on 2 cores the 2-worker
-run cannot take less than half their sum (``speedup_2_over_1_cpu_bound``).
+Each run also reports the CPU of the main process and of the workers (on 2 cores the 2-worker
+run cannot take less than half their sum: ``speedup_2_over_1_cpu_bound``), where its wall time
+went (:class:`~workbench.study.runner.RunTimes`), and the chunks alone on a cluster already up:
+with them, the ratio a main process that cost nothing would give (``..._main_free``).
 """
 
 from __future__ import annotations
 
 import os
 import resource
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from workbench.numerics.jit import CACHE_ENV, cache_folder
 
+from workbench.study.cases import expand, plan_tasks
+from workbench.study.evaluate import KEEP_NONE
+from workbench.study.executors import executor_session
 from workbench.study.loader import validate_study_dict
 from workbench.study.runner import run_study
 
@@ -49,21 +55,8 @@ def _study(n: int, workers: int, executor: str = "local") -> dict:
 
 
 def _run(n: int, workers: int, executor: str = "local") -> tuple[float, int]:
-    wall, failed, _ = _run_measured(n, workers, executor)
+    wall, failed, _, _ = _run_timed(n, workers, executor)
     return wall, failed
-
-
-def _run_measured(n: int, workers: int, executor: str = "local"):
-    """(wall [s], failed cases, (main-process CPU [s], worker-process CPU [s])) of the timed
-    run (the study's validation before it is in neither)."""
-    config = validate_study_dict(_study(n, workers, executor))
-    with tempfile.TemporaryDirectory() as tmp:
-        before = _cpu_s()
-        start = time.perf_counter()
-        summary = run_study(config, Path(tmp), progress=False)
-        wall = time.perf_counter() - start
-        after = _cpu_s()
-    return wall, summary.failed, (after[0] - before[0], after[1] - before[1])
 
 
 def _cpu_s() -> tuple[float, float]:
@@ -159,35 +152,116 @@ def _row(per_case_s: float, baseline_s: float) -> dict:
             "ratio_to_baseline": per_case_s / baseline_s}
 
 
-def run_dask(n_cases: int = 10_000) -> dict:
+def _run_timed(n: int, workers: int, executor: str = "local"):
+    """(wall [s], failed cases, (main CPU, worker CPU) [s], RunTimes) of one timed run."""
+    config = validate_study_dict(_study(n, workers, executor))
+    with tempfile.TemporaryDirectory() as tmp:
+        before = _cpu_s()
+        start = time.perf_counter()
+        summary = run_study(config, Path(tmp), progress=False)
+        wall = time.perf_counter() - start
+        after = _cpu_s()
+    return wall, summary.failed, (after[0] - before[0], after[1] - before[1]), summary.times
+
+
+def _chunks_alone(n: int, workers: int) -> float:
+    """Wall time [s] of the sweep's chunks alone on a LocalCluster of ``workers`` that is up
+    before the timer starts: the cases made and planned beforehand, this process only sending
+    them and taking the results (no survey, no rows written, no tables). How the work itself
+    scales."""
+    config = validate_study_dict(_study(n, workers, "dask"))
+    tasks = list(plan_tasks(expand(config), config.execution.chunk_size))
+    with executor_session("dask", workers) as session:
+        start = time.perf_counter()
+        session.run(iter(tasks), trajectories=KEEP_NONE, pad_to=config.execution.chunk_size,
+                    on_result=lambda result: None)
+        return time.perf_counter() - start
+
+
+def run_dask(n_cases: int = 10_000, rounds: int = 4) -> dict:
     """Dask LocalCluster scaling: the sweep on 1 and 2 Dask workers (time per case).
 
     The issue's size (the 10 000-case sweep); the compiled loop is in the cache first, as for
-    :func:`run`, so that neither cluster's workers compile it inside the timed run.
+    :func:`run`, so that neither cluster's workers compile it inside the timed run. ``rounds``
+    rounds, each: the whole run (``workbench run`` as a user runs it, cluster start-up included)
+    on 1 and on 2 workers, then the chunks alone on each (:func:`_chunks_alone`), the order
+    turned round from one round to the next. The medians are reported, and each round's own
+    ratios (its two runs against each other).
+
+    What bounds the ratio: the run's fixed parts (starting and closing the cluster, assembling
+    the tables; ``RunTimes``) take as long on 2 workers as on 1. ``speedup_2_over_1_main_free``
+    is the 1-worker run against a 2-worker run whose main process would cost nothing while the
+    workers compute: that run's own fixed parts plus the chunks alone on 2 workers. No change to
+    what the main process does during the cases can bring the ratio above it.
     """
     if cache_folder() is not None:
         _run(500, 2)
-    walls, cpu, failed = {}, {}, 0
-    for workers in (1, 2):
-        # CPU (main process, worker processes): the workers are this process's children,
-        # counted once the cluster has closed and waited for them.
-        walls[workers], f, cpu[workers] = _run_measured(n_cases, workers, executor="dask")
-        failed += f
+    per_round = []
+    failed = 0
+    for k in range(rounds):
+        # Each round in the other order, and the chunks alone in the reverse of the runs: the
+        # machine's speed drifts over minutes, and a drift then favours neither side.
+        order = (1, 2) if k % 2 == 0 else (2, 1)
+        row = {1: {}, 2: {}}
+        for workers in order:
+            # CPU (main process, worker processes): the workers are this process's children,
+            # counted once the cluster has closed and waited for them.
+            wall, f, cpu, times = _run_timed(n_cases, workers, executor="dask")
+            failed += f
+            row[workers].update(wall=wall, cpu=cpu, times=times)
+        for workers in reversed(order):
+            row[workers]["chunks"] = _chunks_alone(n_cases, workers)
+        per_round.append(row)
+
+    def median(values):
+        return float(statistics.median(values))
+
+    def med(workers, get):
+        return median([get(r[workers]) for r in per_round])
+
+    def fixed(entry) -> float:
+        t = entry["times"]
+        return t.workers_up_s + t.workers_stop_s + t.tables_s + t.rest_s
+
+    walls = {w: med(w, lambda e: e["wall"]) for w in (1, 2)}
     per_case = {w: wall / n_cases for w, wall in walls.items()}
+    ratios = [r[1]["wall"] / r[2]["wall"] for r in per_round]
+    chunk_ratios = [r[1]["chunks"] / r[2]["chunks"] for r in per_round]
+    free = [r[1]["wall"] / (fixed(r[2]) + r[2]["chunks"]) for r in per_round]
+    cpu_bound = [r[1]["wall"] / (0.5 * sum(r[2]["cpu"])) for r in per_round]
+
+    def row(values):
+        ms = [1e3 * v / n_cases for v in values]
+        return {"median_ms": median(ms), "min_ms": min(ms), "max_ms": max(ms),
+                "repeats": len(ms)}
+
+    results = {}
+    for name, get in (("dask_2", lambda r: r[2]["wall"]), ("dask_1", lambda r: r[1]["wall"]),
+                      ("dask_2_chunks_alone", lambda r: r[2]["chunks"]),
+                      ("dask_1_chunks_alone", lambda r: r[1]["chunks"])):
+        results[name] = {**row([get(r) for r in per_round])}
+        results[name]["ratio_to_baseline"] = results[name]["median_ms"] / (1e3 * per_case[1])
+    rounded = lambda values: ", ".join(f"{v:.2f}" for v in values)  # noqa: E731
     return {
         "benchmark": f"sweep_dask_{n_cases}",
-        "baseline": "dask_1 (time per case)",
+        "baseline": "dask_1 (time per case, median of the rounds)",
         "description": f"{n_cases} cases (LQR re-designed per case + 10-s nonlinear run) through "
                        "executor dask on a LocalCluster of 1 and 2 workers, cluster start-up "
-                       "included",
-        "results": {"dask_2": _row(per_case[2], per_case[1]), "dask_1": _row(per_case[1], per_case[1])},
+                       f"included; {rounds} rounds, in turn 1-2 and 2-1. The chunks alone: the "
+                       "same cases made beforehand, on a cluster already up",
+        "results": results,
         "cases_per_s_dask_1": n_cases / walls[1],
         "cases_per_s_dask_2": n_cases / walls[2],
-        "speedup_2_over_1": walls[1] / walls[2],
-        "main_cpu_s_dask_1": cpu[1][0], "worker_cpu_s_dask_1": cpu[1][1],
-        "main_cpu_s_dask_2": cpu[2][0], "worker_cpu_s_dask_2": cpu[2][1],
-        # The 2-worker run on 2 cores cannot take less than half its CPU (main process and
-        # workers together): the speed-up that bound allows against the 1-worker run.
-        "speedup_2_over_1_cpu_bound": walls[1] / (0.5 * sum(cpu[2])),
+        "speedup_2_over_1": median(ratios),
+        "speedup_2_over_1_rounds": rounded(ratios),
+        "speedup_2_over_1_chunks_alone": median(chunk_ratios),
+        "speedup_2_over_1_chunks_alone_rounds": rounded(chunk_ratios),
+        "speedup_2_over_1_main_free": median(free),
+        "speedup_2_over_1_main_free_rounds": rounded(free),
+        "speedup_2_over_1_cpu_bound": median(cpu_bound),
+        **{f"{part}_s_dask_{w}": med(w, lambda e, part=part: getattr(e["times"], f"{part}_s"))
+           for w in (1, 2) for part in ("workers_up", "cases", "workers_stop", "tables", "rest")},
+        **{f"main_cpu_s_dask_{w}": med(w, lambda e: e["cpu"][0]) for w in (1, 2)},
+        **{f"worker_cpu_s_dask_{w}": med(w, lambda e: e["cpu"][1]) for w in (1, 2)},
         "failed_cases": failed,
     }

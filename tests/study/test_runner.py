@@ -38,6 +38,14 @@ def test_run_writes_the_results_folder(write_study, tmp_path, capsys):
     assert traj["x"].shape[1] == 4 and traj["t"].size == traj["x"].shape[0]
 
 
+def _times_add_up(summary) -> None:
+    """The parts of a run's wall time (RunTimes) are its whole, each one non-negative."""
+    parts = [summary.times.workers_up_s, summary.times.cases_s, summary.times.workers_stop_s,
+             summary.times.tables_s, summary.times.rest_s]
+    assert min(parts) >= 0.0
+    assert sum(parts) == pytest.approx(summary.wall_s, rel=1e-12, abs=1e-12)
+
+
 def test_resume_skips_finished_cases_and_fresh_reruns(write_study, tmp_path):
     config = load_study(write_study(SMALL_STUDY))
     first = run_study(config, tmp_path, progress=False)
@@ -45,6 +53,8 @@ def test_resume_skips_finished_cases_and_fresh_reruns(write_study, tmp_path):
     assert first.ran == 24 and second.ran == 0 and second.resumed == 24
     third = run_study(config, tmp_path, progress=False, fresh=True)
     assert third.ran == 24
+    for summary in (first, second, third):
+        _times_add_up(summary)
 
 
 def test_case_ids_are_stable_and_content_addressed(write_study):
@@ -65,7 +75,10 @@ def test_process_pool_and_dask_give_the_same_table(write_study, tmp_path):
     config = load_study(write_study(SMALL_STUDY))
     run_study(config, tmp_path / "serial", progress=False)
     run_study(config, tmp_path / "pool", progress=False, workers=2)
-    run_study(config, tmp_path / "dask", progress=False, workers=2, executor="dask")
+    on_dask = run_study(config, tmp_path / "dask", progress=False, workers=2, executor="dask")
+    _times_add_up(on_dask)
+    # A LocalCluster's start is timed apart from the cases: its processes import the workbench.
+    assert on_dask.times.workers_up_s > 0.05
     serial = _cases(tmp_path / "serial" / "small" / "cases.csv")
     pd.testing.assert_frame_equal(serial, _cases(tmp_path / "pool" / "small" / "cases.csv"))
     pd.testing.assert_frame_equal(serial, _cases(tmp_path / "dask" / "small" / "cases.csv"))
@@ -261,3 +274,18 @@ def test_results_have_the_usual_file_mode(write_study, tmp_path):
         assert (folder / name).stat().st_mode & 0o777 == 0o644, name
     assert all(f.stat().st_mode & 0o777 == 0o644 for f in (folder / "figures").iterdir())
     assert all(f.stat().st_mode & 0o777 == 0o644 for f in (folder / "chunks").iterdir())
+
+
+def test_a_worker_process_leaves_its_objects_out_of_the_collector_at_exit():
+    """What a pool worker's initializer and a LocalCluster worker's preload set up
+    (``_quick_exit``): at exit, before the interpreter's final collections, the objects alive
+    are frozen, so that those passes (a quarter of a second with Dask loaded) skip them."""
+    code = ("import atexit, gc\n"
+            "from workbench.study.executors import dask_setup\n"
+            "dask_setup(None)\n"
+            "before = gc.get_freeze_count()\n"
+            "atexit._run_exitfuncs()\n"
+            "print(before, gc.get_freeze_count() > 0)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                         check=True).stdout.split()
+    assert out == ["0", "True"]

@@ -13,6 +13,7 @@ __all__ = [
     "Case",
     "ResultStore",
     "RunSummary",
+    "RunTimes",
     "StudyConfig",
     "StudyError",
     "apply_overrides",
@@ -30,7 +31,7 @@ _HOMES = {
     "StudyError": "loader", "apply_overrides": "loader", "load_study": "loader",
     "validate_study_dict": "loader",
     "ResultStore": "results",
-    "RunSummary": "runner", "run_study": "runner",
+    "RunSummary": "runner", "RunTimes": "runner", "run_study": "runner",
     "StudyConfig": "schema",
 }
 

@@ -8,7 +8,9 @@ come back as typed :class:`~workbench.study.evaluate.ChunkResult` records.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import gc
 import logging
 import multiprocessing
 import os
@@ -238,6 +240,17 @@ def _start_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     signal.signal(signal.SIGTERM, _stop_worker)
+    _quick_exit()
+
+
+def _quick_exit() -> None:
+    """Let a worker process exit without the garbage collector's final passes over everything
+    it loaded: with Dask or the numerical libraries imported, those took a quarter of a second
+    of each worker's exit, which a pool's shutdown and a LocalCluster's close wait for (0.55 s
+    to close a cluster, 0.08 s without). At exit, the objects alive then are frozen (left out
+    of those passes); the operating system frees them with the process. (A worker writes no
+    file that a finalizer would have to flush: its results go back to this process.)"""
+    atexit.register(gc.freeze)
 
 
 def _stop_worker(signum: int, frame) -> None:
@@ -370,9 +383,11 @@ def _quiet(logger: str) -> Iterator[None]:
 def dask_setup(worker) -> None:
     """Preload of the LocalCluster's workers (``preload=[this module]``): as the pool's workers,
     they leave SIGINT to the command, which closes the cluster (a Ctrl-C at the terminal
-    reaches them too, and each would print a traceback)."""
+    reaches them too, and each would print a traceback), and exit quickly
+    (:func:`_quick_exit`)."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _quick_exit()
     # Closing the cluster after Ctrl-C cancels the chunks in flight; each worker then logs a
     # warning per cancelled task. Only that message is dropped: any other warning still shows.
     logging.getLogger("distributed.worker.state_machine").addFilter(_NotACancellation())

@@ -30,8 +30,38 @@ from workbench.study.retention import (CaseSurvey, check_disk_budget, failure_ca
 from workbench.study.robust_step import robust_record
 from workbench.study.schema import NmpcSpec, StudyConfig, TunedLqrSpec
 
-__all__ = ["RunInterrupted", "RunSummary", "run_study", "plan_tasks", "estimate_seconds",
-           "estimate_limit_seconds", "case_seconds"]
+__all__ = ["RunInterrupted", "RunSummary", "RunTimes", "run_study", "plan_tasks",
+           "estimate_seconds", "estimate_limit_seconds", "case_seconds"]
+
+
+@dataclass(frozen=True)
+class RunTimes:
+    """Where a run's wall time went [s]; the parts add up to :attr:`RunSummary.wall_s`.
+
+    Attributes
+    ----------
+    workers_up_s : float
+        Starting a LocalCluster, or connecting to a Dask scheduler, before the cases (a process
+        pool's workers start in the background, within ``cases_s``); 0 in this process, and
+        for a resumed run, which starts its workers inside ``cases_s`` once it knows that
+        cases are left.
+    cases_s : float
+        From then to the last chunk's result: the survey of the cases and their runs.
+    workers_stop_s : float
+        Stopping the workers (closing the cluster, or the client of a scheduler's).
+    tables_s : float
+        Assembling ``cases.csv`` / ``cases.parquet`` and the trajectories (with
+        ``trajectories: report``, the failures' second pass too).
+    rest_s : float
+        The rest: opening the folder before the cases; the limits, analyses and design
+        sections after them; the manifest.
+    """
+
+    workers_up_s: float
+    cases_s: float
+    workers_stop_s: float
+    tables_s: float
+    rest_s: float
 
 
 @dataclass(frozen=True)
@@ -45,6 +75,7 @@ class RunSummary:
     failed: int
     limits: int
     wall_s: float
+    times: RunTimes
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -351,8 +382,11 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     # surveyed, and run the first chunks meanwhile (a resumed run may have nothing left to run,
     # and starts them only if it has).
     early = (executor == "dask" or workers > 1) and bool(n_cases) and not done
+    # Then: the workers up, the last result, the workers stopped, the tables (RunTimes).
+    marks = [time.perf_counter()]
     with (executor_session(executor, workers, scheduler) if early
           else contextlib.nullcontext()) as session:
+        marks.append(time.perf_counter())
         if session is not None:
             session.start_workers()
         cases = SurveyedCases(config)
@@ -401,12 +435,15 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
                     trajectories=keep,
                     pad_to=exe.chunk_size if n_todo > exe.chunk_size else None,
                     on_result=on_result, session=session)
+        marks.append(time.perf_counter())
+    marks.append(time.perf_counter())
     if n_cases:
         store.assemble_cases(n_cases, csv=writes_csv(exe),
                              parquet=writes_parquet(exe, n_cases))
         if exe.trajectories == "report" and exe.failure_trajectories:
             _keep_failures(config, survey, store, executor, workers, scheduler)
         store.gather_trajectories()
+    marks.append(time.perf_counter())
     tracker.phase = "limits"
     limits = _uninterrupted(find_limits(config)) if run_limits and config.limits else []
     if run_limits:
@@ -439,4 +476,9 @@ def _run_locked(config: StudyConfig, store: ResultStore, tracker: _Progress, *, 
     wall = time.perf_counter() - start
     store.write_manifest(resolved, n_cases=n_cases, wall_s=wall, executor=executor,
                          workers=workers, resumed=n_cases - n_todo, limits_only=not run_cases)
-    return RunSummary(store.dir, n_cases, n_todo, n_cases - n_todo, failed, len(limits), wall)
+    end = time.perf_counter()
+    up, cases_done, stopped, tables = (b - a for a, b in zip(marks, marks[1:]))
+    times = RunTimes(workers_up_s=up, cases_s=cases_done, workers_stop_s=stopped,
+                     tables_s=tables, rest_s=(end - start) - (marks[-1] - marks[0]))
+    return RunSummary(store.dir, n_cases, n_todo, n_cases - n_todo, failed, len(limits),
+                      end - start, times)
