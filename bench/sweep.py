@@ -202,16 +202,16 @@ def run_dask(n_cases: int = 10_000, rounds: int = 4) -> dict:
         # Each round in the other order, and the chunks alone in the reverse of the runs: the
         # machine's speed drifts over minutes, and a drift then favours neither side.
         order = (1, 2) if k % 2 == 0 else (2, 1)
-        row = {1: {}, 2: {}}
+        this_round = {1: {}, 2: {}}
         for workers in order:
             # CPU (main process, worker processes): the workers are this process's children,
             # counted once the cluster has closed and waited for them.
             wall, f, cpu, times = _run_timed(n_cases, workers, executor="dask")
             failed += f
-            row[workers].update(wall=wall, cpu=cpu, times=times)
+            this_round[workers].update(wall=wall, cpu=cpu, times=times)
         for workers in reversed(order):
-            row[workers]["chunks"] = _chunks_alone(n_cases, workers)
-        per_round.append(row)
+            this_round[workers]["chunks"] = _chunks_alone(n_cases, workers)
+        per_round.append(this_round)
 
     def median(values):
         return float(statistics.median(values))
@@ -230,17 +230,15 @@ def run_dask(n_cases: int = 10_000, rounds: int = 4) -> dict:
     free = [r[1]["wall"] / (fixed(r[2]) + r[2]["chunks"]) for r in per_round]
     cpu_bound = [r[1]["wall"] / (0.5 * sum(r[2]["cpu"])) for r in per_round]
 
-    def row(values):
-        ms = [1e3 * v / n_cases for v in values]
+    def per_case_row(walls_s):
+        ms = [1e3 * wall / n_cases for wall in walls_s]
         return {"median_ms": median(ms), "min_ms": min(ms), "max_ms": max(ms),
-                "repeats": len(ms)}
+                "repeats": len(ms), "ratio_to_baseline": median(ms) / (1e3 * per_case[1])}
 
-    results = {}
-    for name, get in (("dask_2", lambda r: r[2]["wall"]), ("dask_1", lambda r: r[1]["wall"]),
-                      ("dask_2_chunks_alone", lambda r: r[2]["chunks"]),
-                      ("dask_1_chunks_alone", lambda r: r[1]["chunks"])):
-        results[name] = {**row([get(r) for r in per_round])}
-        results[name]["ratio_to_baseline"] = results[name]["median_ms"] / (1e3 * per_case[1])
+    results = {name: per_case_row([r[workers][what] for r in per_round])
+               for name, workers, what in (("dask_2", 2, "wall"), ("dask_1", 1, "wall"),
+                                           ("dask_2_chunks_alone", 2, "chunks"),
+                                           ("dask_1_chunks_alone", 1, "chunks"))}
     rounded = lambda values: ", ".join(f"{v:.2f}" for v in values)  # noqa: E731
     return {
         "benchmark": f"sweep_dask_{n_cases}",
