@@ -280,12 +280,13 @@ def test_a_worker_process_leaves_its_objects_out_of_the_collector_at_exit():
     """What a pool worker's initializer and a LocalCluster worker's preload set up
     (``_quick_exit``): at exit, before the interpreter's final collections, the objects alive
     are frozen, so that those passes (a quarter of a second with Dask loaded) skip them."""
+    # Exit hooks run last-registered first: the one registered before the preload's set-up
+    # runs after its hook, and sees what it did.
     code = ("import atexit, gc\n"
+            "atexit.register(lambda: print('at exit', gc.get_freeze_count() > 0))\n"
             "from workbench.study.executors import dask_setup\n"
             "dask_setup(None)\n"
-            "before = gc.get_freeze_count()\n"
-            "atexit._run_exitfuncs()\n"
-            "print(before, gc.get_freeze_count() > 0)\n")
+            "print('before', gc.get_freeze_count() > 0)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
-                         check=True).stdout.split()
-    assert out == ["0", "True"]
+                         check=True).stdout.splitlines()
+    assert out == ["before False", "at exit True"]
