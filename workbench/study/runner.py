@@ -42,8 +42,8 @@ class RunTimes:
     ----------
     workers_up_s : float
         Starting a LocalCluster, or connecting to a Dask scheduler, before the cases (a process
-        pool's workers start in the background, within ``cases_s``); 0 in this process, and
-        for a resumed run, which starts its workers inside ``cases_s`` once it knows that
+        pool's workers start in the background, within ``cases_s``); about 0 in this process,
+        and for a resumed run, which starts its workers inside ``cases_s`` once it knows that
         cases are left.
     cases_s : float
         From then to the last chunk's result: the survey of the cases and their runs.
